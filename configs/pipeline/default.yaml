@@ -1,0 +1,1 @@
+# EventRadar detector defaults. Units are in the key names (_us, _deg, _px, ...).

@@ -1,0 +1,143 @@
+"""Typed, frozen stage configs loaded from YAML.
+
+Every stage owns one frozen dataclass. :func:`from_mapping` builds it from a plain mapping
+(nested dataclasses recurse) and fails with the dotted path of an unknown or missing key,
+e.g. ``pipeline.sage.cell_deg: unknown key``. Values are checked against the field's type
+(int, float, bool, str, tuple, nested dataclass); ints are accepted where floats are
+expected, nothing else is coerced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A config file or mapping does not match its dataclass."""
+
+
+def _check_value(value: Any, tp: Any, path: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{path}: expected a mapping, got {type(value).__name__}")
+        return from_mapping(tp, value, path)
+    if origin is typing.Literal:
+        if value not in typing.get_args(tp):
+            raise ConfigError(f"{path}: {value!r} is not one of {list(typing.get_args(tp))}")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _check_value(value, arg, path)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(errors[0] if errors else f"{path}: invalid value {value!r}")
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{path}: expected a list, got {type(value).__name__}")
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_check_value(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise ConfigError(f"{path}: expected {len(args)} items, got {len(value)}")
+        return tuple(_check_value(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(args, value, strict=True)))
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{path}: expected a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{path}: expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: expected true/false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{path}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def from_mapping(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from ``data``; every field must be given.
+
+    Args:
+        cls: a dataclass type.
+        data: mapping of field name to value (nested mappings for nested dataclasses).
+        path: dotted prefix used in error messages.
+
+    Raises:
+        ConfigError: on an unknown key, a missing key or a value of the wrong type.
+    """
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    prefix = f"{path}." if path else ""
+    for key in data:
+        if key not in fields:
+            raise ConfigError(f"{prefix}{key}: unknown key (valid: {', '.join(fields)})")
+    missing = [name for name in fields if name not in data]
+    if missing:
+        raise ConfigError(f"{prefix}{missing[0]}: missing key")
+    kwargs = {name: _check_value(data[name], hints[name], f"{prefix}{name}") for name in fields}
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        raise ConfigError(f"{path or cls.__name__}: {exc}") from exc
+
+
+def to_mapping(cfg: Any) -> dict[str, Any]:
+    """Plain-dict form of a config dataclass (tuples become lists), for writing YAML."""
+
+    def conv(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, tuple | list):
+            return [conv(x) for x in v]
+        return v
+
+    return conv(cfg)
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping, naming the file in any error."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config ({exc.strerror})") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: invalid YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    return data
+
+
+def load_section(cls: type[T], path: str | Path, section: str) -> T:
+    """Load ``section`` (dotted, e.g. ``"sage"``) of a YAML file into ``cls``."""
+    data: Any = load_yaml(path)
+    stem = Path(path).stem
+    for part in section.split("."):
+        if not isinstance(data, Mapping) or part not in data:
+            raise ConfigError(f"{path}: {section}: missing section")
+        data = data[part]
+    return from_mapping(cls, data, f"{stem}.{section}")

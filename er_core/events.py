@@ -1,0 +1,146 @@
+"""Event packets: the one event dtype, validation, time slicing and windows.
+
+An event packet is a 1-D numpy structured array of :data:`EVENTS_DTYPE`, sorted by ``t``
+(non-decreasing; equal timestamps are allowed, as a sensor emits them). Slicing and window
+iteration use binary search on ``t`` and return views, never copies.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+
+EVENTS_DTYPE = np.dtype([("t", "<i8"), ("x", "<u2"), ("y", "<u2"), ("p", "u1")])
+"""t [us] int64, x column [px] uint16, y row [px] uint16, p polarity uint8 (1 = ON, 0 = OFF)."""
+
+
+def make_events(t_us, x, y, p) -> np.ndarray:
+    """Pack column arrays into an :data:`EVENTS_DTYPE` packet (no sorting, no validation)."""
+    t_us = np.asarray(t_us)
+    out = np.empty(t_us.shape[0], dtype=EVENTS_DTYPE)
+    out["t"] = t_us
+    out["x"] = x
+    out["y"] = y
+    out["p"] = p
+    return out
+
+
+def empty_events() -> np.ndarray:
+    """A packet with no events."""
+    return np.empty(0, dtype=EVENTS_DTYPE)
+
+
+def validate_events(
+    events: np.ndarray,
+    width: int | None = None,
+    height: int | None = None,
+    *,
+    name: str = "events",
+) -> np.ndarray:
+    """Check an event packet and return it unchanged.
+
+    Args:
+        events: packet to check.
+        width, height: sensor size [px]; when given, coordinates must lie inside it.
+        name: what to call the packet in error messages (a file name, say).
+
+    Raises:
+        TypeError: not a numpy array.
+        ValueError: wrong dtype, not 1-D, unsorted timestamps, coordinates outside the
+            sensor, or a polarity other than 0/1. The message names the first bad index.
+    """
+    if not isinstance(events, np.ndarray):
+        raise TypeError(f"{name}: expected a numpy structured array, got {type(events).__name__}")
+    if events.dtype != EVENTS_DTYPE:
+        raise ValueError(
+            f"{name}: dtype {events.dtype} is not EVENTS_DTYPE {EVENTS_DTYPE} "
+            "(fields t<i8, x<u2, y<u2, p u1 in this order)"
+        )
+    if events.ndim != 1:
+        raise ValueError(f"{name}: expected a 1-D packet, got shape {events.shape}")
+    if events.size == 0:
+        return events
+    t = events["t"]
+    dec = np.flatnonzero(t[1:] < t[:-1])
+    if dec.size:
+        i = int(dec[0]) + 1
+        raise ValueError(
+            f"{name}: timestamps not sorted: t[{i}]={int(t[i])} < t[{i - 1}]={int(t[i - 1])} [us]"
+        )
+    if width is not None:
+        bad = np.flatnonzero(events["x"] >= width)
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(
+                f"{name}: x[{i}]={int(events['x'][i])} outside the sensor (width={width})"
+            )
+    if height is not None:
+        bad = np.flatnonzero(events["y"] >= height)
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(
+                f"{name}: y[{i}]={int(events['y'][i])} outside the sensor (height={height})"
+            )
+    bad = np.flatnonzero(events["p"] > 1)
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"{name}: p[{i}]={int(events['p'][i])} is not a polarity (0 or 1)")
+    return events
+
+
+def slice_time(events: np.ndarray, t0_us: int, t1_us: int) -> np.ndarray:
+    """Events with ``t0_us <= t < t1_us``, as a view (binary search on sorted ``t``)."""
+    if t1_us < t0_us:
+        raise ValueError(f"{t1_us=} must be >= {t0_us=}")
+    t = events["t"]
+    i0, i1 = np.searchsorted(t, [t0_us, t1_us], side="left")
+    return events[i0:i1]
+
+
+def window_bounds(events: np.ndarray, t0_us: int, window_us: int, n: int) -> np.ndarray:
+    """Index bounds of ``n`` consecutive windows starting at ``t0_us``: (n + 1,) int64."""
+    edges = t0_us + window_us * np.arange(n + 1, dtype=np.int64)
+    return np.searchsorted(events["t"], edges, side="left")
+
+
+def iter_windows(
+    events: np.ndarray,
+    window_us: int,
+    *,
+    t0_us: int | None = None,
+    t1_us: int | None = None,
+) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield ``(t_start_us, view)`` for consecutive half-open windows of ``window_us``.
+
+    Windows start at ``t0_us`` (default: the first event) and cover up to ``t1_us`` (default:
+    just past the last event); empty windows are yielded too, so time stays regular.
+    """
+    if window_us <= 0:
+        raise ValueError(f"{window_us=} must be > 0")
+    if events.size == 0 and (t0_us is None or t1_us is None):
+        return
+    start = int(events["t"][0]) if t0_us is None else int(t0_us)
+    stop = int(events["t"][-1]) + 1 if t1_us is None else int(t1_us)
+    n = max(0, -(-(stop - start) // window_us))
+    bounds = window_bounds(events, start, window_us, n)
+    for k in range(n):
+        yield start + k * window_us, events[bounds[k] : bounds[k + 1]]
+
+
+def merge_sorted(packets: Sequence[np.ndarray]) -> np.ndarray:
+    """Merge time-sorted packets into one sorted packet (stable: ties keep packet order).
+
+    Raises:
+        ValueError: a packet has the wrong dtype or is not sorted.
+    """
+    for i, pk in enumerate(packets):
+        validate_events(pk, name=f"packets[{i}]")
+    nonempty = [pk for pk in packets if pk.size]
+    if not nonempty:
+        return empty_events()
+    if len(nonempty) == 1:
+        return nonempty[0].copy()
+    out = np.concatenate(nonempty)
+    order = np.argsort(out["t"], kind="stable")
+    return out[order]
