@@ -1,0 +1,21 @@
+"""SAGE: scene-anchored geometry evidence (bearing memory and candidate proposal)."""
+
+from er_core.sage.config import (
+    GridConfig,
+    HotPixelConfig,
+    PersistenceConfig,
+    ProposalConfig,
+    SageConfig,
+)
+from er_core.sage.memory import READOUT_CHANNELS, Candidate, SceneMemory
+
+__all__ = [
+    "READOUT_CHANNELS",
+    "Candidate",
+    "GridConfig",
+    "HotPixelConfig",
+    "PersistenceConfig",
+    "ProposalConfig",
+    "SageConfig",
+    "SceneMemory",
+]

@@ -1,0 +1,114 @@
+"""Bearing grids on the unit sphere over a field of regard.
+
+* :class:`SphereGrid`: the scene memory's fine cells. Latitude rows of constant height; the
+  number of cells in a row scales with ``cos(el)``, so each cell's azimuth width grows as
+  ``1 / cos(el)`` and every cell covers about the same solid angle (the paper's regional
+  density management). Cells are numbered row by row in one flat index.
+* :class:`PolarGrid`: a regular az/el raster (equal angles), used for coverage bookkeeping
+  and as the dense polar readout.
+
+Azimuths wrap: the field is ``[az0, az0 + span)`` measured modulo 2 pi from ``az0``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class SphereGrid:
+    """Equal-area latitude-longitude cells.
+
+    Args:
+        field_az_rad, field_el_rad: (lo, hi) bounds of the field of regard [rad].
+        cell_rad: cell side at the equator [rad].
+    """
+
+    def __init__(
+        self, field_az_rad: tuple[float, float], field_el_rad: tuple[float, float], cell_rad: float
+    ) -> None:
+        self.az0, self.az1 = map(float, field_az_rad)
+        self.el0, self.el1 = map(float, field_el_rad)
+        self.cell_rad = float(cell_rad)
+        self.span_az = self.az1 - self.az0
+        self.n_rows = max(1, math.ceil((self.el1 - self.el0) / self.cell_rad))
+        el_mid = self.el0 + (np.arange(self.n_rows) + 0.5) * self.cell_rad
+        self.row_el_rad = el_mid  # (n_rows,) row centre elevations
+        self.row_cells = np.maximum(1, np.round(self.span_az * np.cos(el_mid) / self.cell_rad))
+        self.row_cells = self.row_cells.astype(np.int64)  # (n_rows,)
+        self.row_offset = np.concatenate([[0], np.cumsum(self.row_cells)])  # (n_rows + 1,)
+        self.size = int(self.row_offset[-1])
+        # float32 copies for the hot path
+        self._scale32 = (self.row_cells / self.span_az).astype(np.float32)
+        self._off32 = self.row_offset[:-1].astype(np.int64)
+
+    def index(self, az_rad: np.ndarray, el_rad: np.ndarray) -> np.ndarray:
+        """Flat cell index (n,) int64 of each bearing; -1 outside the field."""
+        az = np.asarray(az_rad, dtype=np.float32)
+        el = np.asarray(el_rad, dtype=np.float32)
+        daz = np.mod(az - np.float32(self.az0), np.float32(2 * math.pi))
+        row = np.floor((el - np.float32(self.el0)) / np.float32(self.cell_rad)).astype(np.int64)
+        inside = (row >= 0) & (row < self.n_rows) & (daz < np.float32(self.span_az))
+        row_c = np.clip(row, 0, self.n_rows - 1)
+        col = (daz * self._scale32[row_c]).astype(np.int64)
+        col = np.minimum(col, self.row_cells[row_c] - 1)
+        idx = self._off32[row_c] + col
+        idx[~inside] = -1
+        return idx
+
+    def center(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bearing (az, el) [rad] of cell centres."""
+        index = np.asarray(index, dtype=np.int64)
+        row = np.searchsorted(self.row_offset, index, side="right") - 1
+        col = index - self.row_offset[row]
+        az = self.az0 + (col + 0.5) * self.span_az / self.row_cells[row]
+        az = np.mod(az + math.pi, 2 * math.pi) - math.pi
+        return az, self.row_el_rad[row]
+
+    def solid_angle_sr(self, index: np.ndarray) -> np.ndarray:
+        """Solid angle of cells [sr] (nearly equal across the grid, by construction)."""
+        row = np.searchsorted(self.row_offset, np.asarray(index), side="right") - 1
+        el_lo = self.el0 + row * self.cell_rad
+        el_hi = np.minimum(el_lo + self.cell_rad, self.el1)
+        return (np.sin(el_hi) - np.sin(el_lo)) * self.span_az / self.row_cells[row]
+
+
+class PolarGrid:
+    """Regular az/el raster: ``n_el`` rows (elevation descending: row 0 is the top) by
+    ``n_az`` columns (azimuth ascending)."""
+
+    def __init__(
+        self, field_az_rad: tuple[float, float], field_el_rad: tuple[float, float], cell_rad: float
+    ) -> None:
+        self.az0, self.az1 = map(float, field_az_rad)
+        self.el0, self.el1 = map(float, field_el_rad)
+        self.span_az = self.az1 - self.az0
+        self.n_az = max(1, math.ceil(self.span_az / cell_rad))
+        self.n_el = max(1, math.ceil((self.el1 - self.el0) / cell_rad))
+        self.d_az = self.span_az / self.n_az
+        self.d_el = (self.el1 - self.el0) / self.n_el
+        self.size = self.n_az * self.n_el
+        self.shape = (self.n_el, self.n_az)
+        col = np.arange(self.n_az)
+        row = np.arange(self.n_el)
+        az = self.az0 + (col + 0.5) * self.d_az
+        el = self.el1 - (row + 0.5) * self.d_el
+        self.az_rad = np.mod(az + math.pi, 2 * math.pi) - math.pi  # (n_az,) column centres
+        self.el_rad = el  # (n_el,) row centres
+        ce = np.cos(el)[:, None]
+        self.rays_W = np.stack(  # (n_el, n_az, 3) unit rays of cell centres
+            [ce * np.sin(az)[None, :], -np.sin(el)[:, None] + 0 * az, ce * np.cos(az)[None, :]],
+            axis=-1,
+        ).reshape(-1, 3)
+
+    def index(self, az_rad: np.ndarray, el_rad: np.ndarray) -> np.ndarray:
+        """Flat raster index (n,) int64 (row-major); -1 outside the field."""
+        daz = np.mod(np.asarray(az_rad, dtype=np.float64) - self.az0, 2 * math.pi)
+        col = np.floor(daz / self.d_az).astype(np.int64)
+        row = np.floor((self.el1 - np.asarray(el_rad, dtype=np.float64)) / self.d_el)
+        row = row.astype(np.int64)
+        inside = (col >= 0) & (col < self.n_az) & (row >= 0) & (row < self.n_el)
+        idx = row * self.n_az + col
+        idx[~inside] = -1
+        return idx
