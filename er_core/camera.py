@@ -251,11 +251,7 @@ class CameraModel:
             y[front] = pts[:, 0, 1]
         with np.errstate(invalid="ignore"):
             valid = (
-                front
-                & (x >= -0.5)
-                & (x < self.width - 0.5)
-                & (y >= -0.5)
-                & (y < self.height - 0.5)
+                front & (x >= -0.5) & (x < self.width - 0.5) & (y >= -0.5) & (y < self.height - 0.5)
             )
         return x, y, valid
 
@@ -267,9 +263,34 @@ class CameraModel:
         return rays.astype(np.float32).reshape(self.height, self.width, 3)
 
     def rays_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """(n, 3) float32 rays of integer pixels gathered from :attr:`ray_table` (hot path)."""
+        """(n, 3) float32 unit rays of integer pixels gathered from :attr:`ray_table`."""
         flat = self.ray_table.reshape(-1, 3)
         return flat[y.astype(np.intp) * self.width + x]
+
+    @cached_property
+    def _separable(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Per-column x/z and per-row y/z of an undistorted, skew-free camera."""
+        if self.has_distortion or self.K[0, 1] != 0:
+            return None
+        xn = (np.arange(self.width) - self.K[0, 2]) / self.K[0, 0]
+        yn = (np.arange(self.height) - self.K[1, 2]) / self.K[1, 1]
+        return xn.astype(np.float32), yn.astype(np.float32)
+
+    def directions_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(n, 3) float32 viewing directions of integer pixels, *not* normalised (hot path).
+
+        Without distortion the direction is ``(x/z, y/z, 1)`` from two small per-axis tables
+        (cache-resident, ~2x faster than the full table); otherwise the unit ray from
+        :attr:`ray_table`. Bearings (``er_core.pose.bearing_of``) do not depend on the norm.
+        """
+        sep = self._separable
+        if sep is None:
+            return np.take(self.ray_table.reshape(-1, 3), y.astype(np.int32) * self.width + x, 0)
+        out = np.empty((x.shape[0], 3), np.float32)
+        np.take(sep[0], x, out=out[:, 0])
+        np.take(sep[1], y, out=out[:, 1])
+        out[:, 2] = 1.0
+        return out
 
     def __repr__(self) -> str:
         return (

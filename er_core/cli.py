@@ -50,6 +50,13 @@ def _bench(argv: list[str]) -> int:
     return rc
 
 
+@command("train-verifier", "train the CHG-LISTA harmonic verifier (er_core.chg.train)")
+def _train_verifier(argv: list[str]) -> int:
+    from er_core.chg.train import main as train_main
+
+    return train_main(argv)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):

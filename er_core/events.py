@@ -61,30 +61,21 @@ def validate_events(
         raise ValueError(f"{name}: expected a 1-D packet, got shape {events.shape}")
     if events.size == 0:
         return events
+    # cheap reductions first; the index of the first bad event only on failure
     t = events["t"]
-    dec = np.flatnonzero(t[1:] < t[:-1])
-    if dec.size:
-        i = int(dec[0]) + 1
+    if (t[1:] < t[:-1]).any():
+        i = int(np.flatnonzero(t[1:] < t[:-1])[0]) + 1
         raise ValueError(
             f"{name}: timestamps not sorted: t[{i}]={int(t[i])} < t[{i - 1}]={int(t[i - 1])} [us]"
         )
-    if width is not None:
-        bad = np.flatnonzero(events["x"] >= width)
-        if bad.size:
-            i = int(bad[0])
+    for field, limit, label in (("x", width, "width"), ("y", height, "height")):
+        if limit is not None and int(events[field].max()) >= limit:
+            i = int(np.flatnonzero(events[field] >= limit)[0])
             raise ValueError(
-                f"{name}: x[{i}]={int(events['x'][i])} outside the sensor (width={width})"
+                f"{name}: {field}[{i}]={int(events[field][i])} outside the sensor ({label}={limit})"
             )
-    if height is not None:
-        bad = np.flatnonzero(events["y"] >= height)
-        if bad.size:
-            i = int(bad[0])
-            raise ValueError(
-                f"{name}: y[{i}]={int(events['y'][i])} outside the sensor (height={height})"
-            )
-    bad = np.flatnonzero(events["p"] > 1)
-    if bad.size:
-        i = int(bad[0])
+    if int(events["p"].max()) > 1:
+        i = int(np.flatnonzero(events["p"] > 1)[0])
         raise ValueError(f"{name}: p[{i}]={int(events['p'][i])} is not a polarity (0 or 1)")
     return events
 

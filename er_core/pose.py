@@ -29,7 +29,7 @@ def rot_x(angle_rad: np.ndarray) -> np.ndarray:
     """(n, 3, 3) rotations about x (positive angle lifts the optical axis: -y is up)."""
     a = np.atleast_1d(np.asarray(angle_rad, dtype=np.float64))
     c, s = np.cos(a), np.sin(a)
-    R = np.zeros(a.shape + (3, 3))
+    R = np.zeros((*a.shape, 3, 3))
     R[..., 0, 0] = 1
     R[..., 1, 1] = c
     R[..., 1, 2] = -s
@@ -42,7 +42,7 @@ def rot_y(angle_rad: np.ndarray) -> np.ndarray:
     """(n, 3, 3) rotations about y (positive angle turns z toward +x: azimuth to the right)."""
     a = np.atleast_1d(np.asarray(angle_rad, dtype=np.float64))
     c, s = np.cos(a), np.sin(a)
-    R = np.zeros(a.shape + (3, 3))
+    R = np.zeros((*a.shape, 3, 3))
     R[..., 0, 0] = c
     R[..., 0, 2] = s
     R[..., 1, 1] = 1
@@ -58,11 +58,15 @@ def gimbal_R_WC(yaw_rad: Any, pitch_rad: Any, R_GC: np.ndarray | None = None) ->
 
 
 def bearing_of(rays_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Azimuth ``atan2(p_x, p_z)`` and elevation ``asin(-p_y)`` [rad] of (n, 3) world rays."""
+    """Azimuth ``atan2(p_x, p_z)`` and elevation ``asin(-p_y)`` [rad] of (n, 3) world rays.
+
+    The elevation is evaluated as ``atan2(-p_y, sqrt(p_x^2 + p_z^2))``, equal to
+    ``asin(-p_y)`` for unit rays and independent of the norm otherwise (the hot path skips
+    normalising; numpy's arctan2 is also several times faster than its arcsin and hypot).
+    """
     rays_W = np.asarray(rays_W)
-    az = np.arctan2(rays_W[..., 0], rays_W[..., 2])
-    el = np.arcsin(np.clip(-rays_W[..., 1], -1.0, 1.0))
-    return az, el
+    x, y, z = rays_W[..., 0], rays_W[..., 1], rays_W[..., 2]
+    return np.arctan2(x, z), np.arctan2(-y, np.sqrt(x * x + z * z))
 
 
 def ray_of_bearing(az_rad: Any, el_rad: Any) -> np.ndarray:
@@ -213,12 +217,16 @@ class PoseTrack:
             else PoseTrack.constant(t0, t0 + 1, self.at([t0])[0])
         )
 
-    def angular_rate_rad_s(self) -> np.ndarray:
-        """(n - 1,) mean angular rate between consecutive samples [rad/s]."""
+    @cached_property
+    def _rates(self) -> np.ndarray:
         if self.t_us.size < 2:
             return np.zeros(0)
         rel = self.rotations[:-1].inv() * self.rotations[1:]
         return rel.magnitude() / (np.diff(self.t_us) * 1e-6)
+
+    def angular_rate_rad_s(self) -> np.ndarray:
+        """(n - 1,) mean angular rate between consecutive samples [rad/s]."""
+        return self._rates
 
     def max_rate_rad_s(self, t0_us: int, t1_us: int) -> float:
         """Largest angular rate over the samples touching ``[t0_us, t1_us]`` [rad/s]."""

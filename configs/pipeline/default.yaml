@@ -2,7 +2,7 @@
 # Every key is required; an unknown or missing key fails with its dotted path.
 
 sage:
-  max_rotation_err_px: 0.5      # fast-path pose error bound (one rotation per sub-window) [px]
+  max_rotation_err_px: 0.75     # fast-path pose error bound (one rotation per sub-window) [px]
   grid:
     cell_deg: 0.03              # fine equal-area memory cell side [deg] (3.2 px at 30 mm)
     field_az_deg: [-45.0, 45.0] # field of regard, azimuth [deg]
@@ -31,3 +31,35 @@ sage:
     alpha: 0.1                  # EMA weight per moving window
     threshold: 0.5              # EMA above which a pixel is hot
     min_motion_px: 8.0          # image motion per window needed to learn from it [px]
+
+chg:  # CHG-LISTA harmonic verifier (er_core.chg.config.ChgConfig)
+  window_us: 100000          # ROI window [us]
+  n_bins: 800                # N samples per window (125 us bins; Nyquist 4 kHz > 3 x 800 Hz)
+  poly_degree: 1             # q, nuisance polynomial degree projected out [-]
+  mad_eps: 1.0e-06           # added to the robust scale [counts]
+  min_events: 8              # fewer ROI events -> zero confidence [events]
+  f_min_hz: 40.0             # lowest candidate fundamental [Hz]
+  f_max_hz: 800.0            # highest candidate fundamental [Hz]
+  f_step_hz: 3.0             # grid spacing [Hz]
+  harmonics: [1, 2, 3]       # harmonic set H [-]
+  harmonic_weight_power: 1.0 # initial w_h = h ** -power [-]
+  m_sketch: 192              # M rows of the sparse binary sketch [-]
+  sketch_ones_per_column: 4  # non-zeros per column of Phi [-]
+  sketch_seed: 0             # seed of Phi [-]
+  n_layers: 8                # K unfolded LISTA layers [-]
+  group_eps: 1.0e-06         # group-shrinkage epsilon [spectrum units]
+  guard_bins: 2              # guard half-width excluded from the reference [bins]
+  reference_bins: 8          # reference bins per side beyond the guard [bins]
+  score_eps: 0.05            # local-ratio epsilon [spectrum units]
+  threshold: 4.0             # decision threshold on confidence [-]
+  train:
+    seed: 0                  # training seed [-]
+    steps: 600               # optimiser steps [-]
+    batch: 128               # synthetic windows per step [windows]
+    lr: 0.005                # Adam learning rate, step/threshold/harmonic weights [-]
+    lr_dict: 0.001           # Adam learning rate, dictionary perturbation B [-]
+    negative_fraction: 0.4   # share of hard negatives per batch [-]
+    softmax_temperature: 0.25  # tau of the L_freq softmax over log(1 + c) [-]
+    lambda_data: 0.001       # lambda_d, sketch data-consistency weight [-]
+    lambda_sparse: 0.01      # lambda_s, group-sparsity weight [-]
+    label_tolerance_bins: 1  # L_freq target half-width around a label [bins]

@@ -20,8 +20,9 @@ class GridConfig:
 
     def __post_init__(self) -> None:
         if self.cell_deg <= 0 or self.coarse_deg < self.cell_deg:
-            raise ValueError(f"need 0 < cell_deg <= coarse_deg, got {self.cell_deg}, "
-                             f"{self.coarse_deg}")
+            raise ValueError(
+                f"need 0 < cell_deg <= coarse_deg, got {self.cell_deg}, {self.coarse_deg}"
+            )
         az0, az1 = self.field_az_deg
         el0, el1 = self.field_el_deg
         if not (az0 < az1 <= az0 + 360):
@@ -74,7 +75,7 @@ class SageConfig:
     persistence: PersistenceConfig = field(default_factory=PersistenceConfig)
     proposal: ProposalConfig = field(default_factory=ProposalConfig)
     hot_pixels: HotPixelConfig = field(default_factory=HotPixelConfig)
-    max_rotation_err_px: float = 0.5  # fast-path pose error bound, in pixels of IFOV
+    max_rotation_err_px: float = 0.75  # fast-path pose error bound, in pixels of IFOV
 
     @classmethod
     def from_yaml(cls, path: str | Path, section: str = "sage") -> SageConfig:

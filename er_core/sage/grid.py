@@ -42,18 +42,19 @@ class SphereGrid:
         # float32 copies for the hot path
         self._scale32 = (self.row_cells / self.span_az).astype(np.float32)
         self._off32 = self.row_offset[:-1].astype(np.int64)
+        self._span_in = np.float32(self.span_az * (1 - 1e-6))
 
     def index(self, az_rad: np.ndarray, el_rad: np.ndarray) -> np.ndarray:
         """Flat cell index (n,) int64 of each bearing; -1 outside the field."""
         az = np.asarray(az_rad, dtype=np.float32)
         el = np.asarray(el_rad, dtype=np.float32)
-        daz = np.mod(az - np.float32(self.az0), np.float32(2 * math.pi))
-        row = np.floor((el - np.float32(self.el0)) / np.float32(self.cell_rad)).astype(np.int64)
-        inside = (row >= 0) & (row < self.n_rows) & (daz < np.float32(self.span_az))
-        row_c = np.clip(row, 0, self.n_rows - 1)
-        col = (daz * self._scale32[row_c]).astype(np.int64)
-        col = np.minimum(col, self.row_cells[row_c] - 1)
-        idx = self._off32[row_c] + col
+        daz = _rel_az(az, self.az0, self.span_az)
+        rowf = (el - np.float32(self.el0)) * np.float32(1.0 / self.cell_rad)
+        # the span is shrunk by a few ulps so that float rounding never yields col == n_row
+        inside = (rowf >= 0) & (rowf < self.n_rows) & (daz >= 0) & (daz < self._span_in)
+        row = rowf.astype(np.int32)
+        np.clip(row, 0, self.n_rows - 1, out=row)
+        idx = self._off32[row] + (daz * self._scale32[row]).astype(np.int64)
         idx[~inside] = -1
         return idx
 
@@ -104,11 +105,20 @@ class PolarGrid:
 
     def index(self, az_rad: np.ndarray, el_rad: np.ndarray) -> np.ndarray:
         """Flat raster index (n,) int64 (row-major); -1 outside the field."""
-        daz = np.mod(np.asarray(az_rad, dtype=np.float64) - self.az0, 2 * math.pi)
-        col = np.floor(daz / self.d_az).astype(np.int64)
-        row = np.floor((self.el1 - np.asarray(el_rad, dtype=np.float64)) / self.d_el)
-        row = row.astype(np.int64)
-        inside = (col >= 0) & (col < self.n_az) & (row >= 0) & (row < self.n_el)
-        idx = row * self.n_az + col
+        az = np.asarray(az_rad, dtype=np.float32)
+        el = np.asarray(el_rad, dtype=np.float32)
+        colf = _rel_az(az, self.az0, self.span_az) * np.float32(1.0 / self.d_az)
+        rowf = (np.float32(self.el1) - el) * np.float32(1.0 / self.d_el)
+        inside = (colf >= 0) & (colf < self.n_az) & (rowf >= 0) & (rowf < self.n_el)
+        idx = rowf.astype(np.int64) * self.n_az + colf.astype(np.int64)
         idx[~inside] = -1
         return idx
+
+
+def _rel_az(az: np.ndarray, az0: float, span: float) -> np.ndarray:
+    """Azimuth relative to the field's start [rad], float32; wraps only when the field
+    crosses +-pi (the modulo is the costly part)."""
+    daz = az - np.float32(az0)
+    if az0 < -math.pi or az0 + span > math.pi:
+        daz = np.mod(daz, np.float32(2 * math.pi))
+    return daz

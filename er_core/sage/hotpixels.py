@@ -22,12 +22,14 @@ class HotPixelMap:
         self.score = np.zeros(width * height, np.float32)  # (H*W,) EMA of the spike indicator
         self.mask = np.zeros(width * height, bool)  # (H*W,) hot pixels
         self.n_updates = 0
+        self.n_hot = 0
 
     def set_known(self, x: np.ndarray, y: np.ndarray) -> None:
         """Mark pixels hot from a calibration list (they stay hot)."""
         idx = np.asarray(y, np.int64) * self.width + np.asarray(x, np.int64)
         self.score[idx] = 1.0e9
         self.mask[idx] = True
+        self.n_hot = int(self.mask.sum())
 
     def update(self, pix: np.ndarray) -> None:
         """Learn from one moving window's events, given as flat pixel indices ``y*W + x``."""
@@ -50,8 +52,11 @@ class HotPixelMap:
             spike = counts[cand] > cfg.ratio * (nb / n_nb + 0.5)
             self.score[cand[spike]] += np.float32(cfg.alpha)
         self.mask = self.score > cfg.threshold
+        self.n_hot = int(self.mask.sum())
         self.n_updates += 1
 
     def is_hot(self, pix: np.ndarray) -> np.ndarray:
         """(n,) bool, for flat pixel indices."""
+        if self.n_hot == 0:
+            return np.zeros(pix.shape, bool)
         return self.mask[pix]

@@ -38,6 +38,7 @@ from er_core.pose import PoseTrack, bearing_of, ray_of_bearing, sub_window_us
 from er_core.sage.config import SageConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
+from er_core.sage.kernels import update_cells, world_directions
 from er_core.sage.proposal import find_components, project_pinhole
 
 READOUT_CHANNELS = ("events", "persistence", "transient", "since_observed_s", "observed")
@@ -47,6 +48,19 @@ the memory explained as background (0..1), decayed candidate (transient) support
 been in view (0/1)."""
 
 _NEVER = np.int32(-(2**30))
+_OFFSET = np.int64(2**31)
+_LOW = np.uint64(0xFFFFFFFF)
+
+
+def _pack(last_bin: np.ndarray, fired: np.ndarray) -> np.ndarray:
+    return ((np.asarray(last_bin, np.int64) + _OFFSET).astype(np.uint64) << np.uint64(32)) | (
+        np.asarray(fired).astype(np.uint64)
+    )
+
+
+def _unpack(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(last_bin int64, fired uint32) of packed cell states."""
+    return (state >> np.uint64(32)).astype(np.int64) - _OFFSET, (state & _LOW).astype(np.uint32)
 
 
 @dataclass
@@ -72,8 +86,37 @@ class Candidate:
 def _aligned(bits: np.ndarray, lag: np.ndarray) -> np.ndarray:
     """Shift bin bitmasks by ``lag`` bins (bit k = k bins before the reference bin); bins that
     fall out of the 32-bin ring drop off."""
-    lag = np.clip(lag, 0, 32).astype(np.uint64)
-    return ((bits.astype(np.uint64) << lag) & np.uint64(0xFFFFFFFF)).astype(np.uint32)
+    lag = np.asarray(lag)
+    out = np.left_shift(bits, np.clip(lag, 0, 31).astype(np.uint32))
+    out[np.broadcast_to(lag >= 32, out.shape)] = 0
+    return out
+
+
+def _subset_bounds(bounds: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Bin bounds of the events selected by ``keep`` (bool), given the bounds of all."""
+    if keep.all():
+        return bounds
+    return np.concatenate([[0], np.cumsum(keep)])[bounds]
+
+
+@dataclass
+class _Anchored:
+    """One window's events in world bearings (internal)."""
+
+    t: np.ndarray  # (n,) int64 [us]
+    pix: np.ndarray  # (n,) int64 flat pixel index y*W + x
+    rays_W: np.ndarray  # (n, 3) float32 world directions (not normalised)
+    cells: np.ndarray  # (n,) int64 fine cell, -1 outside the field
+    az: np.ndarray  # (n,) float32 bearing [rad]
+    el: np.ndarray  # (n,) float32
+    bounds: np.ndarray  # (nb + 1,) event index bounds of the window's bins
+    b_first: int
+    b_last: int
+    t0_us: int
+    t1_us: int
+    t_ref: int
+    rate: float  # largest angular rate in the window [rad/s]
+    sub_us: int
 
 
 @dataclass
@@ -105,7 +148,6 @@ class SceneMemory:
         el = tuple(math.radians(e) for e in g.field_el_deg)
         self.grid = SphereGrid(az, el, math.radians(g.cell_deg))
         self.coarse = PolarGrid(az, el, math.radians(g.coarse_deg))
-        self._flat_rays = camera.ray_table.reshape(-1, 3)
         self._half_diag_rad = 0.5 * math.hypot(camera.hfov_rad, camera.vfov_rad)
         self.reset()
 
@@ -113,10 +155,14 @@ class SceneMemory:
     def reset(self) -> None:
         """Forget everything (a new episode)."""
         n, nc = self.grid.size, self.coarse.size
-        # (cells,) bins in which the cell fired: bit k = k bins before _last_bin
-        self._fired = np.zeros(n, np.uint32)
-        self._last_bin = np.full(n, _NEVER, np.int32)  # (cells,) newest bin in _fired
-        self._count = np.zeros(n, np.float32)  # (cells,) decayed event count
+        # (cells,) uint64 per cell, one memory access per event: the low 32 bits are the bins
+        # in which the cell fired (bit k = k bins before the newest), the high 32 bits that
+        # newest bin (offset by 2**31).
+        self._state = np.full(n, _pack(np.int64(_NEVER), np.uint32(0)), np.uint64)
+        # (cells,) event count scaled by exp(+t/tau) from _count_ref_us: decay costs nothing
+        # per event (a scalar-weight add.at), and reading multiplies by exp(-t/tau).
+        self._count = np.zeros(n, np.float32)
+        self._count_ref_us: int | None = None
         self._protect_until = np.full(n, _NEVER, np.int32)  # (cells,) bin
         # (coarse,) bins observed while moving: bit k = k bins before _bin_done
         self._obs = np.zeros(nc, np.uint32)
@@ -155,33 +201,12 @@ class SceneMemory:
             Candidates ranked by support (largest first).
         """
         cam, pc = self.camera, self.cfg.persistence
-        validate_events(events, cam.width, cam.height)
-        if t0_us is None:
-            t0_us = int(events["t"][0]) if events.size else poses.t0_us
-        if t1_us is None:
-            t1_us = int(events["t"][-1]) + 1 if events.size else poses.t1_us
-        t0_us, t1_us = int(t0_us), int(max(t1_us, t0_us + 1))
-        if self._t_origin_us is None:
-            self._t_origin_us = t0_us - t0_us % pc.bin_us
-        if self._bin_done is not None and t0_us < self._bin_done * pc.bin_us + self._t_origin_us:
-            pass  # overlapping windows are allowed; coverage is booked per bin once
-        t_ref = (t0_us + t1_us) // 2
+        w = self._anchor(events, poses, t0_us, t1_us)
+        t, pix, rays_W, cells = w.t, w.pix, w.rays_W, w.cells
+        ev_bin = np.repeat(np.arange(w.b_first, w.b_last + 1), np.diff(w.bounds))
+        coarse = self.coarse.index(w.az, w.el)
+        b_first, b_last, t_ref = w.b_first, w.b_last, w.t_ref
         R_ref = poses.at([min(max(t_ref, poses.t0_us), poses.t1_us)])[0]
-        self.t_us = t_ref
-
-        # --- anchor: pixel -> ray (table) -> world (one rotation per sub-window) -> cell
-        rate = poses.max_rate_rad_s(t0_us, t1_us)
-        max_err = self.cfg.max_rotation_err_px * cam.ifov_rad
-        sub_us = sub_window_us(rate, max_err, t1_us - t0_us)
-        t = events["t"]
-        pix = events["y"].astype(np.int64) * cam.width + events["x"]
-        rays_C = np.take(self._flat_rays, pix, axis=0)
-        rays_W = poses.rays_to_world(rays_C, t, sub_us=sub_us)
-        az, el = bearing_of(rays_W)
-        cells = self.grid.index(az, el)
-        coarse = self.coarse.index(az, el)
-        b_first, b_last = int(self._bin(t0_us)), int(self._bin(t1_us - 1))
-        ev_bin = self._bin(t)
 
         # --- explanation by the prior memory
         in_field = cells >= 0
@@ -191,9 +216,7 @@ class SceneMemory:
         moving = moving_bins[np.clip(ev_bin - b_first, 0, moving_bins.size - 1)]
         p_prior, known = self._persistence(c_safe, np.where(coarse >= 0, coarse, 0), b_first - 1)
         protected = self._protect_until[c_safe] >= ev_bin
-        explained = (
-            in_field & known & (p_prior >= pc.background_ratio) & moving & ~protected & ~hot
-        )
+        explained = in_field & known & (p_prior >= pc.background_ratio) & moving & ~protected & ~hot
         prop = np.flatnonzero(~explained & ~hot)
 
         # --- proposal on a motion-compensated image
@@ -226,10 +249,10 @@ class SceneMemory:
             cc = cells[in_cand & in_field]
             self._protect_until[cc] = np.maximum(self._protect_until[cc], b_last + hold)
         absorb = in_field & ~hot & ~in_cand & ~protected
-        self._update_cells(cells[absorb], ev_bin[absorb], b_first, b_last)
+        self._update_cells(cells[absorb], _subset_bounds(w.bounds, absorb), b_first, b_last)
         self._book_coverage(poses, b_first, b_last, moving_bins)
-        self._update_readout(t1_us, coarse, explained, in_cand, ~hot)
-        if rate * (t1_us - t0_us) * 1e-6 >= self.cfg.hot_pixels.min_motion_px * cam.ifov_rad:
+        self._update_readout(w.t1_us, coarse, explained, in_cand, ~hot)
+        if w.rate * (w.t1_us - w.t0_us) * 1e-6 >= self.cfg.hot_pixels.min_motion_px * cam.ifov_rad:
             self.hot.update(pix)
         self.stats = WindowStats(
             n_events=int(events.size),
@@ -237,36 +260,96 @@ class SceneMemory:
             n_hot=int(hot.sum()),
             n_explained=int(explained.sum()),
             n_proposal=int(prop.size),
-            sub_us=int(sub_us),
-            rate_rad_s=float(rate),
+            sub_us=w.sub_us,
+            rate_rad_s=w.rate,
         )
         return candidates
 
+    def integrate(
+        self,
+        events: np.ndarray,
+        poses: PoseTrack,
+        *,
+        t0_us: int | None = None,
+        t1_us: int | None = None,
+    ) -> None:
+        """Anchor a window's events and write them all into the memory, proposing nothing
+        (e.g. to pre-load the background from a recorded sweep)."""
+        w = self._anchor(events, poses, t0_us, t1_us)
+        moving_bins = self._moving_bins(poses, w.b_first, w.b_last)
+        ok = (w.cells >= 0) & ~self.hot.is_hot(w.pix)
+        self._update_cells(w.cells[ok], _subset_bounds(w.bounds, ok), w.b_first, w.b_last)
+        self._book_coverage(poses, w.b_first, w.b_last, moving_bins)
+
+    def _anchor(
+        self, events: np.ndarray, poses: PoseTrack, t0_us: int | None, t1_us: int | None
+    ) -> _Anchored:
+        """Pixel -> ray (table) -> world (one rotation per sub-window) -> bearing cells."""
+        cam, pc = self.camera, self.cfg.persistence
+        validate_events(events, cam.width, cam.height)
+        if t0_us is None:
+            t0_us = int(events["t"][0]) if events.size else poses.t0_us
+        if t1_us is None:
+            t1_us = int(events["t"][-1]) + 1 if events.size else poses.t1_us
+        t0_us, t1_us = int(t0_us), int(max(t1_us, t0_us + 1))
+        if events.size and (events["t"][0] < t0_us or events["t"][-1] >= t1_us):
+            raise ValueError(
+                f"events span [{int(events['t'][0])}, {int(events['t'][-1])}] us, outside the "
+                f"window [{t0_us}, {t1_us}) us"
+            )
+        if self._t_origin_us is None:
+            self._t_origin_us = t0_us - t0_us % pc.bin_us
+        self.t_us = t_ref = (t0_us + t1_us) // 2
+        rate = poses.max_rate_rad_s(t0_us, t1_us)
+        sub_us = sub_window_us(rate, self.cfg.max_rotation_err_px * cam.ifov_rad, t1_us - t0_us)
+        t = events["t"]
+        pix = events["y"].astype(np.int32) * np.int32(cam.width) + events["x"]
+        sub_edges, R_sub = poses.sub_window_rotations(t0_us, t1_us, sub_us)
+        dirs_W = world_directions(cam, events, sub_edges, R_sub)  # (3, n) float32
+        x, y, z = dirs_W
+        az = np.arctan2(x, z)
+        el = np.arctan2(-y, np.sqrt(x * x + z * z))
+        rays_W = dirs_W.T
+        b_first, b_last = int(self._bin(t0_us)), int(self._bin(t1_us - 1))
+        edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
+        bounds = np.searchsorted(t, edges, side="left")
+        return _Anchored(
+            t=t,
+            pix=pix,
+            rays_W=rays_W,
+            cells=self.grid.index(az, el),
+            az=az,
+            el=el,
+            bounds=bounds,
+            b_first=b_first,
+            b_last=b_last,
+            t0_us=t0_us,
+            t1_us=t1_us,
+            t_ref=t_ref,
+            rate=float(rate),
+            sub_us=int(sub_us),
+        )
+
     # ----------------------------------------------------------------- internals
     def _moving_bins(self, poses: PoseTrack, b_first: int, b_last: int) -> np.ndarray:
-        """(nb,) bool: the camera's angular rate over each bin exceeds the moving rate."""
+        """(nb,) bool: the camera's angular rate at each bin's midpoint exceeds the moving
+        rate (rates of the pose samples' intervals)."""
         pc = self.cfg.persistence
-        edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
-        edges = np.clip(edges, poses.t0_us, poses.t1_us)
-        if poses.t1_us <= poses.t0_us:
-            return np.zeros(b_last - b_first + 1, bool)
-        R = poses.rotations
-        from scipy.spatial.transform import Slerp
-
-        if len(poses) < 2:
-            return np.zeros(b_last - b_first + 1, bool)
-        rot = Slerp(poses.t_us.astype(float), R)(edges.astype(float))
-        ang = (rot[:-1].inv() * rot[1:]).magnitude()
-        dt = np.maximum(np.diff(edges), 1) * 1e-6
-        return ang / dt >= math.radians(pc.moving_rate_deg_s)
+        rates = poses.angular_rate_rad_s()
+        nb = b_last - b_first + 1
+        if rates.size == 0:
+            return np.zeros(nb, bool)
+        mids = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 1) + pc.bin_us // 2
+        i = np.clip(np.searchsorted(poses.t_us, mids, side="right") - 1, 0, rates.size - 1)
+        return rates[i] >= math.radians(pc.moving_rate_deg_s)
 
     def _persistence(
         self, cells: np.ndarray, coarse: np.ndarray, b_now: int
     ) -> tuple[np.ndarray, np.ndarray]:
         """Prior persistence ratio (n,) float32 and trust flag (n,) bool at bin ``b_now``."""
         pc = self.cfg.persistence
-        lag = b_now - self._last_bin[cells].astype(np.int64)
-        fired = _aligned(self._fired[cells], lag)
+        last_bin, fired = _unpack(self._state[cells])
+        fired = _aligned(fired, b_now - last_bin)
         obs = _aligned(self._obs[coarse], np.full(1, b_now - (self._bin_done or 0)))
         obs &= np.uint32((1 << pc.n_bins) - 1)
         n_obs = np.bitwise_count(obs)
@@ -274,27 +357,19 @@ class SceneMemory:
         return p, n_obs >= pc.min_observed_bins
 
     def _update_cells(
-        self, cells: np.ndarray, ev_bin: np.ndarray, b_first: int, b_last: int
+        self, cells: np.ndarray, bounds: np.ndarray, b_first: int, b_last: int
     ) -> None:
-        if cells.size == 0:
-            return
+        """Write events into their cells. ``cells`` are time-sorted and ``bounds`` (nb + 1,)
+        splits them into the window's bins."""
         pc = self.cfg.persistence
-        lo = int(cells.min())
-        counts = np.bincount(cells - lo)
-        touched = np.flatnonzero(counts) + lo
-        lb = self._last_bin[touched].astype(np.int64)
-        self._fired[touched] = _aligned(self._fired[touched], b_last - lb)
-        decay = np.exp(-np.clip(b_last - lb, 0, None) * (pc.bin_us * 1e-6 / pc.count_tau_s))
-        self._count[touched] = self._count[touched] * decay.astype(np.float32) + counts[
-            touched - lo
-        ].astype(np.float32)
-        self._last_bin[touched] = b_last
-        # OR this window's bins in, one contiguous (time-sorted) slice per bin
-        bounds = np.searchsorted(ev_bin, np.arange(b_first, b_last + 2), side="left")
-        for k in np.flatnonzero(bounds[1:] > bounds[:-1]):
-            lag = b_last - (b_first + int(k))
-            if lag < 32:
-                self._fired[cells[bounds[k] : bounds[k + 1]]] |= np.uint32(1 << lag)
+        t_last = self._t_origin_us + (b_last + 1) * pc.bin_us
+        if self._count_ref_us is None:
+            self._count_ref_us = t_last
+        gain = (t_last - self._count_ref_us) * 1e-6 / pc.count_tau_s
+        if gain > 40.0:  # renormalise before float32 overflows
+            self._count *= np.float32(math.exp(-gain))
+            self._count_ref_us, gain = t_last, 0.0
+        update_cells(self._state, self._count, cells, bounds, b_first, b_last, math.exp(gain))
 
     def _book_coverage(
         self, poses: PoseTrack, b_first: int, b_last: int, moving_bins: np.ndarray
@@ -365,7 +440,7 @@ class SceneMemory:
         confirmed track) until ``until_us``."""
         if self._t_origin_us is None:
             return
-        n = max(3, int(math.ceil(2 * radius_rad / self.grid.cell_rad)) * 2 + 1)
+        n = max(3, math.ceil(2 * radius_rad / self.grid.cell_rad) * 2 + 1)
         d = np.linspace(-radius_rad, radius_rad, n)
         daz, del_ = np.meshgrid(d / max(math.cos(el_rad), 1e-6), d)
         inside = (daz * math.cos(el_rad)) ** 2 + del_**2 <= radius_rad**2
@@ -405,12 +480,16 @@ class SceneMemory:
     def count_at(self, az_rad, el_rad) -> np.ndarray:
         """Decayed event count of the cells at the given bearings (as of their last update)."""
         cells = self.grid.index(np.atleast_1d(az_rad), np.atleast_1d(el_rad))
-        return np.where(cells >= 0, self._count[np.maximum(cells, 0)], np.nan)
+        if self._count_ref_us is None or self.t_us is None:
+            return np.where(cells >= 0, 0.0, np.nan)
+        tau = self.cfg.persistence.count_tau_s
+        scale = math.exp(-(self.t_us - self._count_ref_us) * 1e-6 / tau)
+        return np.where(cells >= 0, self._count[np.maximum(cells, 0)] * scale, np.nan)
 
     def last_seen_us_at(self, az_rad, el_rad) -> np.ndarray:
         """Time [us] of the newest bin in which the cells fired (int64; -1 if never)."""
         cells = self.grid.index(np.atleast_1d(az_rad), np.atleast_1d(el_rad))
-        lb = self._last_bin[np.maximum(cells, 0)].astype(np.int64)
+        lb, _ = _unpack(self._state[np.maximum(cells, 0)])
         origin = self._t_origin_us or 0
         t = origin + lb * self.cfg.persistence.bin_us
         return np.where((cells >= 0) & (lb > _NEVER), t, -1)

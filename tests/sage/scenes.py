@@ -95,7 +95,7 @@ def sweep_scene(
         )
 
     r = target_radius_px * cam.ifov_rad
-    lam = (2 * target_radius_px * flow_px_s * target_events_per_px + target_flicker_ev_s)
+    lam = 2 * target_radius_px * flow_px_s * target_events_per_px + target_flicker_ev_s
     n = rng.poisson(lam * duration_s)
     t = rng.integers(0, dur_us, n)
     rho = r * np.sqrt(rng.uniform(0, 1, n))

@@ -1,0 +1,157 @@
+"""Per-event memory update kernels: a numba kernel and its numpy reference.
+
+Design notes: writing 200k events into a 2M-cell memory is scattered read-modify-write.
+numpy needs one gather and one scatter per field plus one pass per time bin for the fired
+bits (about 4 ms per 200k events here); a compiled loop does it in one pass (about 0.5 ms).
+numba is used when importable; the numpy version is the reference the tests compare against
+and the fallback.
+
+Cell state (uint64): low 32 bits = bins in which the cell fired, bit k = k bins before the
+newest bin; high 32 bits = that newest bin + 2**31.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+OFFSET = 2**31
+LOW = np.uint64(0xFFFFFFFF)
+
+
+def update_cells_numpy(
+    state: np.ndarray,
+    count: np.ndarray,
+    cells: np.ndarray,
+    bounds: np.ndarray,
+    b_first: int,
+    b_last: int,
+    gain: float,
+) -> None:
+    """Reference: age each touched cell's fired bits to ``b_last``, set the bit of each
+    event's bin, add ``gain`` to its count.
+
+    Args:
+        state: (cells,) uint64 packed state, updated in place.
+        count: (cells,) float32 scaled counts, updated in place.
+        cells: (n,) int64 cell of each event (all valid), time-sorted.
+        bounds: (nb + 1,) event index bounds of bins ``b_first .. b_last``.
+    """
+    if cells.size == 0:
+        return
+    # duplicates of a cell write equal values, so no reduction to unique cells is needed
+    old = state[cells]
+    hi = np.uint64(b_last + OFFSET)
+    lag = np.minimum(hi - (old >> np.uint64(32)), np.uint64(63))
+    state[cells] = (hi << np.uint64(32)) | (((old & LOW) << lag) & LOW)
+    for k in np.flatnonzero(bounds[1:] > bounds[:-1]):
+        lag_k = b_last - (b_first + int(k))
+        if lag_k < 32:
+            state[cells[bounds[k] : bounds[k + 1]]] |= np.uint64(1 << lag_k)
+    np.add.at(count, cells, np.float32(gain))
+
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a declared dependency
+    numba = None
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _update_cells_jit(state, count, cells, bounds, b_first, b_last, gain):  # pragma: no cover
+        hi = np.uint64(b_last + OFFSET)
+        low = np.uint64(0xFFFFFFFF)
+        for k in range(bounds.shape[0] - 1):
+            lag_k = b_last - (b_first + k)
+            bit = np.uint64(1) << np.uint64(lag_k) if lag_k < 32 else np.uint64(0)
+            for i in range(bounds[k], bounds[k + 1]):
+                c = cells[i]
+                s = state[c]
+                lag = hi - (s >> np.uint64(32))
+                f = s & low
+                if lag > np.uint64(63):
+                    f = np.uint64(0)
+                elif lag > np.uint64(0):
+                    f = (f << lag) & low
+                state[c] = (hi << np.uint64(32)) | f | bit
+                count[c] += gain
+
+    def update_cells(state, count, cells, bounds, b_first, b_last, gain) -> None:
+        """Compiled :func:`update_cells_numpy` (same arguments, same result)."""
+        if cells.size:
+            _update_cells_jit(
+                state, count, cells, bounds.astype(np.int64), b_first, b_last, np.float32(gain)
+            )
+
+else:  # pragma: no cover
+    update_cells = update_cells_numpy
+
+
+def world_directions_numpy(
+    dirs_C: np.ndarray, t_us: np.ndarray, edges_us: np.ndarray, R_WC: np.ndarray
+) -> np.ndarray:
+    """Reference: rotate (n, 3) camera directions by the rotation of their sub-window.
+
+    Args:
+        dirs_C: (n, 3) float32 camera-frame directions.
+        t_us: (n,) sorted event times; edges_us: (k + 1,) sub-window edges; R_WC: (k, 3, 3).
+
+    Returns:
+        (3, n) float32 world directions (component-major, for fast vector math after).
+    """
+    out = np.empty((3, dirs_C.shape[0]), np.float32)
+    bounds = np.searchsorted(t_us, edges_us, side="left")
+    R = R_WC.astype(np.float32)
+    for k in np.flatnonzero(bounds[1:] > bounds[:-1]):
+        s, e = bounds[k], bounds[k + 1]
+        out[:, s:e] = R[k] @ dirs_C[s:e].T
+    return out
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _world_directions_jit(x, y, t, xn, yn, edges, R, out):  # pragma: no cover
+        k = 0
+        last = R.shape[0] - 1
+        for i in range(x.shape[0]):
+            while k < last and t[i] >= edges[k + 1]:
+                k += 1
+            dx = xn[x[i]]
+            dy = yn[y[i]]
+            out[0, i] = R[k, 0, 0] * dx + R[k, 0, 1] * dy + R[k, 0, 2]
+            out[1, i] = R[k, 1, 0] * dx + R[k, 1, 1] * dy + R[k, 1, 2]
+            out[2, i] = R[k, 2, 0] * dx + R[k, 2, 1] * dy + R[k, 2, 2]
+
+    @numba.njit(cache=True, nogil=True)
+    def _world_directions_table_jit(pix, t, table, edges, R, out):  # pragma: no cover
+        k = 0
+        last = R.shape[0] - 1
+        for i in range(pix.shape[0]):
+            while k < last and t[i] >= edges[k + 1]:
+                k += 1
+            p = pix[i]
+            dx, dy, dz = table[p, 0], table[p, 1], table[p, 2]
+            out[0, i] = R[k, 0, 0] * dx + R[k, 0, 1] * dy + R[k, 0, 2] * dz
+            out[1, i] = R[k, 1, 0] * dx + R[k, 1, 1] * dy + R[k, 1, 2] * dz
+            out[2, i] = R[k, 2, 0] * dx + R[k, 2, 1] * dy + R[k, 2, 2] * dz
+
+
+def world_directions(camera, events: np.ndarray, edges_us: np.ndarray, R_WC: np.ndarray):
+    """(3, n) float32 world directions of an event packet (compiled when numba is present)."""
+    n = events.shape[0]
+    R = np.ascontiguousarray(R_WC, dtype=np.float32)
+    edges = np.asarray(edges_us, np.int64)
+    if numba is None:  # pragma: no cover
+        return world_directions_numpy(
+            camera.directions_at(events["x"], events["y"]), events["t"], edges, R
+        )
+    out = np.empty((3, n), np.float32)
+    sep = camera._separable
+    if sep is not None:
+        _world_directions_jit(events["x"], events["y"], events["t"], sep[0], sep[1], edges, R, out)
+    else:
+        pix = events["y"].astype(np.int64) * camera.width + events["x"]
+        table = camera.ray_table.reshape(-1, 3)
+        _world_directions_table_jit(pix, events["t"], table, edges, R, out)
+    return out
