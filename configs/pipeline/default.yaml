@@ -17,7 +17,8 @@ sage:
     count_tau_s: 5.0            # decay of the per-cell event count [s]
     readout_tau_s: 1.0          # decay of the polar readout's event channels [s]
   proposal:
-    box_px: 5                   # density box filter side [px]
+    cell_px: 2                  # density raster cell [px]
+    box_px: 5                   # density box filter side [px] (rounded up to whole cells)
     min_box_events: 6           # events a box needs to seed support [events]
     noise_sigma: 6.0            # seed threshold above the mean box count [sqrt units]
     min_support: 24             # events a candidate needs to form a time signal [events]

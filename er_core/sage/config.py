@@ -50,7 +50,8 @@ class PersistenceConfig:
 
 @dataclass(frozen=True)
 class ProposalConfig:
-    box_px: int = 5  # side of the density box filter [px]
+    cell_px: int = 2  # density raster cell [px]
+    box_px: int = 5  # side of the density box filter [px] (rounded up to whole cells)
     min_box_events: int = 6  # a box must hold at least this many events to seed support
     noise_sigma: float = 6.0  # seed threshold above the window's mean box count, in sqrt units
     min_support: int = 24  # events a candidate needs to form a time signal

@@ -32,7 +32,7 @@ class SphereGrid:
         self.el0, self.el1 = map(float, field_el_rad)
         self.cell_rad = float(cell_rad)
         self.span_az = self.az1 - self.az0
-        self.n_rows = max(1, math.ceil((self.el1 - self.el0) / self.cell_rad))
+        self.n_rows = max(1, math.ceil((self.el1 - self.el0) / self.cell_rad - 1e-9))
         el_mid = self.el0 + (np.arange(self.n_rows) + 0.5) * self.cell_rad
         self.row_el_rad = el_mid  # (n_rows,) row centre elevations
         self.row_cells = np.maximum(1, np.round(self.span_az * np.cos(el_mid) / self.cell_rad))
@@ -85,8 +85,8 @@ class PolarGrid:
         self.az0, self.az1 = map(float, field_az_rad)
         self.el0, self.el1 = map(float, field_el_rad)
         self.span_az = self.az1 - self.az0
-        self.n_az = max(1, math.ceil(self.span_az / cell_rad))
-        self.n_el = max(1, math.ceil((self.el1 - self.el0) / cell_rad))
+        self.n_az = max(1, math.ceil(self.span_az / cell_rad - 1e-9))
+        self.n_el = max(1, math.ceil((self.el1 - self.el0) / cell_rad - 1e-9))
         self.d_az = self.span_az / self.n_az
         self.d_el = (self.el1 - self.el0) / self.n_el
         self.size = self.n_az * self.n_el

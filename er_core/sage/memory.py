@@ -14,9 +14,13 @@ is not protected. Consequences:
 
 * in a dwell nothing is explained, so a hovering drone is proposed (hot pixels are removed by
   the image-plane map instead);
-* the events of proposed candidates are *not* written into the background bits, and their
-  cells stay protected for ``protect_hold_us``; :meth:`SceneMemory.protect` extends that to
-  confirmed tracks, so a target that keeps being proposed is never absorbed;
+* the events of proposed candidates are *not* written into the background bits: the cells of
+  a *new* candidate stay protected for ``protect_hold_us``, long enough for the verifier to
+  see several windows. Protection from proposal is granted once per cell; afterwards a
+  bearing that keeps firing whenever the camera sweeps over it (a short post, a tree top)
+  is absorbed like any background. Only the verifier's feedback, :meth:`SceneMemory.protect`
+  (a confirmed track), keeps a persistent bearing such as a drone hovering in the sweep out
+  of the background for longer; a slowly moving target keeps reaching new cells anyway;
 * in the very first pass over a region nothing is known yet; extended structure is then
   rejected by the proposal's size gate, and absorbed into the memory for the next window.
 
@@ -105,7 +109,7 @@ class _Anchored:
 
     t: np.ndarray  # (n,) int64 [us]
     pix: np.ndarray  # (n,) int64 flat pixel index y*W + x
-    rays_W: np.ndarray  # (n, 3) float32 world directions (not normalised)
+    dirs_W: np.ndarray  # (3, n) float32 world directions (not normalised)
     cells: np.ndarray  # (n,) int64 fine cell, -1 outside the field
     az: np.ndarray  # (n,) float32 bearing [rad]
     el: np.ndarray  # (n,) float32
@@ -163,7 +167,9 @@ class SceneMemory:
         # per event (a scalar-weight add.at), and reading multiplies by exp(-t/tau).
         self._count = np.zeros(n, np.float32)
         self._count_ref_us: int | None = None
-        self._protect_until = np.full(n, _NEVER, np.int32)  # (cells,) bin
+        # (cells,) bin until which the cell stays out of the background; _NEVER = never
+        # protected (a first proposal may protect it), anything else = protected before
+        self._protect_until = np.full(n, _NEVER, np.int32)
         # (coarse,) bins observed while moving: bit k = k bins before _bin_done
         self._obs = np.zeros(nc, np.uint32)
         self._last_observed_us = np.full(nc, np.iinfo(np.int64).min, np.int64)  # (coarse,)
@@ -202,7 +208,7 @@ class SceneMemory:
         """
         cam, pc = self.camera, self.cfg.persistence
         w = self._anchor(events, poses, t0_us, t1_us)
-        t, pix, rays_W, cells = w.t, w.pix, w.rays_W, w.cells
+        t, pix, cells = w.t, w.pix, w.cells
         ev_bin = np.repeat(np.arange(w.b_first, w.b_last + 1), np.diff(w.bounds))
         coarse = self.coarse.index(w.az, w.el)
         b_first, b_last, t_ref = w.b_first, w.b_last, w.t_ref
@@ -220,14 +226,14 @@ class SceneMemory:
         prop = np.flatnonzero(~explained & ~hot)
 
         # --- proposal on a motion-compensated image
-        uv = project_pinhole(rays_W[prop], R_ref, cam.K)
+        uv = project_pinhole(w.dirs_W[:, prop], R_ref, cam.K)
         comps = find_components(uv, cam.width, cam.height, self.cfg.proposal)
         candidates: list[Candidate] = []
         in_cand = np.zeros(events.size, bool)
         for comp in comps:
             idx = prop[comp.members]
             in_cand[idx] = True
-            ray = rays_W[idx].astype(np.float64).sum(axis=0)
+            ray = w.dirs_W[:, idx].astype(np.float64).sum(axis=1)
             c_az, c_el = bearing_of(ray / np.linalg.norm(ray))
             candidates.append(
                 Candidate(
@@ -247,8 +253,12 @@ class SceneMemory:
         hold = pc.bin_us and max(1, self.cfg.proposal.protect_hold_us // pc.bin_us)
         if candidates:
             cc = cells[in_cand & in_field]
-            self._protect_until[cc] = np.maximum(self._protect_until[cc], b_last + hold)
-        absorb = in_field & ~hot & ~in_cand & ~protected
+            fresh = cc[self._protect_until[cc] == _NEVER]
+            self._protect_until[fresh] = b_last + hold
+        # protected now: before this window, or freshly by this window's candidates
+        if candidates:
+            protected = self._protect_until[c_safe] >= ev_bin
+        absorb = in_field & ~hot & ~protected
         self._update_cells(cells[absorb], _subset_bounds(w.bounds, absorb), b_first, b_last)
         self._book_coverage(poses, b_first, b_last, moving_bins)
         self._update_readout(w.t1_us, coarse, explained, in_cand, ~hot)
@@ -309,14 +319,13 @@ class SceneMemory:
         x, y, z = dirs_W
         az = np.arctan2(x, z)
         el = np.arctan2(-y, np.sqrt(x * x + z * z))
-        rays_W = dirs_W.T
         b_first, b_last = int(self._bin(t0_us)), int(self._bin(t1_us - 1))
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
         bounds = np.searchsorted(t, edges, side="left")
         return _Anchored(
             t=t,
             pix=pix,
-            rays_W=rays_W,
+            dirs_W=dirs_W,
             cells=self.grid.index(az, el),
             az=az,
             el=el,
@@ -454,7 +463,7 @@ class SceneMemory:
         if self.t_us is None:
             return
         idx = self.grid.index(*self._ray_bearing_box(candidate))
-        self._protect_until[idx[idx >= 0]] = _NEVER
+        self._protect_until[idx[idx >= 0]] = _NEVER + 1  # past, and not re-protected
 
     def _ray_bearing_box(self, c: Candidate) -> tuple[np.ndarray, np.ndarray]:
         r = max(c.extent_px, 1) * self.camera.ifov_rad

@@ -30,76 +30,86 @@ class Component:
     extent_px: int
 
 
-def project_pinhole(rays_W: np.ndarray, R_WC: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """(n, 2) float32 undistorted pixel coordinates of world rays in a camera at ``R_WC``;
-    rays behind the camera get NaN."""
-    rays_C = rays_W @ R_WC.astype(rays_W.dtype)  # row-vector form of R_WC.T @ ray
-    z = rays_C[:, 2]
+def project_pinhole(dirs_W: np.ndarray, R_WC: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(2, n) float32 undistorted pixel coordinates of (3, n) world directions seen by a
+    camera at attitude ``R_WC``; directions behind the camera get NaN."""
+    R = R_WC.astype(np.float32)
+    x, y, z = dirs_W
+    xc = R[0, 0] * x + R[1, 0] * y + R[2, 0] * z  # R_WC.T @ d, component-wise
+    yc = R[0, 1] * x + R[1, 1] * y + R[2, 1] * z
+    zc = R[0, 2] * x + R[1, 2] * y + R[2, 2] * z
     with np.errstate(divide="ignore", invalid="ignore"):
-        xn = np.where(z > 0, rays_C[:, 0] / z, np.nan)
-        yn = np.where(z > 0, rays_C[:, 1] / z, np.nan)
-    u = K[0, 0] * xn + K[0, 1] * yn + K[0, 2]
-    v = K[1, 1] * yn + K[1, 2]
-    return np.stack([u, v], axis=1).astype(np.float32)
+        inv = np.where(zc > 0, np.float32(1) / zc, np.float32(np.nan))
+    u = np.float32(K[0, 0]) * xc * inv + np.float32(K[0, 1]) * yc * inv + np.float32(K[0, 2])
+    v = np.float32(K[1, 1]) * yc * inv + np.float32(K[1, 2])
+    return np.stack([u, v])
 
 
 def find_components(
     uv: np.ndarray, width: int, height: int, cfg: ProposalConfig
 ) -> list[Component]:
-    """Supported clusters of events at reference-image coordinates ``uv`` (n, 2).
+    """Supported clusters of events at reference-image coordinates ``uv`` (2, n).
 
-    The canvas is the sensor extended to the events' extent (capped at ``max_canvas_px``),
-    so events seen early or late in a sweep are kept.
+    Density is measured on a raster of ``cfg.cell_px`` pixel cells (cost scales with the
+    canvas / cell_px^2, not with the sensor), over a canvas that is the sensor extended to
+    the events' extent (capped at ``max_canvas_px``), so events seen early or late in a sweep
+    are kept. Member bounding boxes are exact, in pixels.
     """
-    if uv.shape[0] == 0:
+    n = uv.shape[1]
+    if n == 0:
         return []
-    ok = np.isfinite(uv).all(axis=1)
-    ui = np.full(uv.shape[0], -1, np.int64)
-    vi = np.full(uv.shape[0], -1, np.int64)
-    ui[ok] = np.floor(uv[ok, 0] + 0.5).astype(np.int64)
-    vi[ok] = np.floor(uv[ok, 1] + 0.5).astype(np.int64)
+    ok = np.isfinite(uv).all(axis=0)
+    ui = np.floor(np.where(ok, uv[0], -1e9) + 0.5).astype(np.int64)
+    vi = np.floor(np.where(ok, uv[1], -1e9) + 0.5).astype(np.int64)
+    if not ok.any():
+        return []
+    c = cfg.cell_px
     half = cfg.max_canvas_px // 2
-    cx, cy = width // 2, height // 2
-    x_lo = max(int(ui[ok].min()) if ok.any() else 0, cx - half)
-    x_hi = min(int(ui[ok].max()) + 1 if ok.any() else width, cx + half)
-    y_lo = max(int(vi[ok].min()) if ok.any() else 0, cy - half)
-    y_hi = min(int(vi[ok].max()) + 1 if ok.any() else height, cy + half)
+    x_lo = max(int(ui[ok].min()), width // 2 - half)
+    x_hi = min(int(ui[ok].max()) + 1, width // 2 + half)
+    y_lo = max(int(vi[ok].min()), height // 2 - half)
+    y_hi = min(int(vi[ok].max()) + 1, height // 2 + half)
     if x_hi <= x_lo or y_hi <= y_lo:
         return []
-    cw, ch = x_hi - x_lo, y_hi - y_lo
+    cw, ch = -(-(x_hi - x_lo) // c), -(-(y_hi - y_lo) // c)
     inside = ok & (ui >= x_lo) & (ui < x_hi) & (vi >= y_lo) & (vi < y_hi)
-    lin = (vi - y_lo) * cw + (ui - x_lo)
+    lin = ((vi - y_lo) // c) * cw + (ui - x_lo) // c
     lin_in = lin[inside]
     img = np.bincount(lin_in, minlength=cw * ch).astype(np.float32).reshape(ch, cw)
-    b = cfg.box_px
+    b = max(1, -(-cfg.box_px // c))
     box = cv2.boxFilter(img, -1, (b, b), normalize=False, borderType=cv2.BORDER_CONSTANT)
     mu = float(lin_in.size) * b * b / float(cw * ch)
     thr = max(float(cfg.min_box_events), mu + cfg.noise_sigma * math.sqrt(mu))
     seeds = ((box >= thr - 1e-3) & (img > 0)).astype(np.uint8)
     seeds = cv2.dilate(seeds, np.ones((3, 3), np.uint8))
-    n_lab, labels = cv2.connectedComponents(seeds, connectivity=8, ltype=cv2.CV_32S)
+    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(seeds, connectivity=8)
     if n_lab <= 1:
         return []
-    ev_label = np.zeros(uv.shape[0], np.int64)
+    ev_label = np.zeros(n, np.int64)
     ev_label[inside] = labels.ravel()[lin_in]
-    has = np.flatnonzero(ev_label > 0)
-    if has.size == 0:
+    support = np.bincount(ev_label, minlength=n_lab)
+    seed_extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * c
+    good = (support >= cfg.min_support) & (seed_extent <= cfg.max_extent_px + 4 * c)
+    good[0] = False
+    labs = np.flatnonzero(good)
+    if labs.size == 0:
         return []
-    order = has[np.argsort(ev_label[has], kind="stable")]
+    labs = labs[np.argsort(-support[labs], kind="stable")][: 2 * cfg.max_candidates]
+    keep = np.zeros(n_lab, bool)
+    keep[labs] = True
+    idx = np.flatnonzero(keep[ev_label])
+    order = idx[np.argsort(ev_label[idx], kind="stable")]  # grouped by label, time order kept
     lab_sorted = ev_label[order]
-    starts = np.flatnonzero(np.r_[True, lab_sorted[1:] != lab_sorted[:-1]])
-    ends = np.r_[starts[1:], lab_sorted.size]
-    sizes = ends - starts
-    keep = np.flatnonzero(sizes >= cfg.min_support)
+    starts = np.searchsorted(lab_sorted, labs)
     out: list[Component] = []
-    for k in keep:
-        members = order[starts[k] : ends[k]]  # time order kept by the stable sort
+    for lab, s0 in zip(labs, starts, strict=True):
+        members = order[s0 : s0 + support[lab]]
         mu_, mv_ = ui[members], vi[members]
         x0, x1 = int(mu_.min()), int(mu_.max()) + 1
         y0, y1 = int(mv_.min()), int(mv_.max()) + 1
         extent = max(x1 - x0, y1 - y0)
-        if extent > cfg.max_extent_px:
-            continue
-        out.append(Component(members=members, bbox=(x0, y0, x1, y1), extent_px=extent))
-    out.sort(key=lambda c: -c.members.size)
-    return out[: cfg.max_candidates]
+        if extent <= cfg.max_extent_px:
+            out.append(Component(members=members, bbox=(x0, y0, x1, y1), extent_px=extent))
+        if len(out) == cfg.max_candidates:
+            break
+    return out

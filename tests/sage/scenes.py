@@ -1,12 +1,16 @@
-"""Hand-built event scenes for SAGE tests: a gimbal sweeping across static world edges.
+"""Hand-built event scenes for SAGE tests: a gimbal scanning across static world edges.
 
-Independent of the SAGE code: events are generated from world bearings projected through
-the exact (per-event) gimbal attitude and ``CameraModel.ray_to_pixel``.
+Independent of the SAGE code: events are generated at world bearings and projected through
+the exact per-event gimbal attitude with a plain pinhole model (the camera has no
+distortion). Static edges fire only while the camera turns (rate ~ edge length x image
+speed); the target fires from its propellers all the time and from its silhouette while the
+camera turns; hot pixels fire at fixed image positions.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,13 +21,14 @@ from er_core.pose import PoseTrack, gimbal_R_WC, ray_of_bearing
 
 
 @dataclass
-class SweepScene:
+class Scene:
     camera: CameraModel
     events: np.ndarray  # (n,) EVENTS_DTYPE, sorted
     poses: PoseTrack
     edge_az_rad: np.ndarray  # (k,) azimuths of the vertical edges
     edge_el_rad: np.ndarray  # (k, 2) elevation spans
-    target_bearing: callable  # t_us -> (az_rad, el_rad)
+    target_bearing: Callable  # t_us -> (az_rad, el_rad)
+    hot_xy: np.ndarray  # (h, 2) hot pixel coordinates
     duration_us: int
 
 
@@ -37,15 +42,27 @@ def triangle_yaw(t_s: np.ndarray, amp_rad: float, rate_rad_s: float) -> np.ndarr
 def _project(cam, az, el, t_us, yaw_fn, pitch_rad):
     R = gimbal_R_WC(yaw_fn(t_us * 1e-6), np.full(t_us.size, pitch_rad))
     rays_C = np.einsum("nji,nj->ni", R, ray_of_bearing(az, el))
-    return cam.ray_to_pixel(rays_C)
+    z = rays_C[:, 2]
+    x = cam.K[0, 0] * rays_C[:, 0] / z + cam.K[0, 2]
+    y = cam.K[1, 1] * rays_C[:, 1] / z + cam.K[1, 2]
+    valid = (z > 0) & (x >= -0.5) & (x < cam.width - 0.5) & (y >= -0.5) & (y < cam.height - 0.5)
+    return x, y, valid
 
 
-def sweep_scene(
+def _moving_times(rng, lam_per_s_at_unit_rate, rate_fn, dur_us):
+    """Event times of a Poisson process whose rate is proportional to |camera rate|."""
+    t_grid = np.arange(0, dur_us, 1000)
+    lam = lam_per_s_at_unit_rate * np.abs(rate_fn(t_grid * 1e-6)) * 1e-3
+    n = rng.poisson(lam)
+    t = np.repeat(t_grid, n) + rng.integers(0, 1000, n.sum())
+    return t
+
+
+def scan_scene(
+    yaw_fn: Callable[[np.ndarray], np.ndarray],
+    duration_s: float,
     seed: int = 0,
     *,
-    duration_s: float = 2.4,
-    amp_deg: float = 12.0,
-    rate_deg_s: float = 60.0,
     pitch_deg: float = 2.0,
     n_edges: int = 40,
     target_az_deg: float = 3.0,
@@ -53,53 +70,51 @@ def sweep_scene(
     target_rate_deg_s: float = 0.3,
     target_radius_px: float = 2.0,
     target_flicker_ev_s: float = 3000.0,
-    noise_hz_px: float = 0.2,
-    edge_events_per_px: float = 0.2,
     target_events_per_px: float = 1.0,
-) -> SweepScene:
-    """Static vertical edges (a skyline of 50-200 px posts) below a slowly moving target."""
+    edge_events_per_px: float = 0.15,
+    noise_hz_px: float = 0.2,
+    hot_pixels: int = 0,
+    hot_rate_hz: float = 500.0,
+) -> Scene:
     rng = np.random.default_rng(seed)
     cam = CameraModel.default()
-    amp, rate = math.radians(amp_deg), math.radians(rate_deg_s)
     pitch = math.radians(pitch_deg)
     dur_us = int(duration_s * 1e6)
 
-    def yaw_fn(t_s):
-        return triangle_yaw(t_s, amp, rate)
+    def rate_fn(t_s):  # yaw rate [rad/s], numerically
+        return (yaw_fn(t_s + 1e-5) - yaw_fn(t_s - 1e-5)) / 2e-5
 
     t_pose = np.arange(0, dur_us + 1000, 1000, dtype=np.int64)
     poses = PoseTrack.from_gimbal(t_pose, yaw_fn(t_pose * 1e-6), np.full(t_pose.size, pitch))
-    flow_px_s = rate / cam.ifov_rad
+    per_rad = 1.0 / cam.ifov_rad  # px per rad of image motion
 
     packets = []
-    # static edges: vertical posts at fixed bearings, events only while the camera moves
     edge_az = rng.uniform(math.radians(-22), math.radians(22), n_edges)
     el_lo = rng.uniform(math.radians(-1.5), math.radians(0.5), n_edges)
     length = rng.uniform(50, 200, n_edges) * cam.ifov_rad
     edge_el = np.stack([el_lo, el_lo + length], axis=1)
     for k in range(n_edges):
-        lam = (length[k] / cam.ifov_rad) * flow_px_s * edge_events_per_px * duration_s
-        n = rng.poisson(lam)
-        t = rng.integers(0, dur_us, n)
-        az = edge_az[k] + rng.normal(0, 0.3 * cam.ifov_rad, n)
-        el = rng.uniform(edge_el[k, 0], edge_el[k, 1], n)
+        lam = (length[k] * per_rad) * per_rad * edge_events_per_px
+        t = _moving_times(rng, lam, rate_fn, dur_us)
+        az = edge_az[k] + rng.normal(0, 0.3 * cam.ifov_rad, t.size)
+        el = rng.uniform(edge_el[k, 0], edge_el[k, 1], t.size)
         packets.append((t, az, el))
 
-    # the target: a small blob drifting in azimuth; swept-edge events plus propeller flicker
     v_az = math.radians(target_rate_deg_s)
 
     def target_bearing(t_us):
         t_us = np.asarray(t_us)
-        return math.radians(target_az_deg) + v_az * t_us * 1e-6, np.full(
-            t_us.shape, math.radians(target_el_deg)
-        )
+        az = math.radians(target_az_deg) + v_az * t_us * 1e-6
+        return az, np.full(np.shape(t_us), math.radians(target_el_deg))
 
+    t_sweep = _moving_times(
+        rng, 2 * target_radius_px * per_rad * target_events_per_px, rate_fn, dur_us
+    )
+    t_flick = rng.integers(0, dur_us, rng.poisson(target_flicker_ev_s * duration_s))
+    t = np.concatenate([t_sweep, t_flick])
     r = target_radius_px * cam.ifov_rad
-    lam = 2 * target_radius_px * flow_px_s * target_events_per_px + target_flicker_ev_s
-    n = rng.poisson(lam * duration_s)
-    t = rng.integers(0, dur_us, n)
-    rho = r * np.sqrt(rng.uniform(0, 1, n))
-    phi = rng.uniform(0, 2 * math.pi, n)
+    rho = r * np.sqrt(rng.uniform(0, 1, t.size))
+    phi = rng.uniform(0, 2 * math.pi, t.size)
     taz, tel = target_bearing(t)
     packets.append((t, taz + rho * np.cos(phi) / math.cos(tel[0]), tel + rho * np.sin(phi)))
 
@@ -109,11 +124,18 @@ def sweep_scene(
         ts.append(t[valid])
         xs.append(np.floor(x[valid] + 0.5))
         ys.append(np.floor(y[valid] + 0.5))
-    # background activity noise
     n = rng.poisson(noise_hz_px * cam.width * cam.height * duration_s)
     ts.append(rng.integers(0, dur_us, n))
     xs.append(rng.integers(0, cam.width, n))
     ys.append(rng.integers(0, cam.height, n))
+    hot_xy = np.stack(
+        [rng.integers(0, cam.width, hot_pixels), rng.integers(0, cam.height, hot_pixels)], 1
+    )
+    for hx, hy in hot_xy:
+        n = rng.poisson(hot_rate_hz * duration_s)
+        ts.append(rng.integers(0, dur_us, n))
+        xs.append(np.full(n, hx))
+        ys.append(np.full(n, hy))
     t = np.concatenate(ts)
     x = np.clip(np.concatenate(xs), 0, cam.width - 1)
     y = np.clip(np.concatenate(ys), 0, cam.height - 1)
@@ -121,4 +143,12 @@ def sweep_scene(
     ev = np.empty(t.size, EVENTS_DTYPE)
     ev["t"], ev["x"], ev["y"] = t[order], x[order], y[order]
     ev["p"] = rng.integers(0, 2, t.size)
-    return SweepScene(cam, ev, poses, edge_az, edge_el, target_bearing, dur_us)
+    return Scene(cam, ev, poses, edge_az, edge_el, target_bearing, hot_xy, dur_us)
+
+
+def sweep_scene(
+    seed: int = 0, *, duration_s: float = 1.6, amp_deg: float = 12.0, rate_deg_s: float = 60.0, **kw
+) -> Scene:
+    """A back-and-forth sweep at ``rate_deg_s`` over +-``amp_deg``."""
+    amp, rate = math.radians(amp_deg), math.radians(rate_deg_s)
+    return scan_scene(lambda t: triangle_yaw(t, amp, rate), duration_s, seed, **kw)

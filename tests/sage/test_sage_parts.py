@@ -1,0 +1,158 @@
+import math
+
+import numpy as np
+import pytest
+from tests_paths import REPO
+
+from er_core.camera import CameraModel
+from er_core.config import ConfigError, from_mapping, load_yaml, to_mapping
+from er_core.events import make_events
+from er_core.pose import PoseTrack
+from er_core.sage import SageConfig, SceneMemory
+from er_core.sage.config import HotPixelConfig
+from er_core.sage.grid import PolarGrid, SphereGrid
+from er_core.sage.hotpixels import HotPixelMap
+from er_core.sage.kernels import (
+    update_cells,
+    update_cells_numpy,
+    world_directions,
+    world_directions_numpy,
+)
+
+
+def test_sphere_cells_have_equal_solid_angle():
+    grid = SphereGrid((-math.pi, math.pi), (math.radians(-10), math.radians(70)), math.radians(0.5))
+    sa = grid.solid_angle_sr(np.arange(grid.size))
+    full_rows = grid.row_el_rad + 0.5 * grid.cell_rad <= grid.el1
+    row = np.searchsorted(grid.row_offset, np.arange(grid.size), side="right") - 1
+    sa = sa[full_rows[row]]
+    assert sa.max() / sa.min() < 1.05  # within rounding of the per-row cell count
+    # azimuth width grows as 1 / cos(el)
+    assert grid.row_cells[-1] < 0.4 * grid.row_cells[np.argmin(np.abs(grid.row_el_rad))]
+    total = (math.sin(grid.el1) - math.sin(grid.el0)) * 2 * math.pi
+    assert grid.solid_angle_sr(np.arange(grid.size)).sum() == pytest.approx(total, rel=1e-9)
+
+
+def test_sphere_index_centre_round_trip_and_outside():
+    grid = SphereGrid(
+        (math.radians(-45), math.radians(45)),
+        (math.radians(-3), math.radians(15)),
+        math.radians(0.03),
+    )
+    idx = np.arange(0, grid.size, 997)
+    az, el = grid.center(idx)
+    assert np.array_equal(grid.index(az, el), idx)
+    out = grid.index(np.radians([50.0, 0.0, 0.0]), np.radians([0.0, 16.0, -4.0]))
+    assert out.tolist() == [-1, -1, -1]
+
+
+def test_field_across_the_back_wraps():
+    grid = SphereGrid((math.radians(150), math.radians(210)), (0.0, 0.1), math.radians(1.0))
+    idx = grid.index(np.radians([179.5, -179.5, 0.0]), np.array([0.05, 0.05, 0.05]))
+    assert idx[0] >= 0 and idx[1] == idx[0] + 1 and idx[2] == -1
+    polar = PolarGrid((math.radians(150), math.radians(210)), (0.0, 0.1), math.radians(1.0))
+    assert polar.n_az == 60 and polar.index(np.radians([-179.5]), np.array([0.05]))[0] % 60 == 30
+
+
+def test_polar_grid_orientation():
+    g = PolarGrid((0.0, math.radians(10)), (0.0, math.radians(5)), math.radians(1.0))
+    assert g.shape == (5, 10)
+    # row 0 is the top (highest elevation), column 0 the lowest azimuth
+    assert g.index(np.radians([0.5]), np.radians([4.5]))[0] == 0
+    assert g.index(np.radians([9.5]), np.radians([0.5]))[0] == 49
+
+
+def test_numba_update_equals_numpy_reference():
+    rng = np.random.default_rng(0)
+    n_cells = 5000
+    s1 = np.full(n_cells, np.uint64((-(2**30) + 2**31) << 32), np.uint64)
+    s1[:100] = rng.integers(0, 2**62, 100).astype(np.uint64)  # arbitrary older history
+    c1 = rng.random(n_cells).astype(np.float32)
+    s2, c2 = s1.copy(), c1.copy()
+    s1[:100] = (s1[:100] & np.uint64(0xFFFFFFFF)) | (np.uint64(2**31 + 5) << np.uint64(32))
+    s2[:100] = s1[:100]
+    for b_first, b_last in ((10, 19), (20, 25), (70, 79)):
+        n = 3000
+        cells = rng.integers(0, n_cells, n)
+        bounds = np.sort(rng.integers(0, n, b_last - b_first)).tolist()
+        bounds = np.array([0, *bounds, n])
+        update_cells(s1, c1, cells, bounds, b_first, b_last, 1.5)
+        update_cells_numpy(s2, c2, cells, bounds, b_first, b_last, 1.5)
+        assert np.array_equal(s1, s2)
+        assert np.allclose(c1, c2)
+
+
+@pytest.mark.parametrize("dist", [None, [-0.3, 0.1, 0.0, 0.0, 0.0]])
+def test_compiled_rotation_equals_numpy_reference(dist):
+    cam = CameraModel.evk4(dist=dist)
+    rng = np.random.default_rng(1)
+    n = 4000
+    ev = make_events(
+        np.sort(rng.integers(0, 10_000, n)),
+        rng.integers(0, cam.width, n),
+        rng.integers(0, cam.height, n),
+        0,
+    )
+    poses = PoseTrack.from_gimbal([0, 10_000], [0.0, 0.3], [0.0, 0.1])
+    edges, R = poses.sub_window_rotations(0, 10_000, 250)
+    fast = world_directions(cam, ev, edges, R)
+    ref = world_directions_numpy(cam.directions_at(ev["x"], ev["y"]), ev["t"], edges, R)
+    assert np.allclose(fast, ref, atol=1e-6)
+
+
+def test_hot_pixel_map_learns_isolated_spikes_only():
+    w, h = 64, 48
+    hp = HotPixelMap(w, h, HotPixelConfig())
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        noise = rng.integers(0, w * h, 300)
+        spike = np.full(40, 10 * w + 10)  # one pixel firing 40 times
+        blob = np.repeat([20 * w + 30, 20 * w + 31, 21 * w + 30, 21 * w + 31], 12)  # 2x2 blob
+        hp.update(np.concatenate([noise, spike, blob]))
+    assert hp.mask[10 * w + 10]
+    assert not hp.mask[20 * w + 30]
+    assert hp.n_hot == 1
+
+
+def test_default_yaml_equals_dataclass_defaults():
+    cfg = SageConfig.from_yaml(REPO / "configs" / "pipeline" / "default.yaml")
+    assert cfg == SageConfig()
+    data = load_yaml(REPO / "configs" / "pipeline" / "default.yaml")["sage"]
+    assert to_mapping(cfg) == data
+
+
+def test_config_errors_name_the_dotted_path():
+    data = to_mapping(SageConfig())
+    data["grid"]["cel_deg"] = 0.1
+    with pytest.raises(ConfigError, match=r"sage\.grid\.cel_deg: unknown key"):
+        from_mapping(SageConfig, data, "sage")
+    data = to_mapping(SageConfig())
+    del data["proposal"]["min_support"]
+    with pytest.raises(ConfigError, match=r"sage\.proposal\.min_support: missing key"):
+        from_mapping(SageConfig, data, "sage")
+    data = to_mapping(SageConfig())
+    data["persistence"]["bin_us"] = "10ms"
+    with pytest.raises(ConfigError, match=r"sage\.persistence\.bin_us: expected an integer"):
+        from_mapping(SageConfig, data, "sage")
+    data = to_mapping(SageConfig())
+    data["persistence"]["n_bins"] = 40
+    with pytest.raises(ConfigError, match=r"n_bins=40 must be in \[1, 32\]"):
+        from_mapping(SageConfig, data, "sage")
+
+
+def test_memory_uses_its_config():
+    cfg = from_mapping(
+        SageConfig,
+        {
+            **to_mapping(SageConfig()),
+            "grid": {
+                "cell_deg": 0.1,
+                "field_az_deg": [-10.0, 10.0],
+                "field_el_deg": [0.0, 5.0],
+                "coarse_deg": 0.5,
+            },
+        },
+    )
+    mem = SceneMemory(CameraModel.default(), cfg)
+    assert mem.coarse.shape == (10, 40)
+    assert mem.grid.n_rows == 50
