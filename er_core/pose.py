@@ -189,17 +189,29 @@ class PoseTrack:
     def _slerp(self) -> Slerp | None:
         return Slerp(self.t_us.astype(np.float64), self.rotations) if self.t_us.size > 1 else None
 
-    def _check_range(self, t: np.ndarray) -> None:
-        if t.size and (t.min() < self.t0_us or t.max() > self.t1_us):
+    @cached_property
+    def slack_us(self) -> int:
+        """How far past either end a query may lie and still get the end attitude [us]:
+        two feedback intervals (at least 1 ms), because feedback samples lag the events."""
+        if self.t_us.size < 2:
+            return 1000
+        return int(max(1000, 2 * np.median(np.diff(self.t_us))))
+
+    def _check_range(self, t: np.ndarray) -> np.ndarray:
+        """``t`` clamped to the track; raises if a time lies beyond :attr:`slack_us`."""
+        if t.size and (
+            t.min() < self.t0_us - self.slack_us or t.max() > self.t1_us + self.slack_us
+        ):
             raise ValueError(
                 f"t_us outside the pose track [{self.t0_us}, {self.t1_us}] us: "
                 f"got [{int(t.min())}, {int(t.max())}]"
             )
+        return np.clip(t, self.t0_us, self.t1_us)
 
     def at(self, t_us: Any) -> np.ndarray:
-        """(n, 3, 3) camera-to-world rotations at ``t_us`` (slerp between samples)."""
-        t = np.atleast_1d(np.asarray(t_us, dtype=np.int64))
-        self._check_range(t)
+        """(n, 3, 3) camera-to-world rotations at ``t_us`` (slerp between samples; the end
+        attitudes within :attr:`slack_us` past the ends)."""
+        t = self._check_range(np.atleast_1d(np.asarray(t_us, dtype=np.int64)))
         if self._slerp is None:
             return np.repeat(self.rotations.as_matrix().reshape(1, 3, 3), t.size, axis=0)
         return self._slerp(t.astype(np.float64)).as_matrix()

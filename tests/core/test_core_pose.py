@@ -56,8 +56,10 @@ def test_slerp_between_gimbal_samples():
     poses = PoseTrack.from_gimbal([0, 1000], np.radians([0.0, 10.0]), [0.0, 0.0])
     R = poses.at([500])[0]
     assert np.allclose(R, gimbal_R_WC([math.radians(5.0)], [0.0])[0], atol=1e-12)
+    # feedback lags the events: up to two sample intervals past the end get the end attitude
+    assert np.allclose(poses.at([3000])[0], poses.at([1000])[0])
     with pytest.raises(ValueError, match=r"t_us outside the pose track \[0, 1000\] us"):
-        poses.at([1001])
+        poses.at([3001])
 
 
 def test_imu_quaternions_with_extrinsic():
