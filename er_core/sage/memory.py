@@ -383,7 +383,10 @@ class SceneMemory:
     def _book_coverage(
         self, poses: PoseTrack, b_first: int, b_last: int, moving_bins: np.ndarray
     ) -> None:
-        """Mark coarse cells fully in view during each bin (observed; observed while moving)."""
+        """Mark the coarse cells in view during each bin (any part of the cell inside the image)
+        as observed, and as observed-while-moving in moving bins. Visibility is recomputed
+        only when the attitude changed by more than 2% of a coarse cell since the last bin
+        (so a dwell costs one projection per window, not one per bin)."""
         pc, cam = self.cfg.persistence, self.camera
         start = b_first if self._bin_done is None else max(b_first, self._bin_done + 1)
         if start > b_last:
@@ -404,17 +407,21 @@ class SceneMemory:
         K = cam.K
         # a coarse cell counts as in view when any part of it is (centre within half a cell)
         pad = -0.5 * self.coarse.d_az * cam.focal_px
+        tol = 0.02 * self.coarse.d_el
+        R_seen, seen = None, near[:0]
         for i, b in enumerate(range(start, b_last + 1)):
             if i or self._bin_done is not None:
                 self._obs <<= np.uint32(1)
-            rc = rays @ R[i]
-            z = rc[:, 2]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u = K[0, 0] * rc[:, 0] / z + K[0, 2]
-                v = K[1, 1] * rc[:, 1] / z + K[1, 2]
-            vis = (z > 0) & (u >= pad) & (u <= cam.width - 1 - pad)
-            vis &= (v >= pad) & (v <= cam.height - 1 - pad)
-            seen = near[vis]
+            if R_seen is None or np.abs(R[i] - R_seen).max() > tol:
+                R_seen = R[i]
+                rc = rays @ R[i]
+                z = rc[:, 2]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    u = K[0, 0] * rc[:, 0] / z + K[0, 2]
+                    v = K[1, 1] * rc[:, 1] / z + K[1, 2]
+                vis = (z > 0) & (u >= pad) & (u <= cam.width - 1 - pad)
+                vis &= (v >= pad) & (v <= cam.height - 1 - pad)
+                seen = near[vis]
             self._last_observed_us[seen] = int(mids[i])
             if moving_bins[b - b_first]:
                 self._obs[seen] |= np.uint32(1)
