@@ -22,7 +22,7 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 
 def rot_x(angle_rad: np.ndarray) -> np.ndarray:
@@ -75,6 +75,42 @@ def ray_of_bearing(az_rad: Any, el_rad: Any) -> np.ndarray:
     el = np.asarray(el_rad, dtype=np.float64)
     ce = np.cos(el)
     return np.stack([ce * np.sin(az), -np.sin(el), ce * np.cos(az)], axis=-1)
+
+
+def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotation matrices of (n, 4) unit quaternions (scalar last)."""
+    x, y, z, w = np.asarray(q_xyzw, dtype=np.float64).T
+    R = np.empty((x.size, 3, 3))
+    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    R[:, 0, 1] = 2 * (x * y - z * w)
+    R[:, 0, 2] = 2 * (x * z + y * w)
+    R[:, 1, 0] = 2 * (x * y + z * w)
+    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    R[:, 1, 2] = 2 * (y * z - x * w)
+    R[:, 2, 0] = 2 * (x * z - y * w)
+    R[:, 2, 1] = 2 * (y * z + x * w)
+    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def slerp_quat(t_us: np.ndarray, q_xyzw: np.ndarray, t_query_us: np.ndarray) -> np.ndarray:
+    """Spherical linear interpolation of (n, 4) unit quaternions sampled at sorted ``t_us``
+    at times ``t_query_us`` inside the samples' span; (m, 4). Equal to scipy's ``Slerp``
+    (tested) at a fraction of its per-call overhead, which dominates for the few dozen
+    queries per window of the hot path."""
+    i = np.clip(np.searchsorted(t_us, t_query_us, side="right") - 1, 0, t_us.size - 2)
+    f = ((t_query_us - t_us[i]) / (t_us[i + 1] - t_us[i]))[:, None]
+    q0, q1 = q_xyzw[i], q_xyzw[i + 1]
+    d = np.sum(q0 * q1, axis=1, keepdims=True)
+    q1 = np.where(d < 0, -q1, q1)  # the shorter arc
+    theta = np.arccos(np.minimum(np.abs(d), 1.0))
+    s = np.sin(theta)
+    near = s < 1e-9  # (nearly) equal samples: plain lerp
+    s_safe = np.where(near, 1.0, s)
+    w0 = np.where(near, 1 - f, np.sin((1 - f) * theta) / s_safe)
+    w1 = np.where(near, f, np.sin(f * theta) / s_safe)
+    q = w0 * q0 + w1 * q1
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 def sub_window_us(max_rate_rad_s: float, max_err_rad: float, cap_us: int) -> int:
@@ -186,10 +222,6 @@ class PoseTrack:
         return int(self.t_us[-1])
 
     @cached_property
-    def _slerp(self) -> Slerp | None:
-        return Slerp(self.t_us.astype(np.float64), self.rotations) if self.t_us.size > 1 else None
-
-    @cached_property
     def slack_us(self) -> int:
         """How far past either end a query may lie and still get the end attitude [us]:
         two feedback intervals (at least 1 ms), because feedback samples lag the events."""
@@ -212,9 +244,9 @@ class PoseTrack:
         """(n, 3, 3) camera-to-world rotations at ``t_us`` (slerp between samples; the end
         attitudes within :attr:`slack_us` past the ends)."""
         t = self._check_range(np.atleast_1d(np.asarray(t_us, dtype=np.int64)))
-        if self._slerp is None:
+        if self.t_us.size < 2:
             return np.repeat(self.rotations.as_matrix().reshape(1, 3, 3), t.size, axis=0)
-        return self._slerp(t.astype(np.float64)).as_matrix()
+        return quat_to_matrix(slerp_quat(self.t_us, self.quat_xyzw, t))
 
     def slice(self, t0_us: int, t1_us: int) -> PoseTrack:
         """The samples covering ``[t0_us, t1_us]``, with interpolated end points."""

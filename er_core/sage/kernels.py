@@ -155,3 +155,82 @@ def world_directions(camera, events: np.ndarray, edges_us: np.ndarray, R_WC: np.
         table = camera.ray_table.reshape(-1, 3)
         _world_directions_table_jit(pix, events["t"], table, edges, R, out)
     return out
+
+
+def label_seeds_cv2(seed_idx: np.ndarray, cw: int, ch: int) -> tuple[np.ndarray, int]:
+    """Reference: dilate the seed cells by one cell (3x3) and label 8-connected components.
+
+    Args:
+        seed_idx: (s,) flat raster indices of the seed cells; cw, ch: raster size.
+
+    Returns:
+        labels: (ch * cw,) int32, 0 = background, 1..n = components; n.
+    """
+    import cv2
+
+    seeds = np.zeros(ch * cw, np.uint8)
+    seeds[seed_idx] = 1
+    seeds = cv2.dilate(seeds.reshape(ch, cw), np.ones((3, 3), np.uint8))
+    n, labels = cv2.connectedComponents(seeds, connectivity=8, ltype=cv2.CV_32S)
+    return labels.ravel(), n - 1
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _label_seeds_jit(seed_idx, cw, ch):  # pragma: no cover
+        n = seed_idx.shape[0]
+        slot = np.full(ch * cw, -1, np.int32)
+        for i in range(n):
+            slot[seed_idx[i]] = i
+        parent = np.arange(n)
+        for i in range(n):
+            r, c = divmod(seed_idx[i], cw)
+            # seeds within Chebyshev distance 3 touch once dilated by one cell
+            for dr in range(-3, 4):
+                rr = r + dr
+                if rr < 0 or rr >= ch:
+                    continue
+                for dc in range(-3, 4):
+                    cc = c + dc
+                    if cc < 0 or cc >= cw:
+                        continue
+                    j = slot[rr * cw + cc]
+                    if j < 0:
+                        continue
+                    a, b = i, j
+                    while parent[a] != a:
+                        a = parent[a]
+                    while parent[b] != b:
+                        b = parent[b]
+                    if a != b:
+                        parent[max(a, b)] = min(a, b)
+        comp = np.full(n, -1, np.int32)
+        n_comp = 0
+        labels = np.zeros(ch * cw, np.int32)
+        for i in range(n):
+            a = i
+            while parent[a] != a:
+                a = parent[a]
+            if comp[a] < 0:
+                n_comp += 1
+                comp[a] = n_comp
+            r, c = divmod(seed_idx[i], cw)
+            for dr in range(-1, 2):
+                rr = r + dr
+                if rr < 0 or rr >= ch:
+                    continue
+                for dc in range(-1, 2):
+                    cc = c + dc
+                    if 0 <= cc < cw:
+                        labels[rr * cw + cc] = comp[a]
+        return labels, n_comp
+
+    def label_seeds(seed_idx: np.ndarray, cw: int, ch: int) -> tuple[np.ndarray, int]:
+        """Compiled :func:`label_seeds_cv2`: union-find over the seed cells only, so the cost
+        follows the number of seeds, not the raster size (same components; labels may be
+        numbered differently)."""
+        return _label_seeds_jit(np.asarray(seed_idx, np.int64), int(cw), int(ch))
+
+else:  # pragma: no cover
+    label_seeds = label_seeds_cv2

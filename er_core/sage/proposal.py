@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from er_core.sage.config import ProposalConfig
+from er_core.sage.kernels import label_seeds
 
 
 @dataclass(frozen=True)
@@ -80,15 +81,24 @@ def find_components(
     box = cv2.boxFilter(img, -1, (b, b), normalize=False, borderType=cv2.BORDER_CONSTANT)
     mu = float(lin_in.size) * b * b / float(cw * ch)
     thr = max(float(cfg.min_box_events), mu + cfg.noise_sigma * math.sqrt(mu))
-    seeds = ((box >= thr - 1e-3) & (img > 0)).astype(np.uint8)
-    seeds = cv2.dilate(seeds, np.ones((3, 3), np.uint8))
-    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(seeds, connectivity=8)
-    if n_lab <= 1:
+    seed_idx = np.flatnonzero(((box >= thr - 1e-3) & (img > 0)).ravel())
+    if seed_idx.size == 0:
         return []
+    labels, n_comp = label_seeds(seed_idx, cw, ch)  # seeds dilated by one cell, 8-connected
+    n_lab = n_comp + 1
     ev_label = np.zeros(n, np.int64)
-    ev_label[inside] = labels.ravel()[lin_in]
+    ev_label[inside] = labels[lin_in]
     support = np.bincount(ev_label, minlength=n_lab)
-    seed_extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * c
+    # extent of each component's dilated seed region [px]
+    seed_lab = labels[seed_idx]
+    rows, cols = np.divmod(seed_idx, cw)
+    span = np.zeros((n_lab, 4), np.int64)
+    span[:, 0] = span[:, 2] = np.iinfo(np.int64).max
+    np.minimum.at(span[:, 0], seed_lab, rows)
+    np.maximum.at(span[:, 1], seed_lab, rows)
+    np.minimum.at(span[:, 2], seed_lab, cols)
+    np.maximum.at(span[:, 3], seed_lab, cols)
+    seed_extent = (np.maximum(span[:, 1] - span[:, 0], span[:, 3] - span[:, 2]) + 3) * c
     good = (support >= cfg.min_support) & (seed_extent <= cfg.max_extent_px + 4 * c)
     good[0] = False
     labs = np.flatnonzero(good)

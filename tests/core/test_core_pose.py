@@ -113,3 +113,16 @@ def test_bad_pose_input():
         PoseTrack([0, 1], [[0, 0, 0, 1]])
     with pytest.raises(ValueError, match="gimbal angles at sample 1 are not finite"):
         PoseTrack.from_gimbal([0, 1], [0, np.nan], [0, 0])
+
+
+def test_slerp_equals_scipy():
+    from scipy.spatial.transform import Slerp
+
+    rng = np.random.default_rng(4)
+    t = np.cumsum(rng.integers(500, 1500, 50))
+    q = Rotation.random(50, rng=rng).as_quat()
+    q[10] = q[9]  # equal neighbours take the lerp branch
+    poses = PoseTrack(t, q)
+    tq = np.sort(rng.integers(t[0], t[-1], 400))
+    ref = Slerp(t.astype(float), Rotation.from_quat(q))(tq.astype(float)).as_matrix()
+    assert np.abs(poses.at(tq) - ref).max() < 1e-12

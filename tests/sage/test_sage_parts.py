@@ -156,3 +156,19 @@ def test_memory_uses_its_config():
     mem = SceneMemory(CameraModel.default(), cfg)
     assert mem.coarse.shape == (10, 40)
     assert mem.grid.n_rows == 50
+
+
+def test_seed_labelling_matches_dilate_and_connected_components():
+    from er_core.sage.kernels import label_seeds, label_seeds_cv2
+
+    rng = np.random.default_rng(7)
+    cw, ch = 90, 60
+    for density in (0.01, 0.05, 0.2):
+        seed_idx = np.flatnonzero(rng.random(cw * ch) < density)
+        fast, n_fast = label_seeds(seed_idx, cw, ch)
+        ref, n_ref = label_seeds_cv2(seed_idx, cw, ch)
+        assert n_fast == n_ref
+        assert np.array_equal(fast > 0, ref > 0)
+        # the same partition: labels map one to one
+        pairs = np.unique(np.stack([fast[ref > 0], ref[ref > 0]]), axis=1)
+        assert pairs.shape[1] == n_ref
