@@ -1,6 +1,7 @@
 """SAGE throughput on one core: a 100 ms window of 200k events at 1280x720, moving pose.
 
-Prints a table of medians (events/s) for: the exact per-event slerp projection (baseline),
+Prints a table of medians (events/s) for: scipy's per-event ``Slerp`` + ``apply`` (the
+baseline a user would write), the exact per-event numpy slerp of ``PoseTrack``,
 the fast projection (ray table + one rotation per sub-window + bearing cells), projection +
 memory update (``SceneMemory.integrate``, the issue's target: >= 20 Mev/s), and the full
 ``SceneMemory.process`` (with candidate proposal, hot-pixel map and readout).
@@ -20,6 +21,7 @@ import math  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+from scipy.spatial.transform import Slerp  # noqa: E402
 
 from er_core.camera import CameraModel  # noqa: E402
 from er_core.events import EVENTS_DTYPE  # noqa: E402
@@ -35,6 +37,24 @@ def uniform_window(
     ev["t"] = np.sort(rng.integers(t0_us, t0_us + 100_000, n))
     ev["x"] = rng.integers(0, cam.width, n)
     ev["y"] = rng.integers(0, cam.height, n)
+    ev["p"] = rng.integers(0, 2, n)
+    return ev
+
+
+def dwell_window(rng: np.random.Generator, t0_us: int, cam: CameraModel) -> np.ndarray:
+    """A dwell: 7k background-activity events and three 4x4 px targets of 1k events each."""
+    n_noise, n_t = 7000, 1000
+    xs = [rng.integers(0, cam.width, n_noise)]
+    ys = [rng.integers(0, cam.height, n_noise)]
+    for cx, cy in ((200, 100), (640, 300), (1000, 500)):
+        xs.append(cx + rng.integers(0, 4, n_t))
+        ys.append(cy + rng.integers(0, 4, n_t))
+    n = n_noise + 3 * n_t
+    ev = np.empty(n, EVENTS_DTYPE)
+    ev["t"] = np.sort(rng.integers(t0_us, t0_us + 100_000, n))
+    order = rng.permutation(n)  # times are random: shuffle which source each event is from
+    ev["x"] = np.concatenate(xs)[order]
+    ev["y"] = np.concatenate(ys)[order]
     ev["p"] = rng.integers(0, 2, n)
     return ev
 
@@ -93,12 +113,17 @@ def main() -> None:
     n = args.events
     print(f"SAGE, {n} events per 100 ms window, 1280x720, 60 deg/s sweep, one core; medians")
     print()
-    print("| window | stage | ms / window | Mev/s | vs exact slerp |")
+    print("| window | stage | ms / window | Mev/s | vs scipy slerp |")
     print("|---|---|---|---|---|")
     for label, make in (("sweep", sweep_window), ("uniform", uniform_window)):
         windows = [make(rng, n, k * 100_000, cam, poses) for k in range(args.repeats)]
         for row in bench_windows(cam, poses, windows, args.repeats):
             print(f"| {label} | " + " | ".join(row) + " |")
+    # a dwell: camera still, 10k events (noise and three small targets)
+    still = PoseTrack.from_gimbal(t_pose, np.full(t_pose.size, 0.1), np.full(t_pose.size, 0.05))
+    windows = [dwell_window(rng, k * 100_000, cam) for k in range(args.repeats)]
+    for row in bench_windows(cam, still, windows, args.repeats)[2:]:
+        print("| dwell 10k | " + " | ".join(row) + " |")
     print()
     print(f"sub-window {SceneMemory(cam).cfg.max_rotation_err_px} px error bound")
 
@@ -107,6 +132,8 @@ def bench_windows(cam, poses, windows, repeats):
     n = windows[0].size
     ev0 = windows[0]
     rays_C = cam.rays_at(ev0["x"], ev0["y"])
+    slerp = Slerp(poses.t_us.astype(float), poses.rotations)
+    t_scipy = median_s(lambda: slerp(ev0["t"].astype(float)).apply(rays_C), 3)
     t_exact = median_s(lambda: poses.rays_to_world(rays_C, ev0["t"]), 3)
     mem = SceneMemory(cam)
     t_fast = median_s(lambda: mem._anchor(ev0, poses, 0, 100_000), repeats)
@@ -127,12 +154,13 @@ def bench_windows(cam, poses, windows, repeats):
     t_proc = run(mem.process)
     rows = []
     for name, s in (
-        ("exact per-event slerp projection (baseline)", t_exact),
+        ("scipy Slerp per event + apply (baseline)", t_scipy),
+        ("exact per-event slerp, numpy (PoseTrack.rays_to_world)", t_exact),
         ("fast projection (directions + sub-window rotation + cells)", t_fast),
         ("projection + memory update (target >= 20 Mev/s)", t_int),
         ("full process(): + proposal, hot pixels, readout", t_proc),
     ):
-        rows.append([name, f"{s * 1e3:.2f}", f"{n / s / 1e6:.1f}", f"{t_exact / s:.1f}x"])
+        rows.append([name, f"{s * 1e3:.2f}", f"{n / s / 1e6:.1f}", f"{t_scipy / s:.1f}x"])
     return rows
 
 

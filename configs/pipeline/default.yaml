@@ -35,23 +35,24 @@ sage:
 
 chg:  # CHG-LISTA harmonic verifier (er_core.chg.config.ChgConfig)
   window_us: 100000          # ROI window [us]
-  n_bins: 800                # N samples per window (125 us bins; Nyquist 4 kHz > 3 x 800 Hz)
+  n_bins: 640                # N samples per window (156.25 us bins; Nyquist 3.2 kHz > 3 x 800 Hz / 0.9)
   poly_degree: 1             # q, nuisance polynomial degree projected out [-]
   mad_eps: 1.0e-06           # added to the robust scale [counts]
   min_events: 8              # fewer ROI events -> zero confidence [events]
   f_min_hz: 40.0             # lowest candidate fundamental [Hz]
   f_max_hz: 800.0            # highest candidate fundamental [Hz]
-  f_step_hz: 3.0             # grid spacing [Hz]
+  f_step_hz: 4.0             # grid spacing [Hz] (a 100 ms window resolves ~10 Hz)
   harmonics: [1, 2, 3]       # harmonic set H [-]
-  harmonic_weight_power: 1.0 # initial w_h = h ** -power [-]
-  m_sketch: 192              # M rows of the sparse binary sketch [-]
-  sketch_ones_per_column: 4  # non-zeros per column of Phi [-]
+  harmonic_weight_power: 1.0 # w_h = h ** -power in the group score [-]
+  m_sketch: 320              # M rows of the sparse binary sketch [-]
+  sketch_ones_per_column: 1  # non-zeros per column of Phi, balanced rows [-]
   sketch_seed: 0             # seed of Phi [-]
   n_layers: 8                # K unfolded LISTA layers [-]
-  group_eps: 1.0e-06         # group-shrinkage epsilon [spectrum units]
-  guard_bins: 2              # guard half-width excluded from the reference [bins]
+  group_eps: 1.0e-06         # group-shrinkage epsilon [coefficient units]
+  guard_bins: 3              # guard half-width excluded from the reference [bins]
   reference_bins: 8          # reference bins per side beyond the guard [bins]
-  score_eps: 0.05            # local-ratio epsilon [spectrum units]
+  score_eps: 0.5             # local-ratio floor [x white-noise reference level]
+  octave_ratio: 0.2          # odd-line evidence to report f*/2 instead of f* [-]
   threshold: 4.0             # decision threshold on confidence [-]
   train:
     seed: 0                  # training seed [-]
