@@ -1,0 +1,292 @@
+"""The EventRadar detector: SAGE candidates -> CHG-LISTA verification -> detections -> tracks.
+
+>>> radar = EventRadar(camera)                      # SAGE + the shipped CHG-LISTA verifier
+>>> detections = radar.process(events, poses)       # one window; state is kept between calls
+>>> radar.tracks                                    # tracks with ids and confirmation times
+
+Design notes: proposal and verification stay separate, as in the paper: the bbox and bearing
+of a detection come from SAGE's support, the frequency and confidence from CHG-LISTA, and
+the frequency evidence never moves the box. Every candidate becomes a ``Detection`` with its
+confidence (so AP can rank them); those at or above the verifier's threshold are *accepted*
+and feed the tracker. A track is confirmed when it was accepted in at least M of its last N
+windows with consistent bearings (a gate in degrees on the sphere); its cells are then
+protected in the scene memory so that a hovering drone is never absorbed into the background.
+A frequency gate at proposal time exists only for the ablation (``frequency_gate_hz``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from er_core.camera import CameraModel
+from er_core.config import load_section
+from er_core.events import iter_windows
+from er_core.pose import PoseTrack
+from er_core.sage import Candidate, SageConfig, SceneMemory
+
+
+class Verifier(Protocol):
+    threshold: float
+
+    def verify_events(self, timestamps_us: list[np.ndarray], t0_us: Any, window_us: int) -> Any: ...
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    confirm_m: int = 3  # accepted windows needed ...
+    confirm_n: int = 5  # ... among the last N windows of a track
+    gate_deg: float = 0.15  # bearing consistency gate between consecutive hits [deg]
+    timeout_us: int = 1_000_000  # a track not hit for this long is dropped [us]
+    protect_radius_px: float = 12.0  # protected memory disc around a confirmed track [px]
+    protect_hold_us: int = 2_000_000  # protection lasts this long past the last hit [us]
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.confirm_m <= self.confirm_n:
+            raise ValueError(
+                f"need 1 <= confirm_m <= confirm_n, got {self.confirm_m}, {self.confirm_n}"
+            )
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    window_us: int = 100_000  # decision window [us]
+    max_verified: int = 32  # candidates verified per window (SAGE ranks by support)
+    threshold: float | None = None  # accept confidence >= this; None: the verifier's own
+    frequency_gate_hz: tuple[float, float] | None = None  # ablation only: drop off-band
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, section: str = "pipeline") -> PipelineConfig:
+        return load_section(cls, path, section)
+
+
+@dataclass
+class Detection:
+    """One verified candidate of a window."""
+
+    bbox: tuple[int, int, int, int]  # (x0, y0, x1, y1) [px] at t_us, x1/y1 exclusive
+    az_rad: float
+    el_rad: float
+    t_us: int  # the window's reference time
+    freq_hz: float  # fundamental of the ROI's event train [Hz] (NaN: no evidence)
+    confidence: float  # CHG-LISTA local-ratio confidence
+    support: int  # ROI events
+    accepted: bool = False  # confidence >= threshold
+    track_id: int = -1  # the track it updated (accepted detections only)
+
+
+@dataclass
+class Track:
+    """A bearing-consistent sequence of accepted detections."""
+
+    track_id: int
+    first_seen_us: int
+    last_seen_us: int
+    az_rad: float
+    el_rad: float
+    freq_hz: float
+    hits: deque = field(default_factory=deque)  # recent windows: True = accepted hit
+    n_hits: int = 0
+    confirmed_us: int | None = None  # time of the window that confirmed it
+
+    @property
+    def confirmed(self) -> bool:
+        return self.confirmed_us is not None
+
+
+def angular_distance_rad(az1: float, el1: float, az2: float, el2: float) -> float:
+    """Great-circle distance between two bearings [rad] (haversine, stable at small angles)."""
+    s = (
+        math.sin((el2 - el1) / 2) ** 2
+        + math.cos(el1) * math.cos(el2) * math.sin((az2 - az1) / 2) ** 2
+    )
+    return 2 * math.asin(min(1.0, math.sqrt(s)))
+
+
+class Tracker:
+    """M-of-N confirmation with bearing gating (nearest track within the gate)."""
+
+    def __init__(self, config: TrackerConfig | None = None) -> None:
+        self.cfg = config or TrackerConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.tracks: dict[int, Track] = {}
+        self.ended: list[Track] = []
+        self._next_id = 1
+
+    def update(self, t_us: int, accepted: list[Detection]) -> list[Track]:
+        """Associate one window's accepted detections; returns tracks confirmed just now."""
+        cfg = self.cfg
+        gate = math.radians(cfg.gate_deg)
+        hit_ids: set[int] = set()
+        for det in sorted(accepted, key=lambda d: -d.confidence):
+            best, best_d = None, gate
+            for tr in self.tracks.values():
+                if tr.track_id in hit_ids:
+                    continue
+                d = angular_distance_rad(tr.az_rad, tr.el_rad, det.az_rad, det.el_rad)
+                if d <= best_d:
+                    best, best_d = tr, d
+            if best is None:
+                best = Track(self._next_id, t_us, t_us, det.az_rad, det.el_rad, det.freq_hz)
+                self._next_id += 1
+                self.tracks[best.track_id] = best
+            best.az_rad, best.el_rad, best.freq_hz = det.az_rad, det.el_rad, det.freq_hz
+            best.last_seen_us = t_us
+            det.track_id = best.track_id
+            hit_ids.add(best.track_id)
+        newly: list[Track] = []
+        for tid in list(self.tracks):
+            tr = self.tracks[tid]
+            hit = tid in hit_ids
+            tr.hits.append(hit)
+            tr.n_hits += int(hit)
+            while len(tr.hits) > cfg.confirm_n:
+                tr.hits.popleft()
+            if not tr.confirmed and sum(tr.hits) >= cfg.confirm_m:
+                tr.confirmed_us = t_us
+                newly.append(tr)
+            if t_us - tr.last_seen_us > cfg.timeout_us:
+                self.ended.append(self.tracks.pop(tid))
+        return newly
+
+    def all_tracks(self) -> list[Track]:
+        return sorted([*self.ended, *self.tracks.values()], key=lambda t: t.track_id)
+
+
+class EventRadar:
+    """SAGE + CHG-LISTA + tracking, one window per :meth:`process` call.
+
+    Args:
+        camera: the calibrated camera.
+        config: detector parameters; ``sage`` the scene memory's.
+        verifier: anything with ``verify_events`` and ``threshold`` (default: the shipped
+            CHG-LISTA, ``HarmonicVerifier.pretrained()``).
+    """
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        config: PipelineConfig | None = None,
+        *,
+        sage: SageConfig | None = None,
+        verifier: Verifier | None = None,
+    ) -> None:
+        self.camera = camera
+        self.cfg = config or PipelineConfig()
+        self.memory = SceneMemory(camera, sage)
+        if verifier is None:
+            from er_core.chg import HarmonicVerifier
+
+            verifier = HarmonicVerifier.pretrained()
+        self.verifier = verifier
+        self.threshold = float(
+            verifier.threshold if self.cfg.threshold is None else self.cfg.threshold
+        )
+        self.tracker = Tracker(self.cfg.tracker)
+        self.last_candidates: list[Candidate] = []
+
+    def reset(self) -> None:
+        """Forget the scene memory and all tracks (a new recording or episode)."""
+        self.memory.reset()
+        self.tracker.reset()
+        self.last_candidates = []
+
+    @property
+    def tracks(self) -> list[Track]:
+        """Every track so far (live and ended), by id."""
+        return self.tracker.all_tracks()
+
+    def process(
+        self,
+        events: np.ndarray,
+        poses: PoseTrack,
+        *,
+        t0_us: int | None = None,
+        t1_us: int | None = None,
+    ) -> list[Detection]:
+        """Detections of one window (all verified candidates, ranked by support)."""
+        cands = self.memory.process(events, poses, t0_us=t0_us, t1_us=t1_us)
+        cands = cands[: self.cfg.max_verified]
+        self.last_candidates = cands
+        t_ref = self.memory.t_us
+        if not cands:
+            self._track(t_ref, [])
+            return []
+        w0 = int(events["t"][0]) if t0_us is None and events.size else int(t0_us or 0)
+        w1 = int(events["t"][-1]) + 1 if t1_us is None and events.size else int(t1_us or w0 + 1)
+        res = self.verifier.verify_events([c.roi_t_us for c in cands], w0, w1 - w0)
+        dets = []
+        for k, c in enumerate(cands):
+            f = float(res.freq_hz[k])
+            conf = float(res.confidence[k])
+            if self.cfg.frequency_gate_hz is not None:
+                lo, hi = self.cfg.frequency_gate_hz
+                if not (lo <= f <= hi):
+                    continue
+            dets.append(
+                Detection(
+                    bbox=c.bbox,
+                    az_rad=c.az_rad,
+                    el_rad=c.el_rad,
+                    t_us=c.t_us,
+                    freq_hz=f,
+                    confidence=conf,
+                    support=c.support,
+                    accepted=conf >= self.threshold,
+                )
+            )
+        self._track(t_ref, [d for d in dets if d.accepted])
+        return dets
+
+    def _track(self, t_us: int | None, accepted: list[Detection]) -> None:
+        if t_us is None:
+            return
+        self.tracker.update(t_us, accepted)
+        tc = self.cfg.tracker
+        radius = tc.protect_radius_px * self.camera.ifov_rad
+        for tr in self.tracker.tracks.values():
+            if tr.confirmed and tr.last_seen_us == t_us:
+                self.memory.protect(tr.az_rad, tr.el_rad, radius, t_us + tc.protect_hold_us)
+
+    def run(
+        self, events: np.ndarray, poses: PoseTrack, *, progress: bool = False
+    ) -> Iterator[tuple[int, list[Detection]]]:
+        """Iterate a whole recording window by window: yields ``(t0_us, detections)``."""
+        w = self.cfg.window_us
+        if events.size == 0:
+            return
+        t_start = max(int(events["t"][0]), poses.t0_us)
+        t_start -= (t_start - poses.t0_us) % w
+        windows: Iterable = iter_windows(events, w, t0_us=t_start, t1_us=poses.t1_us)
+        if progress:
+            windows = _progress(windows, max(1, -(-(poses.t1_us - t_start) // w)))
+        for t0, ev in windows:
+            yield t0, self.process(ev, poses, t0_us=t0, t1_us=t0 + w)
+
+
+def _progress(it: Iterable, total: int) -> Iterator:
+    """A minimal text progress bar on stderr (tqdm when installed)."""
+    try:
+        from tqdm import tqdm
+
+        yield from tqdm(it, total=total, unit="win")
+        return
+    except ImportError:
+        pass
+    import sys
+
+    for k, item in enumerate(it, 1):
+        if k % 10 == 0 or k == total:
+            sys.stderr.write(f"\r{k}/{total} windows")
+            sys.stderr.flush()
+        yield item
+    sys.stderr.write("\n")
