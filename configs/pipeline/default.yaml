@@ -5,8 +5,8 @@ sage:
   max_rotation_err_px: 0.75     # fast-path pose error bound (one rotation per sub-window) [px]
   grid:
     cell_deg: 0.03              # fine equal-area memory cell side [deg] (3.2 px at 30 mm)
-    field_az_deg: [-45.0, 45.0] # field of regard, azimuth [deg]
-    field_el_deg: [-3.0, 15.0]  # field of regard, elevation [deg]
+    field_az_deg: [-180.0, 180.0] # field of regard, azimuth [deg] (memory pages are only
+    field_el_deg: [-10.0, 30.0]   # field of regard, elevation [deg]  resident where looked)
     coarse_deg: 0.25            # coverage / polar readout cell [deg]
   persistence:
     bin_us: 10000               # short time bin [us]
@@ -41,10 +41,10 @@ chg:  # CHG-LISTA harmonic verifier (er_core.chg.config.ChgConfig)
   min_events: 8              # fewer ROI events -> zero confidence [events]
   f_min_hz: 40.0             # lowest candidate fundamental [Hz]
   f_max_hz: 800.0            # highest candidate fundamental [Hz]
-  f_step_hz: 4.0             # grid spacing [Hz] (a 100 ms window resolves ~10 Hz)
+  f_step_hz: 5.0             # grid spacing [Hz] (a 100 ms window resolves ~10 Hz)
   harmonics: [1, 2, 3]       # harmonic set H [-]
   harmonic_weight_power: 1.0 # w_h = h ** -power in the group score [-]
-  m_sketch: 320              # M rows of the sparse binary sketch [-]
+  m_sketch: 480              # M rows of the sparse binary sketch [-]
   sketch_ones_per_column: 1  # non-zeros per column of Phi, balanced rows [-]
   sketch_seed: 0             # seed of Phi [-]
   n_layers: 8                # K unfolded LISTA layers [-]

@@ -14,8 +14,8 @@ from er_core.config import load_section
 @dataclass(frozen=True)
 class GridConfig:
     cell_deg: float = 0.03  # fine memory cell side [deg] (3.2 px of the default camera)
-    field_az_deg: tuple[float, float] = (-45.0, 45.0)  # field of regard, azimuth [deg]
-    field_el_deg: tuple[float, float] = (-3.0, 15.0)  # field of regard, elevation [deg]
+    field_az_deg: tuple[float, float] = (-180.0, 180.0)  # field of regard, azimuth [deg]
+    field_el_deg: tuple[float, float] = (-10.0, 30.0)  # field of regard, elevation [deg]
     coarse_deg: float = 0.25  # coverage / polar-readout cell [deg]
 
     def __post_init__(self) -> None:

@@ -114,6 +114,36 @@ class PolarGrid:
         idx[~inside] = -1
         return idx
 
+    def cells_near(self, ray_W: np.ndarray, radius_rad: float) -> np.ndarray:
+        """Flat indices of the cells whose centre lies within ``radius_rad`` of a unit ray;
+        only the az/el block around it is examined, so the cost follows the radius, not the
+        field of regard."""
+        az_c = math.atan2(ray_W[0], ray_W[2])
+        el_c = math.asin(max(-1.0, min(1.0, -ray_W[1])))
+        el_lo, el_hi = el_c - radius_rad, el_c + radius_rad
+        r0 = max(0, math.floor((self.el1 - el_hi) / self.d_el))
+        r1 = min(self.n_el, math.ceil((self.el1 - el_lo) / self.d_el))
+        if r1 <= r0:
+            return np.zeros(0, np.int64)
+        widest = max(abs(el_lo), abs(el_hi))
+        if widest >= math.pi / 2 - 1e-9:
+            cols = np.arange(self.n_az)
+        else:
+            half = radius_rad / math.cos(widest)
+            if 2 * half >= 2 * math.pi:
+                cols = np.arange(self.n_az)
+            else:
+                c_mid = math.fmod(az_c - self.az0, 2 * math.pi) % (2 * math.pi) / self.d_az
+                c0 = math.floor(c_mid - half / self.d_az) - 1
+                c1 = math.ceil(c_mid + half / self.d_az) + 1
+                cols = np.arange(c0, c1 + 1)
+                if self.span_az >= 2 * math.pi - 1e-9:
+                    cols = np.unique(np.mod(cols, self.n_az))
+                else:
+                    cols = cols[(cols >= 0) & (cols < self.n_az)]
+        block = (np.arange(r0, r1)[:, None] * self.n_az + cols[None, :]).ravel()
+        return block[self.rays_W[block] @ ray_W >= math.cos(radius_rad)]
+
 
 def _rel_az(az: np.ndarray, az0: float, span: float) -> np.ndarray:
     """Azimuth relative to the field's start [rad], float32; wraps only when the field

@@ -7,14 +7,16 @@ numba is used when importable; the numpy version is the reference the tests comp
 and the fallback.
 
 Cell state (uint64): low 32 bits = bins in which the cell fired, bit k = k bins before the
-newest bin; high 32 bits = that newest bin + 2**31.
+newest bin; high 32 bits = that newest bin + 2**30. A cell that never fired is all zeros, so
+the memory arrays start as untouched zero pages: a 360-degree field of regard costs resident
+memory only where the camera has looked.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-OFFSET = 2**31
+OFFSET = 2**30
 LOW = np.uint64(0xFFFFFFFF)
 
 

@@ -42,7 +42,7 @@ from er_core.pose import PoseTrack, bearing_of, ray_of_bearing, sub_window_us
 from er_core.sage.config import SageConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
-from er_core.sage.kernels import update_cells, world_directions
+from er_core.sage.kernels import OFFSET, update_cells, world_directions
 from er_core.sage.proposal import find_components, project_pinhole
 
 READOUT_CHANNELS = ("events", "persistence", "transient", "since_observed_s", "observed")
@@ -51,8 +51,8 @@ the memory explained as background (0..1), decayed candidate (transient) support
 [events/s/cell], time since the cell was last in view [s] (capped), and whether it has ever
 been in view (0/1)."""
 
-_NEVER = np.int32(-(2**30))
-_OFFSET = np.int64(2**31)
+_NEVER = np.int32(-OFFSET)  # "never" as a bin: encodes as 0 in the packed state
+_OFFSET = np.int64(OFFSET)
 _LOW = np.uint64(0xFFFFFFFF)
 
 
@@ -162,21 +162,22 @@ class SceneMemory:
         # (cells,) uint64 per cell, one memory access per event: the low 32 bits are the bins
         # in which the cell fired (bit k = k bins before the newest), the high 32 bits that
         # newest bin (offset by 2**31).
-        self._state = np.full(n, _pack(np.int64(_NEVER), np.uint32(0)), np.uint64)
+        self._state = np.zeros(n, np.uint64)  # == _pack(_NEVER, 0): zero pages until touched
         # (cells,) event count scaled by exp(+t/tau) from _count_ref_us: decay costs nothing
         # per event (a scalar-weight add.at), and reading multiplies by exp(-t/tau).
         self._count = np.zeros(n, np.float32)
         self._count_ref_us: int | None = None
-        # (cells,) bin until which the cell stays out of the background; _NEVER = never
-        # protected (a first proposal may protect it), anything else = protected before
-        self._protect_until = np.full(n, _NEVER, np.int32)
+        # (cells,) bin until which the cell stays out of the background, stored minus _NEVER
+        # so that 0 = never protected (a first proposal may protect it)
+        self._protect = np.zeros(n, np.int32)
         # (coarse,) bins observed while moving: bit k = k bins before _bin_done
         self._obs = np.zeros(nc, np.uint32)
         self._last_observed_us = np.full(nc, np.iinfo(np.int64).min, np.int64)  # (coarse,)
         self._rd_events = np.zeros(nc, np.float32)
         self._rd_background = np.zeros(nc, np.float32)
         self._rd_transient = np.zeros(nc, np.float32)
-        self._rd_t_us: int | None = None
+        self._rd_t_us: int | None = None  # newest window booked in the readout
+        self._rd_ref_us: int | None = None  # reference time of the readout sums' scaling
         self._t_origin_us: int | None = None
         self._bin_done: int | None = None  # newest bin whose coverage is booked
         self.hot = HotPixelMap(self.camera.width, self.camera.height, self.cfg.hot_pixels)
@@ -221,7 +222,7 @@ class SceneMemory:
         moving_bins = self._moving_bins(poses, b_first, b_last)  # (nb,) bool
         moving = moving_bins[np.clip(ev_bin - b_first, 0, moving_bins.size - 1)]
         p_prior, known = self._persistence(c_safe, np.where(coarse >= 0, coarse, 0), b_first - 1)
-        protected = self._protect_until[c_safe] >= ev_bin
+        protected = self._protect_until(c_safe) >= ev_bin
         explained = in_field & known & (p_prior >= pc.background_ratio) & moving & ~protected & ~hot
         prop = np.flatnonzero(~explained & ~hot)
 
@@ -253,11 +254,11 @@ class SceneMemory:
         hold = pc.bin_us and max(1, self.cfg.proposal.protect_hold_us // pc.bin_us)
         if candidates:
             cc = cells[in_cand & in_field]
-            fresh = cc[self._protect_until[cc] == _NEVER]
-            self._protect_until[fresh] = b_last + hold
+            fresh = cc[self._protect[cc] == 0]
+            self._protect[fresh] = b_last + hold - _NEVER
         # protected now: before this window, or freshly by this window's candidates
         if candidates:
-            protected = self._protect_until[c_safe] >= ev_bin
+            protected = self._protect_until(c_safe) >= ev_bin
         absorb = in_field & ~hot & ~protected
         self._update_cells(cells[absorb], _subset_bounds(w.bounds, absorb), b_first, b_last)
         self._book_coverage(poses, b_first, b_last, moving_bins)
@@ -340,6 +341,10 @@ class SceneMemory:
         )
 
     # ----------------------------------------------------------------- internals
+    def _protect_until(self, cells: np.ndarray) -> np.ndarray:
+        """(n,) int64 bin until which the cells are protected (_NEVER if never)."""
+        return self._protect[cells].astype(np.int64) + _NEVER
+
     def _moving_bins(self, poses: PoseTrack, b_first: int, b_last: int) -> np.ndarray:
         """(nb,) bool: the camera's angular rate at each bin's midpoint exceeds the moving
         rate (rates of the pose samples' intervals)."""
@@ -400,9 +405,7 @@ class SceneMemory:
         axis /= np.linalg.norm(axis)
         spread = float(np.arccos(np.clip(R[:, :, 2] @ axis, -1, 1)).max())
         margin = 1.5 * (self.coarse.d_az + self.coarse.d_el)
-        near = np.flatnonzero(
-            self.coarse.rays_W @ axis >= math.cos(self._half_diag_rad + spread + margin)
-        )
+        near = self.coarse.cells_near(axis, self._half_diag_rad + spread + margin)
         rays = self.coarse.rays_W[near]
         K = cam.K
         # a coarse cell counts as in view when any part of it is (centre within half a cell)
@@ -435,19 +438,25 @@ class SceneMemory:
         in_cand: np.ndarray,
         valid: np.ndarray,
     ) -> None:
+        """Add this window's events to the readout's decayed sums. The sums are kept scaled
+        by exp(+t/tau) from ``_rd_ref_us`` (as the cell counts are), so a window costs only
+        its own events, not a pass over the whole field of regard."""
         tau = self.cfg.persistence.readout_tau_s
-        dt = 0.0 if self._rd_t_us is None else max(0.0, (t_us - self._rd_t_us) * 1e-6)
-        f = np.float32(math.exp(-dt / tau))
-        gain = np.float32(1.0 / tau)  # decayed sums of events become rates [events/s]
+        if self._rd_ref_us is None:
+            self._rd_ref_us = t_us
+        g = (t_us - self._rd_ref_us) * 1e-6 / tau
+        if g > 40.0:  # renormalise before float32 overflows
+            for arr in (self._rd_events, self._rd_background, self._rd_transient):
+                arr *= np.float32(math.exp(-g))
+            self._rd_ref_us, g = t_us, 0.0
+        w = np.float32(math.exp(g) / tau)  # decayed event sums become rates [events/s]
         ok = (coarse >= 0) & valid
-        n = self.coarse.size
         for arr, sel in (
             (self._rd_events, ok),
             (self._rd_background, ok & explained),
             (self._rd_transient, ok & in_cand),
         ):
-            arr *= f
-            arr += gain * np.bincount(coarse[sel], minlength=n).astype(np.float32)
+            np.add.at(arr, coarse[sel], w)
         self._rd_t_us = t_us
 
     # ----------------------------------------------------------------- feedback and queries
@@ -463,14 +472,14 @@ class SceneMemory:
         idx = self.grid.index(az_rad + daz[inside], el_rad + del_[inside])
         idx = np.unique(idx[idx >= 0])
         until = np.int32(self._bin(until_us))
-        self._protect_until[idx] = np.maximum(self._protect_until[idx], until)
+        self._protect[idx] = np.maximum(self._protect[idx], until - _NEVER)
 
     def release(self, candidate: Candidate) -> None:
         """Let a rejected candidate's cells be absorbed as background from now on."""
         if self.t_us is None:
             return
         idx = self.grid.index(*self._ray_bearing_box(candidate))
-        self._protect_until[idx[idx >= 0]] = _NEVER + 1  # past, and not re-protected
+        self._protect[idx[idx >= 0]] = 1  # in the past, and never re-protected by proposals
 
     def _ray_bearing_box(self, c: Candidate) -> tuple[np.ndarray, np.ndarray]:
         r = max(c.extent_px, 1) * self.camera.ifov_rad
@@ -528,14 +537,18 @@ class SceneMemory:
         return out
 
     def _channel(self, name: str, since_cap_s: float) -> np.ndarray:
+        scale = np.float32(0.0)
+        if self._rd_ref_us is not None and self._rd_t_us is not None:
+            tau = self.cfg.persistence.readout_tau_s
+            scale = np.float32(math.exp(-(self._rd_t_us - self._rd_ref_us) * 1e-6 / tau))
         if name == "events":
-            return self._rd_events
+            return self._rd_events * scale
         if name == "persistence":
             return np.where(
                 self._rd_events > 0, self._rd_background / np.maximum(self._rd_events, 1e-9), 0
             ).astype(np.float32)
         if name == "transient":
-            return self._rd_transient
+            return self._rd_transient * scale
         seen = self._last_observed_us > np.iinfo(np.int64).min
         if name == "observed":
             return seen.astype(np.float32)

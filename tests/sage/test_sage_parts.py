@@ -13,6 +13,7 @@ from er_core.sage.config import HotPixelConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
 from er_core.sage.kernels import (
+    OFFSET,
     update_cells,
     update_cells_numpy,
     world_directions,
@@ -65,11 +66,11 @@ def test_polar_grid_orientation():
 def test_numba_update_equals_numpy_reference():
     rng = np.random.default_rng(0)
     n_cells = 5000
-    s1 = np.full(n_cells, np.uint64((-(2**30) + 2**31) << 32), np.uint64)
+    s1 = np.zeros(n_cells, np.uint64)  # never fired
     s1[:100] = rng.integers(0, 2**62, 100).astype(np.uint64)  # arbitrary older history
     c1 = rng.random(n_cells).astype(np.float32)
     s2, c2 = s1.copy(), c1.copy()
-    s1[:100] = (s1[:100] & np.uint64(0xFFFFFFFF)) | (np.uint64(2**31 + 5) << np.uint64(32))
+    s1[:100] = (s1[:100] & np.uint64(0xFFFFFFFF)) | (np.uint64(OFFSET + 5) << np.uint64(32))
     s2[:100] = s1[:100]
     for b_first, b_last in ((10, 19), (20, 25), (70, 79)):
         n = 3000
@@ -172,3 +173,14 @@ def test_seed_labelling_matches_dilate_and_connected_components():
         # the same partition: labels map one to one
         pairs = np.unique(np.stack([fast[ref > 0], ref[ref > 0]]), axis=1)
         assert pairs.shape[1] == n_ref
+
+
+def test_cells_near_equals_brute_force():
+    for field_az in ((-math.pi, math.pi), (math.radians(-45), math.radians(45))):
+        g = PolarGrid(field_az, (math.radians(-10), math.radians(30)), math.radians(0.25))
+        for az, el, r in ((0.0, 0.05, 0.12), (math.radians(179), 0.3, 0.1), (0.7, 0.5, 0.2)):
+            ray = np.array(
+                [math.cos(el) * math.sin(az), -math.sin(el), math.cos(el) * math.cos(az)]
+            )
+            brute = np.flatnonzero(g.rays_W @ ray >= math.cos(r))
+            assert np.array_equal(np.sort(g.cells_near(ray, r)), brute)
