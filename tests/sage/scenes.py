@@ -70,6 +70,7 @@ def scan_scene(
     target_rate_deg_s: float = 0.3,
     target_radius_px: float = 2.0,
     target_flicker_ev_s: float = 3000.0,
+    target_blade_hz: float | None = None,
     target_events_per_px: float = 1.0,
     edge_events_per_px: float = 0.15,
     noise_hz_px: float = 0.2,
@@ -110,7 +111,15 @@ def scan_scene(
     t_sweep = _moving_times(
         rng, 2 * target_radius_px * per_rad * target_events_per_px, rate_fn, dur_us
     )
-    t_flick = rng.integers(0, dur_us, rng.poisson(target_flicker_ev_s * duration_s))
+    if target_blade_hz is None:  # unstructured flicker
+        t_flick = rng.integers(0, dur_us, rng.poisson(target_flicker_ev_s * duration_s))
+    else:  # a blade-pass pulse train: pulses with missing cycles, jittered events
+        period_us = 1e6 / target_blade_hz
+        pulses = np.arange(0, dur_us, period_us)
+        pulses = pulses[rng.random(pulses.size) > 0.15]
+        per_pulse = rng.poisson(target_flicker_ev_s / target_blade_hz, pulses.size)
+        t_flick = np.repeat(pulses, per_pulse) + rng.normal(0, 0.04 * period_us, per_pulse.sum())
+        t_flick = np.clip(np.round(t_flick), 0, dur_us - 1).astype(np.int64)
     t = np.concatenate([t_sweep, t_flick])
     r = target_radius_px * cam.ifov_rad
     rho = r * np.sqrt(rng.uniform(0, 1, t.size))
