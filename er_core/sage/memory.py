@@ -42,7 +42,7 @@ from er_core.pose import PoseTrack, bearing_of, ray_of_bearing, sub_window_us
 from er_core.sage.config import SageConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
-from er_core.sage.kernels import OFFSET, update_cells, world_directions
+from er_core.sage.kernels import OFFSET, Scratch, update_cells, world_directions
 from er_core.sage.proposal import find_components, project_pinhole
 
 READOUT_CHANNELS = ("events", "persistence", "transient", "since_observed_s", "observed")
@@ -153,6 +153,7 @@ class SceneMemory:
         self.grid = SphereGrid(az, el, math.radians(g.cell_deg))
         self.coarse = PolarGrid(az, el, math.radians(g.coarse_deg))
         self._half_diag_rad = 0.5 * math.hypot(camera.hfov_rad, camera.vfov_rad)
+        self._scratch = Scratch()
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -170,8 +171,9 @@ class SceneMemory:
         # (cells,) bin until which the cell stays out of the background, stored minus _NEVER
         # so that 0 = never protected (a first proposal may protect it)
         self._protect = np.zeros(n, np.int32)
-        # (coarse,) bins observed while moving: bit k = k bins before _bin_done
-        self._obs = np.zeros(nc, np.uint32)
+        # (coarse,) bins observed while moving, packed like the cell state (bit k = k bins
+        # before the cell's newest observed bin); only cells in view are touched per bin
+        self._obs = np.zeros(nc, np.uint64)
         self._last_observed_us = np.full(nc, np.iinfo(np.int64).min, np.int64)  # (coarse,)
         self._rd_events = np.zeros(nc, np.float32)
         self._rd_background = np.zeros(nc, np.float32)
@@ -228,7 +230,7 @@ class SceneMemory:
 
         # --- proposal on a motion-compensated image
         uv = project_pinhole(w.dirs_W[:, prop], R_ref, cam.K)
-        comps = find_components(uv, cam.width, cam.height, self.cfg.proposal)
+        comps = find_components(uv, cam.width, cam.height, self.cfg.proposal, self._scratch)
         candidates: list[Candidate] = []
         in_cand = np.zeros(events.size, bool)
         for comp in comps:
@@ -364,7 +366,8 @@ class SceneMemory:
         pc = self.cfg.persistence
         last_bin, fired = _unpack(self._state[cells])
         fired = _aligned(fired, b_now - last_bin)
-        obs = _aligned(self._obs[coarse], np.full(1, b_now - (self._bin_done or 0)))
+        last_obs, obs = _unpack(self._obs[coarse])
+        obs = _aligned(obs, b_now - last_obs)
         obs &= np.uint32((1 << pc.n_bins) - 1)
         n_obs = np.bitwise_count(obs)
         p = np.bitwise_count(fired & obs).astype(np.float32) / np.maximum(n_obs, 1)
@@ -396,8 +399,6 @@ class SceneMemory:
         start = b_first if self._bin_done is None else max(b_first, self._bin_done + 1)
         if start > b_last:
             return
-        if self._bin_done is not None:  # age the ring to the bin before `start`
-            self._obs = _aligned(self._obs, np.full(1, start - 1 - self._bin_done))
         mids = self._t_origin_us + pc.bin_us * np.arange(start, b_last + 1) + pc.bin_us // 2
         mids = np.clip(mids, poses.t0_us, poses.t1_us)
         R = poses.at(mids)  # (nb, 3, 3)
@@ -413,8 +414,6 @@ class SceneMemory:
         tol = 0.02 * self.coarse.d_el
         R_seen, seen = None, near[:0]
         for i, b in enumerate(range(start, b_last + 1)):
-            if i or self._bin_done is not None:
-                self._obs <<= np.uint32(1)
             if R_seen is None or np.abs(R[i] - R_seen).max() > tol:
                 R_seen = R[i]
                 rc = rays @ R[i]
@@ -427,7 +426,8 @@ class SceneMemory:
                 seen = near[vis]
             self._last_observed_us[seen] = int(mids[i])
             if moving_bins[b - b_first]:
-                self._obs[seen] |= np.uint32(1)
+                last_obs, bits = _unpack(self._obs[seen])
+                self._obs[seen] = _pack(np.full(1, b), _aligned(bits, b - last_obs) | np.uint32(1))
         self._bin_done = b_last
 
     def _update_readout(

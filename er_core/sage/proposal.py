@@ -15,11 +15,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from er_core.sage.config import ProposalConfig
-from er_core.sage.kernels import label_seeds
+from er_core.sage.kernels import Scratch, cluster_cells
 
 
 @dataclass(frozen=True)
@@ -47,7 +46,11 @@ def project_pinhole(dirs_W: np.ndarray, R_WC: np.ndarray, K: np.ndarray) -> np.n
 
 
 def find_components(
-    uv: np.ndarray, width: int, height: int, cfg: ProposalConfig
+    uv: np.ndarray,
+    width: int,
+    height: int,
+    cfg: ProposalConfig,
+    scratch: Scratch | None = None,
 ) -> list[Component]:
     """Supported clusters of events at reference-image coordinates ``uv`` (2, n).
 
@@ -76,21 +79,18 @@ def find_components(
     inside = ok & (ui >= x_lo) & (ui < x_hi) & (vi >= y_lo) & (vi < y_hi)
     lin = ((vi - y_lo) // c) * cw + (ui - x_lo) // c
     lin_in = lin[inside]
-    img = np.bincount(lin_in, minlength=cw * ch).astype(np.float32).reshape(ch, cw)
     b = max(1, -(-cfg.box_px // c))
-    box = cv2.boxFilter(img, -1, (b, b), normalize=False, borderType=cv2.BORDER_CONSTANT)
     mu = float(lin_in.size) * b * b / float(cw * ch)
     thr = max(float(cfg.min_box_events), mu + cfg.noise_sigma * math.sqrt(mu))
-    seed_idx = np.flatnonzero(((box >= thr - 1e-3) & (img > 0)).ravel())
-    if seed_idx.size == 0:
+    # seeds = occupied cells with a dense box, dilated by one cell and 8-connected
+    cell_label, n_comp, seed_idx, seed_lab = cluster_cells(lin_in, cw, ch, b, thr, scratch)
+    if n_comp == 0:
         return []
-    labels, n_comp = label_seeds(seed_idx, cw, ch)  # seeds dilated by one cell, 8-connected
     n_lab = n_comp + 1
     ev_label = np.zeros(n, np.int64)
-    ev_label[inside] = labels[lin_in]
+    ev_label[inside] = cell_label
     support = np.bincount(ev_label, minlength=n_lab)
     # extent of each component's dilated seed region [px]
-    seed_lab = labels[seed_idx]
     rows, cols = np.divmod(seed_idx, cw)
     span = np.zeros((n_lab, 4), np.int64)
     span[:, 0] = span[:, 2] = np.iinfo(np.int64).max

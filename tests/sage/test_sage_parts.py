@@ -159,20 +159,22 @@ def test_memory_uses_its_config():
     assert mem.grid.n_rows == 50
 
 
-def test_seed_labelling_matches_dilate_and_connected_components():
-    from er_core.sage.kernels import label_seeds, label_seeds_cv2
+def test_compiled_clustering_matches_box_filter_dilate_and_connected_components():
+    from er_core.sage.kernels import Scratch, cluster_cells, cluster_cells_numpy
 
     rng = np.random.default_rng(7)
-    cw, ch = 90, 60
-    for density in (0.01, 0.05, 0.2):
-        seed_idx = np.flatnonzero(rng.random(cw * ch) < density)
-        fast, n_fast = label_seeds(seed_idx, cw, ch)
-        ref, n_ref = label_seeds_cv2(seed_idx, cw, ch)
-        assert n_fast == n_ref
+    cw, ch = 120, 70
+    scratch = Scratch()
+    for n, box, thr in ((2000, 3, 4.0), (6000, 2, 3.0), (15000, 3, 8.0), (500, 1, 1.0)):
+        lin = np.concatenate([rng.integers(0, cw * ch, n), np.full(40, 35 * cw + 60)])
+        fast, n_fast, seeds_f, _ = cluster_cells(lin, cw, ch, box, thr, scratch)
+        ref, n_ref, seeds_r, _ = cluster_cells_numpy(lin, cw, ch, box, thr)
+        assert n_fast == n_ref and np.array_equal(seeds_f, seeds_r)
         assert np.array_equal(fast > 0, ref > 0)
-        # the same partition: labels map one to one
         pairs = np.unique(np.stack([fast[ref > 0], ref[ref > 0]]), axis=1)
-        assert pairs.shape[1] == n_ref
+        assert pairs.shape[1] == n_ref  # the same partition, numbered differently
+        # the scratch buffers are restored for the next window
+        assert not scratch.count.any() and not scratch.label.any() and (scratch.slot == -1).all()
 
 
 def test_cells_near_equals_brute_force():
