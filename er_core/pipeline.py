@@ -21,7 +21,7 @@ from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -30,6 +30,10 @@ from er_core.config import load_section
 from er_core.events import iter_windows
 from er_core.pose import PoseTrack
 from er_core.sage import Candidate, SageConfig, SceneMemory
+from er_core.sage.baselines import FrameProposer, TileProposer
+
+PROPOSERS = {"adaptive": SceneMemory, "frame": FrameProposer, "tile": TileProposer}
+"""Proposal stages by name: SAGE (``adaptive``) and the ablation's two baselines."""
 
 
 class Verifier(Protocol):
@@ -60,6 +64,7 @@ class PipelineConfig:
     max_verified: int = 32  # candidates verified per window (SAGE ranks by support)
     threshold: float | None = None  # accept confidence >= this; None: the verifier's own
     frequency_gate_hz: tuple[float, float] | None = None  # ablation only: drop off-band
+    proposal: Literal["adaptive", "frame", "tile"] = "adaptive"  # ablation: proposal stage
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
     @classmethod
@@ -182,7 +187,11 @@ class EventRadar:
     ) -> None:
         self.camera = camera
         self.cfg = config or PipelineConfig()
-        self.memory = SceneMemory(camera, sage)
+        if self.cfg.proposal not in PROPOSERS:
+            raise ValueError(
+                f"unknown proposal {self.cfg.proposal!r} (valid: {', '.join(PROPOSERS)})"
+            )
+        self.memory = PROPOSERS[self.cfg.proposal](camera, sage)
         if verifier is None:
             from er_core.chg import HarmonicVerifier
 
