@@ -57,6 +57,35 @@ def _train_verifier(argv: list[str]) -> int:
     return train_main(argv)
 
 
+@command("simulate", "write a synthetic recording (events + poses + labels) from a scenario")
+def _simulate(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="eventradar simulate")
+    parser.add_argument(
+        "--scenario", default="default", help="scenario YAML path or name in configs/scenarios"
+    )
+    parser.add_argument("--out", required=True, help="recording directory to create")
+    parser.add_argument("--duration", default="10s", help="e.g. 30s, 500ms (default 10s)")
+    parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    parser.add_argument("--format", choices=("npy", "h5"), default="npy", help="event file")
+    args = parser.parse_args(argv)
+    from er_core.config import ConfigError
+    from er_core.io.recording import parse_duration_us
+    from er_core.sim.config import load_scenario
+    from er_core.sim.record import simulate
+
+    try:
+        cfg = load_scenario(args.scenario)
+        duration_us = parse_duration_us(args.duration)
+        simulate(
+            cfg, args.out, duration_us, args.seed, events_format=args.format,
+            command=["eventradar", "simulate", *argv],
+        )  # fmt: skip
+    except (ConfigError, ValueError, FileExistsError, ImportError) as exc:
+        print(f"eventradar simulate: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):

@@ -1,0 +1,7 @@
+"""Synthetic world: a fast, frame-free event-camera simulator of long-range drones under
+active scanning (scene, targets, distractors, sensor, gimbal). See :mod:`er_core.sim.world`."""
+
+from er_core.sim.config import ScenarioConfig, load_scenario
+from er_core.sim.world import SyntheticWorld, Truth, camera_for
+
+__all__ = ["ScenarioConfig", "SyntheticWorld", "Truth", "camera_for", "load_scenario"]

@@ -1,0 +1,526 @@
+"""Compiled hot paths of the simulator, each with a plain numpy/Python reference for tests.
+
+Design notes. The kernels take *pre-drawn* random bits (``Generator.bit_generator.random_raw``)
+instead of drawing inside numba: all randomness stays in the one seeded
+``np.random.Generator`` (numba's own RNG would be a second, global stream), and the numpy
+references produce bit-identical output from the same bits, so a test can compare them
+exactly. One 64-bit word per edge event is split into 16-bit uniforms (along-edge
+position, time, threshold acceptance) and two 8-bit ones whose sum gives a triangular
+across-edge blur (same variance as the Gaussian PSF, no transcendental call): 1/65536 is
+0.001 px on a 64 px segment; 1/65536 of a sub-step stays below the 1 us quantisation for
+sub-steps up to 65 ms (longer ones, in slow linear motion, resolve 1.5 us).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_U16 = 1.0 / 65536.0
+_U8 = 1.0 / 256.0
+# uint64 constants: numba promotes uint64 (op) int64 to float64, so keep the bit arithmetic
+# in uint64 throughout
+_M16 = np.uint64(0xFFFF)
+_M8 = np.uint64(0xFF)
+_M11 = np.uint64(0x7FF)
+_M32 = np.uint64(0xFFFFFFFF)
+_S11 = np.uint64(11)
+_S16 = np.uint64(16)
+_S32 = np.uint64(32)
+_S40 = np.uint64(40)
+_S48 = np.uint64(48)
+_M12 = np.uint64(0xFFF)
+_ONE = np.uint64(1)
+_ST = np.uint64(25)  # packed event: time bits start here
+_BYPASS = np.uint64(1 << 24)  # packed event flag: skip the dead-time filter
+_SY = np.uint64(12)
+_SX = np.uint64(1)
+
+
+def accept_table(contrast: np.ndarray, c_lo: float) -> np.ndarray:
+    """(H, W) uint32 acceptance thresholds for thinning events drawn at threshold ``c_lo``.
+
+    An event drawn at the rate of the lowest threshold ``c_lo`` is kept at a pixel of
+    threshold ``C_p >= c_lo`` with probability ``c_lo / C_p`` (a 16-bit uniform ``< table``).
+    """
+    return np.minimum(np.floor(65536.0 * c_lo / contrast), 65536).astype(np.uint32)
+
+
+@numba.njit(cache=True, nogil=True)
+def edge_events_kernel(
+    seg: np.ndarray,  # (J, 8) float64: p0a(x, y), p1a, p0b, p1b [px]
+    t_a: np.ndarray,  # (J,) float64 sub-step start, relative to the window [us]
+    dt: np.ndarray,  # (J,) float64 sub-step length [us]
+    counts: np.ndarray,  # (J,) int64 events drawn per job
+    pol: np.ndarray,  # (J,) uint8 polarity
+    blur: np.ndarray,  # (J,) float64 half-width of the triangular across-edge blur [px]
+    raw: np.ndarray,  # (sum(counts),) uint64 random bits
+    acc_on: np.ndarray,  # (H, W) uint32 acceptance thresholds, ON
+    acc_off: np.ndarray,  # (H, W) uint32 acceptance thresholds, OFF
+    out: np.ndarray,  # (>= sum(counts),) uint64 packed events (see :func:`pack`)
+    kept: np.ndarray,  # (J,) int64, incremented by the events kept per job
+) -> int:
+    """Sample edge events over swept parallelograms; returns how many were kept."""
+    height, width = acc_on.shape
+    m = 0
+    r = 0
+    for j in range(counts.shape[0]):
+        n = counts[j]
+        if n == 0:
+            continue
+        x0a, y0a, x1a, y1a = seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3]
+        x0b, y0b, x1b, y1b = seg[j, 4], seg[j, 5], seg[j, 6], seg[j, 7]
+        ex, ey = x1a - x0a, y1a - y0a
+        norm = math.sqrt(ex * ex + ey * ey)
+        nx, ny = (-ey / norm, ex / norm) if norm > 0 else (0.0, 0.0)
+        acc = acc_on if pol[j] else acc_off
+        for _ in range(n):
+            bits = raw[r]
+            r += 1
+            u = ((bits & _M16) + 0.5) * _U16
+            s = (((bits >> _S16) & _M16) + 0.5) * _U16
+            v = ((((bits >> _S32) & _M8) + ((bits >> _S40) & _M8)) + 1.0) * _U8 - 1.0
+            a = bits >> _S48
+            off = blur[j] * v
+            xa = x0a + u * (x1a - x0a)
+            ya = y0a + u * (y1a - y0a)
+            xb = x0b + u * (x1b - x0b)
+            yb = y0b + u * (y1b - y0b)
+            x = xa + s * (xb - xa) + off * nx
+            y = ya + s * (yb - ya) + off * ny
+            xi = math.floor(x + 0.5)
+            yi = math.floor(y + 0.5)
+            if xi < 0 or yi < 0 or xi >= width or yi >= height:
+                continue
+            if a >= acc[int(yi), int(xi)]:
+                continue
+            t = np.uint64(math.floor(t_a[j] + s * dt[j]))
+            out[m] = (t << _ST) | (np.uint64(yi) << _SY) | (np.uint64(xi) << _SX) | pol[j]
+            kept[j] += 1
+            m += 1
+    return m
+
+
+def edge_events_reference(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off):
+    """Numpy reference of :func:`edge_events_kernel`: (packed events, kept per job)."""
+    height, width = acc_on.shape
+    j = np.repeat(np.arange(counts.size), counts)
+    s_ = seg[j]
+    ex, ey = s_[:, 2] - s_[:, 0], s_[:, 3] - s_[:, 1]
+    norm = np.sqrt(ex * ex + ey * ey)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nx = np.where(norm > 0, -ey / norm, 0.0)
+        ny = np.where(norm > 0, ex / norm, 0.0)
+    bits = raw.astype(np.uint64)
+    m16 = np.uint64(0xFFFF)
+    u = ((bits & m16).astype(np.float64) + 0.5) * _U16
+    s = (((bits >> np.uint64(16)) & m16).astype(np.float64) + 0.5) * _U16
+    m8 = np.uint64(0xFF)
+    v8 = ((bits >> np.uint64(32)) & m8) + ((bits >> np.uint64(40)) & m8)
+    v = (v8.astype(np.float64) + 1.0) * _U8 - 1.0
+    a = bits >> np.uint64(48)
+    off = blur[j] * v
+    xa = s_[:, 0] + u * (s_[:, 2] - s_[:, 0])
+    ya = s_[:, 1] + u * (s_[:, 3] - s_[:, 1])
+    xb = s_[:, 4] + u * (s_[:, 6] - s_[:, 4])
+    yb = s_[:, 5] + u * (s_[:, 7] - s_[:, 5])
+    xi = np.floor(xa + s * (xb - xa) + off * nx + 0.5)
+    yi = np.floor(ya + s * (yb - ya) + off * ny + 0.5)
+    inside = (xi >= 0) & (yi >= 0) & (xi < width) & (yi < height)
+    xc = np.where(inside, xi, 0).astype(np.intp)
+    yc = np.where(inside, yi, 0).astype(np.intp)
+    thr = np.where(pol[j] == 1, acc_on[yc, xc], acc_off[yc, xc])
+    keep = inside & (a < thr)
+    t = np.floor(t_a[j] + s * dt[j])[keep].astype(np.int64)
+    kept = np.bincount(j[keep], minlength=counts.size)
+    return pack(t, xi[keep], yi[keep], pol[j][keep]), kept
+
+
+@numba.njit(cache=True, nogil=True)
+def silhouette_kernel(
+    job: np.ndarray,  # (J, 8) float64: centre x, y at the sub-step start, displacement
+    #                   dx, dy over it [px], semi-axes a, b [px], t_a, dt [us]
+    side: np.ndarray,  # (J,) uint8: 1 = leading half of the outline, 0 = trailing
+    pol: np.ndarray,  # (J,) uint8 polarity of the job's events
+    counts: np.ndarray,  # (J,) int64 events drawn per job
+    blur: np.ndarray,  # (J,) float64 half-width of the triangular across-edge blur [px]
+    raw: np.ndarray,  # (sum(counts),) uint64 random bits
+    acc_on: np.ndarray,
+    acc_off: np.ndarray,
+    out: np.ndarray,  # uint64 packed events
+    kept: np.ndarray,  # (J,) int64, incremented per kept event
+) -> int:
+    """Moving-ellipse events: on the outline with density ~ |v . n| (exact for a rigid
+    ellipse in linear motion), i.e. outline angle ``theta0 + asin(2u - 1)`` (leading half)
+    or that plus pi (trailing half), ``theta0 = atan2(dy a, dx b)``."""
+    height, width = acc_on.shape
+    m = 0
+    r = 0
+    for j in range(counts.shape[0]):
+        n = counts[j]
+        if n == 0:
+            continue
+        cx, cy, dx, dy = job[j, 0], job[j, 1], job[j, 2], job[j, 3]
+        a, b, t_a, dt = job[j, 4], job[j, 5], job[j, 6], job[j, 7]
+        th0 = math.atan2(dy * a, dx * b) + (0.0 if side[j] else math.pi)
+        acc = acc_on if pol[j] else acc_off
+        for _ in range(n):
+            bits = raw[r]
+            r += 1
+            u = ((bits & _M16) + 0.5) * _U16
+            s = (((bits >> _S16) & _M16) + 0.5) * _U16
+            v = ((((bits >> _S32) & _M8) + ((bits >> _S40) & _M8)) + 1.0) * _U8 - 1.0
+            acc_bits = bits >> _S48
+            th = th0 + math.asin(2.0 * u - 1.0)
+            c, sn = math.cos(th), math.sin(th)
+            nx, ny = b * c, a * sn
+            nn = math.sqrt(nx * nx + ny * ny)
+            off = blur[j] * v / nn if nn > 0 else 0.0
+            x = cx + s * dx + a * c + off * nx
+            y = cy + s * dy + b * sn + off * ny
+            xi = math.floor(x + 0.5)
+            yi = math.floor(y + 0.5)
+            if xi < 0 or yi < 0 or xi >= width or yi >= height:
+                continue
+            if acc_bits >= acc[int(yi), int(xi)]:
+                continue
+            t = np.uint64(math.floor(t_a + s * dt))
+            out[m] = (t << _ST) | (np.uint64(yi) << _SY) | (np.uint64(xi) << _SX) | pol[j]
+            kept[j] += 1
+            m += 1
+    return m
+
+
+def silhouette_reference(job, side, pol, counts, blur, raw, acc_on, acc_off):
+    """Numpy reference of :func:`silhouette_kernel`: (packed events, kept per job)."""
+    height, width = acc_on.shape
+    j = np.repeat(np.arange(counts.size), counts)
+    g = job[j]
+    bits = raw.astype(np.uint64)
+    m16, m8 = np.uint64(0xFFFF), np.uint64(0xFF)
+    u = ((bits & m16).astype(np.float64) + 0.5) * _U16
+    s = (((bits >> np.uint64(16)) & m16).astype(np.float64) + 0.5) * _U16
+    v8 = ((bits >> np.uint64(32)) & m8) + ((bits >> np.uint64(40)) & m8)
+    v = (v8.astype(np.float64) + 1.0) * _U8 - 1.0
+    acc_bits = bits >> np.uint64(48)
+    a, b = g[:, 4], g[:, 5]
+    th0 = np.arctan2(g[:, 3] * a, g[:, 2] * b) + np.where(side[j] == 1, 0.0, np.pi)
+    th = th0 + np.arcsin(2.0 * u - 1.0)
+    c, sn = np.cos(th), np.sin(th)
+    nx, ny = b * c, a * sn
+    nn = np.sqrt(nx * nx + ny * ny)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        off = np.where(nn > 0, blur[j] * v / nn, 0.0)
+    xi = np.floor(g[:, 0] + s * g[:, 2] + a * c + off * nx + 0.5)
+    yi = np.floor(g[:, 1] + s * g[:, 3] + b * sn + off * ny + 0.5)
+    inside = (xi >= 0) & (yi >= 0) & (xi < width) & (yi < height)
+    xc = np.where(inside, xi, 0).astype(np.intp)
+    yc = np.where(inside, yi, 0).astype(np.intp)
+    thr = np.where(pol[j] == 1, acc_on[yc, xc], acc_off[yc, xc])
+    keep = inside & (acc_bits < thr)
+    t = np.floor(g[:, 6] + s * g[:, 7])[keep].astype(np.int64)
+    kept = np.bincount(j[keep], minlength=counts.size)
+    return pack(t, xi[keep], yi[keep], pol[j][keep]), kept
+
+
+@numba.njit(cache=True, inline="always")
+def _normal4(bits):
+    """Approximately standard normal from four 16-bit uniforms (Irwin-Hall, +-3.46 sigma)."""
+    u = (
+        ((bits & _M16) + 0.5)
+        + (((bits >> _S16) & _M16) + 0.5)
+        + (((bits >> _S32) & _M16) + 0.5)
+        + (((bits >> _S48) & _M16) + 0.5)
+    ) * _U16
+    return (u - 2.0) * 1.7320508075688772
+
+
+@numba.njit(cache=True, nogil=True)
+def pulse_kernel(
+    t_pass: np.ndarray,  # (P,) float64 pulse times [us, absolute]
+    counts: np.ndarray,  # (P,) int64 events per pulse
+    train: np.ndarray,  # (P,) int64 train of each pulse
+    par: np.ndarray,  # (R, 6) float64 per train: spread_us, dx, dy, a, b [px], ring (0/1)
+    first_off: np.ndarray,  # (R,) uint8: dark pulse, OFF first
+    owner: np.ndarray,  # (R,) int64 object of each train
+    centre: np.ndarray,  # (n_obj, K+1, 2) object centres at the sub-step boundaries [px]
+    t_sub: np.ndarray,  # (K+1,) float64 sub-step boundaries [us, absolute]
+    jitter_us: float,
+    psf_px: float,
+    t0_us: int,
+    t1_us: int,
+    width: int,
+    height: int,
+    raw: np.ndarray,  # (sum(counts), 4) uint64 random bits
+    out: np.ndarray,  # uint64 packed events
+    per_obj: np.ndarray,  # (n_obj,) int64, incremented per kept event
+) -> int:
+    """Events of pulse trains: time in the pulse plus jitter, position in the emitting
+    area (rotor disk / outline) around the object's interpolated centre plus blur."""
+    m = 0
+    r = 0
+    k_last = t_sub.shape[0] - 2
+    for q in range(counts.shape[0]):
+        j = train[q]
+        o = owner[j]
+        for _ in range(counts[q]):
+            w1, w2, w3, w4 = raw[r, 0], raw[r, 1], raw[r, 2], raw[r, 3]
+            r += 1
+            frac = ((w1 & _M16) + 0.5) * _U16
+            rr = (((w1 >> _S16) & _M16) + 0.5) * _U16
+            th = (((w1 >> _S32) & _M16) + 0.5) * _U16 * 6.283185307179586
+            t = t_pass[q] + frac * par[j, 0] + jitter_us * _normal4(w2)
+            if t < t0_us or t >= t1_us:
+                continue
+            k = 0
+            while k < k_last and t_sub[k + 1] <= t:
+                k += 1
+            f = (t - t_sub[k]) / (t_sub[k + 1] - t_sub[k])
+            rad = 1.0 if par[j, 5] > 0 else math.sqrt(rr)
+            x = centre[o, k, 0] * (1 - f) + centre[o, k + 1, 0] * f + par[j, 1]
+            y = centre[o, k, 1] * (1 - f) + centre[o, k + 1, 1] * f + par[j, 2]
+            x += par[j, 3] * rad * math.cos(th) + psf_px * _normal4(w3)
+            y += par[j, 4] * rad * math.sin(th) + psf_px * _normal4(w4)
+            xi = math.floor(x + 0.5)
+            yi = math.floor(y + 0.5)
+            if xi < 0 or yi < 0 or xi >= width or yi >= height:
+                continue
+            p = np.uint64(1) if (frac >= 0.5) == (first_off[j] == 1) else np.uint64(0)
+            tt = np.uint64(math.floor(t) - t0_us)
+            out[m] = (tt << _ST) | (np.uint64(yi) << _SY) | (np.uint64(xi) << _SX) | p
+            per_obj[o] += 1
+            m += 1
+    return m
+
+
+def pulse_reference(
+    t_pass, counts, train, par, first_off, owner, centre, t_sub, jitter_us, psf_px, t0_us,
+    t1_us, width, height, raw,
+):  # fmt: skip
+    """Numpy reference of :func:`pulse_kernel`: (packed events, kept per object)."""
+
+    def normal4(b):
+        u = sum(((b >> np.uint64(16 * i)) & np.uint64(0xFFFF)).astype(np.float64) + 0.5
+                for i in range(4)) * _U16  # fmt: skip
+        return (u - 2.0) * 1.7320508075688772
+
+    q = np.repeat(np.arange(counts.size), counts)
+    j = train[q]
+    o = owner[j]
+    w = raw.astype(np.uint64)
+    m16 = np.uint64(0xFFFF)
+    frac = ((w[:, 0] & m16).astype(np.float64) + 0.5) * _U16
+    rr = (((w[:, 0] >> np.uint64(16)) & m16).astype(np.float64) + 0.5) * _U16
+    th = (((w[:, 0] >> np.uint64(32)) & m16).astype(np.float64) + 0.5) * _U16 * 6.283185307179586
+    t = t_pass[q] + frac * par[j, 0] + jitter_us * normal4(w[:, 1])
+    k = np.clip(np.searchsorted(t_sub, t, side="right") - 1, 0, t_sub.size - 2)
+    f = (t - t_sub[k]) / (t_sub[k + 1] - t_sub[k])
+    rad = np.where(par[j, 5] > 0, 1.0, np.sqrt(rr))
+    x = centre[o, k, 0] * (1 - f) + centre[o, k + 1, 0] * f + par[j, 1]
+    y = centre[o, k, 1] * (1 - f) + centre[o, k + 1, 1] * f + par[j, 2]
+    x = x + (par[j, 3] * rad * np.cos(th) + psf_px * normal4(w[:, 2]))
+    y = y + (par[j, 4] * rad * np.sin(th) + psf_px * normal4(w[:, 3]))
+    xi, yi = np.floor(x + 0.5), np.floor(y + 0.5)
+    keep = (t >= t0_us) & (t < t1_us) & (xi >= 0) & (yi >= 0) & (xi < width) & (yi < height)
+    p = ((frac >= 0.5) == (first_off[j] == 1)).astype(np.uint8)
+    tt = np.floor(t[keep]).astype(np.int64) - t0_us
+    kept = np.bincount(o[keep], minlength=centre.shape[0])
+    return pack(tt, xi[keep], yi[keep], p[keep]), kept
+
+
+def alias_table(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Walker alias table for O(1), branch-light sampling of ``k`` weighted sources.
+
+    Returns ``(prob, alias)``: pick column ``i`` uniformly, keep it if a uniform is below
+    ``prob[i]``, else take ``alias[i]``.
+    """
+    w = np.asarray(weights, np.float64)
+    k = w.size
+    scaled = w * k / w.sum()
+    prob = np.ones(k)
+    alias = np.arange(k, dtype=np.int64)
+    small = [i for i in range(k) if scaled[i] < 1.0]
+    large = [i for i in range(k) if scaled[i] >= 1.0]
+    while small and large:
+        s_, l_ = small.pop(), large.pop()
+        prob[s_] = scaled[s_]
+        alias[s_] = l_
+        scaled[l_] -= 1.0 - scaled[s_]
+        (small if scaled[l_] < 1.0 else large).append(l_)
+    return prob, alias
+
+
+@numba.njit(cache=True, nogil=True)
+def noise_kernel(
+    raw: np.ndarray,  # (n, 2) uint64 random bits
+    prob: np.ndarray,  # (k,) float64 alias-table keep probabilities
+    alias: np.ndarray,  # (k,) int64 alias-table alternatives
+    start: np.ndarray,  # (k,) int64 first index of each source in ``pool``
+    size: np.ndarray,  # (k,) int64 pixels per source
+    on_thr: np.ndarray,  # (k,) int64 ON if 11 random bits < this
+    n_bypass: int,  # sources below this index skip the dead-time filter
+    pool: np.ndarray,  # (P,) uint32 packed pixel keys (y, x bits of :func:`pack`)
+    window_us: int,
+    out: np.ndarray,  # (n,) uint64 packed events
+) -> None:
+    """Background activity and hot pixels: source by rate (alias method), pixel, time, p."""
+    k = np.uint64(prob.shape[0])
+    w = np.uint64(window_us)
+    for i in range(raw.shape[0]):
+        b1 = raw[i, 0]
+        b2 = raw[i, 1]
+        col = np.int64(((b1 & _M32) * k) >> _S32)
+        u = (b1 >> _S32 >> _S11) * (1.0 / 2097152.0)
+        src = col if u < prob[col] else alias[col]
+        pix = pool[start[src] + np.int64(((b2 & _M32) * np.uint64(size[src])) >> _S32)]
+        t = ((b2 >> _S32) * w) >> _S32
+        on = np.uint64(1) if np.int64((b1 >> _S32) & _M11) < on_thr[src] else np.uint64(0)
+        flag = _BYPASS if src < n_bypass else np.uint64(0)
+        out[i] = (t << _ST) | flag | np.uint64(pix) | on
+
+
+def noise_reference(raw, prob, alias, start, size, on_thr, n_bypass, pool, window_us):
+    """Numpy reference of :func:`noise_kernel`: returns the packed events."""
+    b1, b2 = raw[:, 0].astype(np.uint64), raw[:, 1].astype(np.uint64)
+    m32, s32 = np.uint64(0xFFFFFFFF), np.uint64(32)
+    col = (((b1 & m32) * np.uint64(prob.size)) >> s32).astype(np.intp)
+    u = ((b1 >> s32) >> np.uint64(11)).astype(np.float64) * (1.0 / 2097152.0)
+    src = np.where(u < prob[col], col, alias[col])
+    low = b2 & m32
+    idx = start[src].astype(np.uint64) + ((low * size[src].astype(np.uint64)) >> s32)
+    pix = pool[idx.astype(np.intp)].astype(np.uint64)
+    t = ((b2 >> s32) * np.uint64(window_us)) >> s32
+    on = (((b1 >> s32) & np.uint64(0x7FF)).astype(np.int64) < on_thr[src]).astype(np.uint64)
+    flag = np.where(src < n_bypass, _BYPASS, np.uint64(0))
+    return (t << _ST) | flag | pix | on
+
+
+def pack(t_rel, x, y, p, bypass=0) -> np.ndarray:
+    """Pack events into uint64 keys: ``t_rel << 25 | bypass << 24 | y << 12 | x << 1 | p``.
+
+    One word per event makes the sort a single scatter and keeps the order canonical
+    (time first). Needs ``x < 2048``, ``y < 4096`` and ``0 <= t_rel < 2**39`` [us]. The
+    bypass bit (set for background activity only) skips the dead-time filter.
+    """
+    t = np.asarray(t_rel).astype(np.uint64)
+    return (
+        (t << _ST)
+        | (np.asarray(y).astype(np.uint64) << _SY)
+        | (np.asarray(x).astype(np.uint64) << _SX)
+        | np.asarray(p).astype(np.uint64)
+        | (np.asarray(bypass).astype(np.uint64) << np.uint64(24))
+    )
+
+
+def unpack(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t_rel int64, x uint16, y uint16, p uint8) of packed keys (the bypass bit dropped)."""
+    k = np.asarray(keys, np.uint64)
+    return (
+        (k >> _ST).astype(np.int64),
+        ((k >> _SX) & np.uint64(0x7FF)).astype(np.uint16),
+        ((k >> _SY) & np.uint64(0xFFF)).astype(np.uint16),
+        (k & np.uint64(1)).astype(np.uint8),
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def counting_sort(keys: np.ndarray, window_us: int, first: np.ndarray) -> np.ndarray:
+    """Packed events stably sorted by time (counting sort on integer microseconds).
+
+    ``first`` is an int32 scratch array of at least ``window_us + 1`` entries (reused
+    across windows: a fresh 400 kB allocation per window costs page faults).
+    """
+    n = keys.shape[0]
+    first[: window_us + 1] = 0
+    for i in range(n):
+        first[np.int64(keys[i] >> _ST) + 1] += 1
+    for k in range(window_us):
+        first[k + 1] += first[k]
+    out = np.empty(n, np.uint64)
+    for i in range(n):
+        k = np.int64(keys[i] >> _ST)
+        out[first[k]] = keys[i]
+        first[k] += 1
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def refractory_pack_kernel(
+    keys: np.ndarray,  # (n,) uint64 packed events, time-sorted
+    t0_us: int,
+    refractory_us: int,
+    width: int,
+    last_t: np.ndarray,  # (H * W,) int64 time of each pixel's last event [us], updated
+    out_t: np.ndarray,
+    out_x: np.ndarray,
+    out_y: np.ndarray,
+    out_p: np.ndarray,
+) -> int:
+    """Drop events inside a pixel's dead time, in time order; unpack the kept ones.
+
+    Events with the bypass bit pass untouched and do not reset the pixel's dead time.
+    """
+    m = 0
+    for j in range(keys.shape[0]):
+        key = keys[j]
+        t = np.int64(key >> _ST) + t0_us
+        x = np.int64((key >> _SX) & _M11)
+        y = np.int64((key >> _SY) & _M12)
+        if not key & _BYPASS:
+            pix = y * width + x
+            if t - last_t[pix] < refractory_us:
+                continue
+            last_t[pix] = t
+        out_t[m] = t
+        out_x[m] = x
+        out_y[m] = y
+        out_p[m] = key & _ONE
+        m += 1
+    return m
+
+
+def refractory_reference(t_us, x, y, width, refractory_us, last_t):
+    """Python reference of the dead-time filter on time-sorted events: keep mask."""
+    keep = np.zeros(t_us.size, bool)
+    last = {}
+    for i in range(t_us.size):
+        pix = int(y[i]) * width + int(x[i])
+        prev = last.get(pix, int(last_t[pix]))
+        if int(t_us[i]) - prev >= refractory_us:
+            keep[i] = True
+            last[pix] = int(t_us[i])
+    return keep
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) every kernel on tiny inputs."""
+    acc = np.full((2, 2), 65536, np.uint32)
+    z = np.zeros(1)
+    one = np.zeros(1, np.uint64)
+    edge_events_kernel(
+        np.zeros((1, 8)), z, z, np.zeros(1, np.int64), np.zeros(1, np.uint8), z,
+        np.zeros(0, np.uint64), acc, acc, one, np.zeros(1, np.int64),
+    )  # fmt: skip
+    noise_kernel(
+        np.zeros((1, 2), np.uint64), np.ones(1), np.zeros(1, np.int64), np.zeros(1, np.int64),
+        np.ones(1, np.int64), np.zeros(1, np.int64), 0, np.zeros(1, np.uint32), 10, one,
+    )  # fmt: skip
+    silhouette_kernel(
+        np.zeros((1, 8)), np.zeros(1, np.uint8), np.zeros(1, np.uint8), np.zeros(1, np.int64),
+        z, np.zeros(0, np.uint64), acc, acc, one, np.zeros(1, np.int64),
+    )  # fmt: skip
+    pulse_kernel(
+        z, np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 6)), np.zeros(1, np.uint8),
+        np.zeros(1, np.int64), np.zeros((1, 2, 2)), np.array([0.0, 1.0]), 1.0, 1.0, 0, 1, 2, 2,
+        np.zeros((0, 4), np.uint64), one, np.zeros(1, np.int64),
+    )  # fmt: skip
+    keys = counting_sort(one, 4, np.zeros(5, np.int32))
+    o = [
+        np.zeros(1, np.int64),
+        np.zeros(1, np.uint16),
+        np.zeros(1, np.uint16),
+        np.zeros(1, np.uint8),
+    ]
+    refractory_pack_kernel(keys, 0, 1, 2, np.full(4, -(2**62), np.int64), *o)

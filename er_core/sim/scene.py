@@ -1,0 +1,243 @@
+"""The site: horizon, buildings, trees, masts and clouds as contrast edges at world bearings.
+
+Every structure is a set of straight segments in (azimuth, elevation) with a log-intensity
+step ``dL >= 0`` across it and the side that is brighter. Static segments never move in
+world bearings, so they fire only while the camera turns; cloud segments drift slowly in
+azimuth and carry a wide blur (soft, low-contrast edges). The sky's smooth brightness
+gradient in elevation is a separate field term (see ``SyntheticWorld``).
+
+Bright-side convention: ``bright = +1`` when the left normal of the segment's direction in
+(az, el) coordinates, ``(-d_el, d_az)``, points to the brighter side. Image rows grow
+downward while elevation grows upward, so the image-plane left normal has the opposite
+sense (the world flips the sign once when it projects).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from er_core.pose import ray_of_bearing
+from er_core.sim.config import SceneConfig
+
+_MAX_SEG_RAD = math.radians(0.08)  # longer segments are split (keeps projection linear)
+
+
+@dataclass
+class Segments:
+    """A set of world-bearing edge segments (struct of arrays)."""
+
+    az: np.ndarray  # (S, 2) end-point azimuths [rad]
+    el: np.ndarray  # (S, 2) end-point elevations [rad]
+    dL: np.ndarray  # (S,) log-intensity step [log_e], >= 0
+    bright: np.ndarray  # (S,) +1 / -1 bright side (bearing-space left normal)
+    blur_px: np.ndarray  # (S,) across-edge blur sigma on top of the PSF [px]
+    drift_rad_s: np.ndarray  # (S,) azimuth drift [rad/s] (clouds), 0 for structure
+
+    @property
+    def size(self) -> int:
+        return int(self.dL.size)
+
+    def rays_W(self, t_s: float = 0.0) -> np.ndarray:
+        """(S, 2, 3) world rays of the end points at time ``t_s`` (drift applied)."""
+        az = self.az + (self.drift_rad_s * t_s)[:, None]
+        return ray_of_bearing(az, self.el)
+
+    @staticmethod
+    def concat(parts: list[Segments]) -> Segments:
+        return Segments(
+            *[
+                np.concatenate([getattr(p, f) for p in parts])
+                for f in ("az", "el", "dL", "bright", "blur_px", "drift_rad_s")
+            ]
+        )
+
+
+def _split(az: np.ndarray, el: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split (S, 2) segments into pieces no longer than ``_MAX_SEG_RAD``; returns the
+    pieces' az, el and the index of the parent segment."""
+    length = np.hypot(np.diff(az, axis=1)[:, 0], np.diff(el, axis=1)[:, 0])
+    k = np.maximum(1, np.ceil(length / _MAX_SEG_RAD)).astype(int)
+    parent = np.repeat(np.arange(az.shape[0]), k)
+    i = np.concatenate([np.arange(n) for n in k]) if k.size else np.zeros(0, int)
+    f0 = i / k[parent]
+    f1 = (i + 1) / k[parent]
+    a0, a1 = az[parent, 0], az[parent, 1]
+    e0, e1 = el[parent, 0], el[parent, 1]
+    naz = np.stack([a0 + f0 * (a1 - a0), a0 + f1 * (a1 - a0)], axis=1)
+    nel = np.stack([e0 + f0 * (e1 - e0), e0 + f1 * (e1 - e0)], axis=1)
+    return naz, nel, parent
+
+
+def _segments(az, el, dL, bright, blur_px=0.0, drift=0.0) -> Segments:
+    az = np.asarray(az, float).reshape(-1, 2)
+    el = np.asarray(el, float).reshape(-1, 2)
+    n = az.shape[0]
+    naz, nel, parent = _split(az, el)
+    full = [np.broadcast_to(np.asarray(v, float), (n,))[parent] for v in (dL, bright)]
+    rest = [np.broadcast_to(np.asarray(v, float), (n,))[parent] for v in (blur_px, drift)]
+    return Segments(naz, nel, full[0], full[1], rest[0], rest[1])
+
+
+def _polygon(az_c, el_c, r_az, r_el, n, rng=None, rough=0.0):
+    """Closed polygon (n, 2) end points around a centre, counter-clockwise in (az, el)."""
+    th = np.linspace(0.0, 2 * math.pi, n + 1)
+    rad = 1.0 + (rough * rng.standard_normal(n + 1) if rng is not None else 0.0)
+    rad[-1] = rad[0]
+    a = az_c + r_az * rad * np.cos(th)
+    e = el_c + r_el * rad * np.sin(th)
+    return np.stack([a[:-1], a[1:]], 1), np.stack([e[:-1], e[1:]], 1)
+
+
+class Scene:
+    """The static site and its clouds, built once from ``cfg.layout_seed``.
+
+    Attributes:
+        structure: static segments (horizon, buildings, trees, masts).
+        clouds: drifting soft segments.
+    """
+
+    def __init__(self, cfg: SceneConfig, contrast_scale: float = 1.0) -> None:
+        self.cfg = cfg
+        rng = np.random.default_rng(cfg.layout_seed)
+        g_hor, g_bld, g_tree, g_mast, g_cloud = rng.spawn(5)
+        az0, az1 = np.radians(cfg.field_az_deg)
+        deg = math.radians(1.0)
+        parts: list[Segments] = []
+
+        # horizon: sum of a few random undulations; sky above (bright on the left of +az)
+        n_v = math.ceil((az1 - az0) / math.radians(0.05)) + 1
+        az_v = np.linspace(az0, az1, n_v)
+        el_v = np.full(n_v, math.radians(cfg.horizon_el_deg))
+        for _ in range(6):
+            wl = g_hor.uniform(0.5, 8.0) * deg
+            el_v += (
+                math.radians(cfg.horizon_relief_deg)
+                / 3
+                * np.sin(2 * math.pi * az_v / wl + g_hor.uniform(0, 2 * math.pi))
+            )
+        self._hor_az, self._hor_el = az_v, el_v
+        parts.append(
+            _segments(
+                np.stack([az_v[:-1], az_v[1:]], 1),
+                np.stack([el_v[:-1], el_v[1:]], 1),
+                cfg.horizon_contrast,
+                1.0,
+            )
+        )
+
+        # buildings: left, top and right outline (darker than the sky) plus window rows
+        for _ in range(cfg.n_buildings):
+            w = g_bld.uniform(*cfg.building_width_deg) * deg
+            h = g_bld.uniform(*cfg.building_height_deg) * deg
+            a = g_bld.uniform(az0 + w, az1 - w)
+            base = self.horizon_el(a) - 0.05 * deg
+            c = g_bld.uniform(*cfg.building_contrast)
+            top = base + h
+            # outline counter-clockwise from bottom-right: right side up, top leftward, left down
+            parts.append(
+                _segments(
+                    [[a + w / 2, a + w / 2], [a + w / 2, a - w / 2], [a - w / 2, a - w / 2]],
+                    [[base, top], [top, top], [top, base]],
+                    c * contrast_scale,
+                    -1.0,  # interior on the left of a ccw outline is dark: sky is bright
+                )
+            )
+            n_rows = int(g_bld.integers(0, 4))
+            for r in range(n_rows):
+                e = base + h * (r + 1) / (n_rows + 1)
+                parts.append(
+                    _segments(
+                        [[a - 0.4 * w, a + 0.4 * w]],
+                        [[e, e]],
+                        g_bld.uniform(0.1, 0.4) * contrast_scale,
+                        float(g_bld.choice([-1.0, 1.0])),
+                    )
+                )
+
+        # trees: a rough dark crown outline plus short foliage texture segments inside
+        for _ in range(cfg.n_trees):
+            d = g_tree.uniform(*cfg.tree_size_deg) * deg
+            a = g_tree.uniform(az0 + d, az1 - d)
+            e = self.horizon_el(a) + 0.45 * d
+            pa, pe = _polygon(a, e, d / 2, d / 2, 24, g_tree, rough=0.15)
+            parts.append(_segments(pa, pe, g_tree.uniform(0.5, 1.0) * contrast_scale, -1.0))
+            n_tex = int(30 * d / deg / 0.3)
+            ca = a + g_tree.uniform(-0.4, 0.4, n_tex) * d
+            ce = e + g_tree.uniform(-0.4, 0.4, n_tex) * d
+            ln = g_tree.uniform(0.01, 0.04, n_tex) * deg
+            th = g_tree.uniform(0, math.pi, n_tex)
+            parts.append(
+                _segments(
+                    np.stack([ca - ln * np.cos(th) / 2, ca + ln * np.cos(th) / 2], 1),
+                    np.stack([ce - ln * np.sin(th) / 2, ce + ln * np.sin(th) / 2], 1),
+                    g_tree.uniform(0.1, 0.5, n_tex) * contrast_scale,
+                    g_tree.choice([-1.0, 1.0], n_tex),
+                )
+            )
+
+        # masts: two close vertical edges (a dark lattice 2-4 px wide) and cross braces
+        for _ in range(cfg.n_masts):
+            a = g_mast.uniform(az0 + deg, az1 - deg)
+            base = self.horizon_el(a)
+            h = g_mast.uniform(0.8, 2.5) * deg
+            half = g_mast.uniform(0.01, 0.02) * deg
+            parts.append(
+                _segments(
+                    [[a - half, a - half], [a + half, a + half]],
+                    [[base + h, base], [base, base + h]],
+                    0.8 * contrast_scale,
+                    -1.0,  # both edges have the dark lattice on their left normal
+                )
+            )
+            n_br = int(h / (0.1 * deg))
+            eb = base + np.arange(1, n_br + 1) * 0.1 * deg
+            parts.append(
+                _segments(
+                    np.tile([[a - half, a + half]], (n_br, 1)),
+                    np.stack([eb, eb + 0.05 * deg], 1),
+                    0.3 * contrast_scale,
+                    -1.0,
+                )
+            )
+        self.structure = Segments.concat(parts)
+
+        clouds: list[Segments] = []
+        for _ in range(cfg.n_clouds):
+            ra = g_cloud.uniform(0.5, 3.0) * deg
+            re = g_cloud.uniform(0.2, 0.8) * deg
+            a = g_cloud.uniform(az0, az1)
+            e = g_cloud.uniform(1.5, 12.0) * deg
+            pa, pe = _polygon(a, e, ra, re, 48, g_cloud, rough=0.12)
+            clouds.append(
+                _segments(
+                    pa,
+                    pe,
+                    cfg.cloud_contrast * contrast_scale,
+                    1.0,  # brighter inside: on the left of a ccw outline
+                    cfg.cloud_blur_px,
+                    math.radians(cfg.cloud_drift_deg_s),
+                )
+            )
+        self.clouds = Segments.concat(clouds) if clouds else _segments([], [], [], [])
+        self.cloud_az = self.clouds.az.mean(axis=1)  # (Sc,) segment centres at t = 0 [rad]
+        self.cloud_el = self.clouds.el.mean(axis=1)
+        self.sky_gradient_per_rad = cfg.sky_gradient_per_deg / deg * contrast_scale
+        s = self.structure
+        self._rays_structure = ray_of_bearing(s.az, s.el)  # (S, 2, 3)
+        self._az_lo = s.az.min(axis=1)
+        self._az_hi = s.az.max(axis=1)
+
+    def horizon_el(self, az_rad: float | np.ndarray) -> np.ndarray:
+        """Horizon elevation at an azimuth [rad] (flat outside the site's span)."""
+        return np.interp(az_rad, self._hor_az, self._hor_el)
+
+    def structure_near(self, az_lo: float, az_hi: float) -> np.ndarray:
+        """Indices of static segments that may lie within ``[az_lo, az_hi]`` [rad]."""
+        return np.flatnonzero((self._az_hi >= az_lo) & (self._az_lo <= az_hi))
+
+    def structure_rays(self, idx: np.ndarray) -> np.ndarray:
+        """(k, 2, 3) world rays of the static segments ``idx``."""
+        return self._rays_structure[idx]

@@ -1,0 +1,627 @@
+"""The synthetic world: a frame-free event-camera simulator of long-range drones under
+active scanning, one window at a time.
+
+Usage::
+
+    from er_core.sim import SyntheticWorld
+    world = SyntheticWorld("default", seed=0)      # scenario name/path/config, camera, rng
+    world.reset(seed=1)                            # same seed -> same events, bit for bit
+    world.command(yaw_rad, pitch_rad)              # gimbal target (optional rate cap)
+    events, poses, truth = world.step()            # one window (scenario.window_us)
+    # events: (n,) EVENTS_DTYPE, sorted, t in [t0, t0 + window)
+    # poses:  PoseTrack of the gimbal *feedback* (encoder noise) at feedback_hz, t0..t1
+    # truth:  Truth: labels (LABELS_DTYPE, one row per object), true angles, counts
+
+Per window (``step``):
+
+1. the gimbal model integrates toward its command; the true joint angles at the feedback
+   instants drive the events, the noisy feedback becomes the returned pose track;
+2. if the camera moved, the window is cut into the coarsest power-of-two pieces (down to
+   ``substep_us``) over which the motion is linear within a quarter pixel and turns by at
+   most 1 deg; in a dwell it is one piece (static structure is skipped);
+3. per piece and edge (the site's segments, cloud outlines, the sky gradient), the
+   expected count is ``swept area [px^2] x |dL| / C_lo`` and a Poisson count is drawn;
+   then positions and times are sampled over the swept parallelogram
+   (``kernels.edge_events_kernel``), thinned by the per-pixel thresholds; objects'
+   outlines (ellipses) likewise, with ``kernels.silhouette_kernel``;
+4. pulse trains (propellers, wing beats, flutter: ``movers.pulse_passes`` then
+   ``kernels.pulse_kernel``) and background activity / hot pixels are added; one sort of
+   the packed events (a counting sort on integer microseconds above ~W/8 events,
+   ``np.sort`` below; ties in a deterministic order) and the pixels' dead time follow;
+   the optional rate controller comes last.
+
+Randomness: one ``np.random.Generator`` per episode (``reset(seed)``), split by ``spawn``
+into the gimbal's, the objects' (one child each), the insects' and the event stream's; the
+fixed pattern of the sensor and the site layout have their own seeds in the scenario, so
+hot pixels and buildings stay put across episodes.
+
+Design notes. Counts first and timestamps second keeps the cost proportional to the
+events produced, never to the pixel count: a dwell costs the noise events plus a few
+hundred per target. The price is the model: a pixel's multiple events per crossing are not
+clustered (each event is an independent sample of the swept band; the dead time thins
+them), and object edges are ellipses. Everything is in world bearings, so a static edge
+lands at a fixed bearing when an event is rotated back with the (true) pose; the returned
+pose track differs from the truth only by encoder noise (~0.1 px).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property, partial
+from pathlib import Path
+
+import numpy as np
+
+from er_core.camera import EVK4_HEIGHT, EVK4_PIXEL_UM, EVK4_WIDTH, CameraModel
+from er_core.events import EVENTS_DTYPE
+from er_core.io.labels import LABELS_DTYPE
+from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC, ray_of_bearing
+from er_core.sim.config import CameraSection, ScenarioConfig, load_scenario
+from er_core.sim.gimbal import GimbalModel
+from er_core.sim.kernels import (
+    counting_sort,
+    edge_events_kernel,
+    pulse_kernel,
+    refractory_pack_kernel,
+    silhouette_kernel,
+)
+from er_core.sim.movers import DISTRACTORS, Drone, Insect, WorldObject, pulse_passes
+from er_core.sim.scene import Scene, Segments
+from er_core.sim.sensor import SensorModel, lighting, rate_limit
+
+_MAX_SUBSTEP_RAD = math.radians(1.0)  # largest rotation per linear sub-step
+_TRIANGLE = math.sqrt(6.0)  # half-width of a triangular kernel per Gaussian sigma
+
+
+def camera_for(cfg: CameraSection) -> CameraModel:
+    """EVK4 HD behind ``focal_mm``; ``binning`` 2 gives 640x360 with the same field of view."""
+    b = cfg.binning
+    f = cfg.focal_mm * 1e3 / EVK4_PIXEL_UM / b
+    w, h = EVK4_WIDTH // b, EVK4_HEIGHT // b
+    return CameraModel(w, h, [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
+
+
+def gimbal_quat_xyzw(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
+    """(n, 4) quaternions of ``R_y(yaw) @ R_x(pitch)`` (``er_core.pose.gimbal_R_WC``), in
+    closed form: 10x cheaper than building matrices and converting them."""
+    cy, sy = np.cos(0.5 * yaw_rad), np.sin(0.5 * yaw_rad)
+    cp, sp = np.cos(0.5 * pitch_rad), np.sin(0.5 * pitch_rad)
+    return np.stack([cy * sp, sy * cp, -sy * sp, cy * cp], axis=-1)
+
+
+@dataclass
+class Truth:
+    """Ground truth of one window. ``labels`` is built on first access (a step that
+    nobody asks for labels skips the formatting)."""
+
+    t0_us: int
+    t1_us: int
+    _make_labels: Callable[[], np.ndarray] = field(repr=False)
+    t_true_us: np.ndarray  # (n + 1,) int64 feedback instants
+    true_angles_rad: np.ndarray  # (n + 1, 2) true yaw, pitch at those instants
+    moving: bool  # the camera turned during the window
+    counts: dict[str, int] = field(default_factory=dict)  # generated events per source
+    object_events: dict[int, tuple[int, int]] = field(default_factory=dict)
+    """track_id -> (silhouette, pulse) events generated in the window (before dead time)."""
+
+    @cached_property
+    def labels(self) -> np.ndarray:
+        """(m,) LABELS_DTYPE, one row per object (targets, distractors, insects)."""
+        return self._make_labels()
+
+
+class _Buffer:
+    """Growable buffer of one window's unsorted packed events (``kernels.pack``)."""
+
+    def __init__(self, n: int) -> None:
+        self.keys = np.empty(n, np.uint64)
+        self.n = 0
+
+    def reserve(self, k: int) -> np.ndarray:
+        """A view of ``k`` free slots (call ``commit`` with how many were filled)."""
+        need = self.n + k
+        if need > self.keys.size:
+            new = np.empty(max(need, 2 * self.keys.size), np.uint64)
+            new[: self.n] = self.keys[: self.n]
+            self.keys = new
+        return self.keys[self.n : need]
+
+    def commit(self, m: int) -> None:
+        self.n += m
+
+
+class SyntheticWorld:
+    """Scene + targets + distractors + sensor + gimbal; steps one window at a time.
+
+    Args:
+        scenario: a :class:`ScenarioConfig`, or a scenario name / YAML path.
+        camera: the camera (default: from ``scenario.camera``).
+        rng: a Generator, or a seed; :meth:`reset` without a seed draws child streams of it.
+    """
+
+    def __init__(
+        self,
+        scenario: ScenarioConfig | str | Path = "default",
+        camera: CameraModel | None = None,
+        rng: np.random.Generator | int | None = None,
+        *,
+        seed: int | None = None,
+    ) -> None:
+        self.cfg = scenario if isinstance(scenario, ScenarioConfig) else load_scenario(scenario)
+        self.camera = camera if camera is not None else camera_for(self.cfg.camera)
+        if self.camera.has_distortion:
+            raise ValueError("the synthetic world projects with a pinhole model: no distortion")
+        self.light = lighting(self.cfg.lighting)
+        self.sensor = SensorModel(self.cfg.sensor, self.camera, self.light)
+        self.scene = Scene(self.cfg.scene, self.light.contrast_scale)
+        self._root = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        self._hfov, self._vfov = self.camera.hfov_rad, self.camera.vfov_rad
+        K = self.camera.K
+        self._fx, self._fy, self._s, self._cx, self._cy = (
+            K[0, 0],
+            K[1, 1],
+            K[0, 1],
+            K[0, 2],
+            K[1, 2],
+        )
+        self._k = {
+            "contrast_scale": self.light.contrast_scale,
+            "bandwidth_gain": self.light.bandwidth_gain,
+            "visibility_m": self.cfg.visibility_m,
+            "c_mean": 0.5 * (self.cfg.sensor.contrast_on + self.cfg.sensor.contrast_off),
+        }
+        self.reset(seed)
+
+    # ----------------------------------------------------------------- episode
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode at t = 0 (gimbal at rest at its initial attitude)."""
+        rng = np.random.default_rng(seed) if seed is not None else self._root.spawn(1)[0]
+        self.seed = seed
+        g_gimbal, self.rng, g_obj, self._g_insect = rng.spawn(4)
+        self.t_us = 0
+        self.gimbal = GimbalModel(self.cfg.gimbal, g_gimbal)
+        self.sensor.reset()
+        self.objects: list[WorldObject] = []
+        tid = 0
+        for tc in self.cfg.targets:
+            self.objects.append(Drone(tc, tid, g_obj.spawn(1)[0]))
+            tid += 1
+        rt = self.cfg.random_targets
+        if rt.count:
+            from er_core.sim.config import TargetConfig
+
+            g_rt = g_obj.spawn(1)[0]
+            for _ in range(rt.count):
+                state = str(g_rt.choice(rt.states))
+                tc = TargetConfig(
+                    model=str(g_rt.choice(rt.models)),
+                    state=state,
+                    az_deg=float(g_rt.uniform(*rt.az_deg)),
+                    range_m=float(g_rt.uniform(*rt.range_m)),
+                    alt_m=float(g_rt.uniform(*rt.alt_m)),
+                    speed_m_s=float(g_rt.uniform(*rt.speed_m_s)) if state != "hover" else 0.0,
+                    direction=float(g_rt.choice([-1.0, 1.0])),
+                    spin_deg_s=float(g_rt.uniform(45, 180)),
+                )
+                self.objects.append(Drone(tc, tid, g_obj.spawn(1)[0]))
+                tid += 1
+        for dc in self.cfg.distractors:
+            self.objects.append(DISTRACTORS[dc.kind](dc, tid, g_obj.spawn(1)[0]))
+            tid += 1
+        self._next_insect_id = 1000
+        self._buf = _Buffer(1 << 16)
+        self._hist = np.zeros(self.cfg.window_us + 1, np.int32)  # counting-sort scratch
+
+    def command(self, yaw_rad: float, pitch_rad: float, rate_rad_s: float | None = None) -> None:
+        """Gimbal target attitude [rad] (clipped to the joint limits), optional rate cap."""
+        self.gimbal.command(yaw_rad, pitch_rad, rate_rad_s)
+
+    @property
+    def targets(self) -> list[Drone]:
+        return [o for o in self.objects if isinstance(o, Drone)]
+
+    # ----------------------------------------------------------------- geometry
+    def _project(self, rays_C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pinhole pixels (..., 2) of camera rays (..., 3) and in-front mask (...)."""
+        z = rays_C[..., 2]
+        front = z > 1e-9
+        zs = np.where(front, z, 1.0)
+        xn, yn = rays_C[..., 0] / zs, rays_C[..., 1] / zs
+        px = np.stack([self._fx * xn + self._s * yn + self._cx, self._fy * yn + self._cy], -1)
+        return px, front
+
+    def _edge_jobs(self, P, front, dL, bright_img, blur_px, t_rel, margin_px=4.0):
+        """Jobs for segments whose end points are P (K+1, S, 2, 2) at the boundaries."""
+        K = P.shape[0] - 1
+        P0a, P1a, P0b, P1b = P[:-1, :, 0], P[:-1, :, 1], P[1:, :, 0], P[1:, :, 1]
+        e = P1a - P0a
+        length = np.sqrt((e * e).sum(-1))  # (K, S)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nx, ny = -e[..., 1] / length, e[..., 0] / length
+        d = 0.5 * (P0b + P1b - P0a - P1a)
+        dn = d[..., 0] * nx + d[..., 1] * ny
+        pol = (dn * bright_img < 0).astype(np.uint8)  # ON when the edge moves toward the dark side
+        c_lo = np.where(pol == 1, self.sensor.c_lo_on, self.sensor.c_lo_off)
+        lam = length * np.abs(dn) * dL / c_lo
+        pts = P.reshape(K + 1, -1, 4)  # both end points, x y x y
+        xs = np.concatenate([pts[:-1, :, 0::2], pts[1:, :, 0::2]], -1)
+        ys = np.concatenate([pts[:-1, :, 1::2], pts[1:, :, 1::2]], -1)
+        w, h = self.camera.width, self.camera.height
+        ok = (
+            front[:-1].all(-1)
+            & front[1:].all(-1)
+            & (xs.max(-1) > -margin_px)
+            & (xs.min(-1) < w - 1 + margin_px)
+            & (ys.max(-1) > -margin_px)
+            & (ys.min(-1) < h - 1 + margin_px)
+            & (lam > 0)
+        )
+        kk, ss = np.nonzero(ok)
+        seg = np.concatenate([P0a[kk, ss], P1a[kk, ss], P0b[kk, ss], P1b[kk, ss]], -1)
+        t_a = t_rel[kk].astype(np.float64)
+        dt = (t_rel[kk + 1] - t_rel[kk]).astype(np.float64)
+        psf = self.cfg.sensor.psf_sigma_px
+        blur_s = np.broadcast_to(np.asarray(blur_px, float), (P.shape[1],))[ss]
+        blur = _TRIANGLE * np.sqrt(psf * psf + blur_s**2)
+        return seg, t_a, dt, lam[kk, ss], pol[kk, ss], blur
+
+    def _run_jobs(self, jobs, buf: _Buffer, kept: np.ndarray | None = None) -> int:
+        seg, t_a, dt, lam, pol, blur = jobs
+        if lam.size == 0:
+            return 0
+        counts = self.rng.poisson(lam).astype(np.int64)
+        total = int(counts.sum())
+        if total == 0:
+            return 0
+        raw = self.rng.bit_generator.random_raw(total)
+        out = buf.reserve(total)
+        if kept is None:
+            kept = np.zeros(counts.size, np.int64)
+        m = edge_events_kernel(
+            np.ascontiguousarray(seg), t_a, dt, counts, pol, blur, raw,
+            self.sensor.acc_on, self.sensor.acc_off, out, kept,
+        )  # fmt: skip
+        buf.commit(m)
+        return m
+
+    def _segment_pixels(self, segs: Segments, sel: np.ndarray, R_WC, t_sub_s, drift: bool):
+        if drift:
+            az, el = segs.az[sel], segs.el[sel]
+            dr = segs.drift_rad_s[sel, None]
+            rays = np.stack([ray_of_bearing(az + dr * t, el).reshape(-1, 3) for t in t_sub_s])
+            rays_C = np.einsum("kmi,kij->kmj", rays, R_WC)
+        else:
+            rays = self.scene.structure_rays(sel).reshape(-1, 3)
+            rays_C = np.matmul(rays[None], R_WC)  # rows: R_WC^T ray
+        px, front = self._project(rays_C)
+        k1 = R_WC.shape[0]
+        return px.reshape(k1, -1, 2, 2), front.reshape(k1, -1, 2)
+
+    # ----------------------------------------------------------------- objects
+    def _spawn_insects(self, t0_us: int, window_us: int) -> None:
+        ic = self.cfg.insects
+        if ic.rate_hz <= 0:
+            return
+        for _ in range(int(self._g_insect.poisson(ic.rate_hz * window_us * 1e-6))):
+            self.objects.append(
+                Insect(
+                    ic,
+                    self._next_insect_id,
+                    self._g_insect.spawn(1)[0],
+                    t0_us,
+                    self.camera.width,
+                    self.camera.height,
+                )
+            )
+            self._next_insect_id += 1
+
+    def _silhouettes(self, centre, axes, dL, dark, front, t_rel, buf: _Buffer) -> np.ndarray:
+        """Moving-outline events of every object; returns events kept per object.
+
+        An ellipse of semi-axes (a, b) translating by d sweeps ``|d| W`` pixels on each
+        half of its outline (``W = 2 sqrt(a^2 e_y^2 + b^2 e_x^2)`` its width across the
+        motion ``e = d / |d|``): expected events per half ``|d| W dL / C_lo``, leading half
+        darkening for a dark object (OFF), trailing half brightening (ON).
+        """
+        n_obj = centre.shape[0]
+        sil = np.zeros(n_obj, np.int64)
+        draw = np.flatnonzero((dL > 0) & front)
+        if draw.size == 0:
+            return sil
+        d = np.diff(centre[draw], axis=1)  # (m, K, 2)
+        dist = np.sqrt((d * d).sum(-1))
+        a, b = axes[draw, 0:1], axes[draw, 1:2]  # (m, 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ex, ey = d[..., 0] / dist, d[..., 1] / dist
+            width = 2 * np.sqrt(a * a * ey * ey + b * b * ex * ex)
+        swept = np.where(dist > 0, dist * width, 0.0) * dL[draw, None]  # (m, K)
+        m_, K = swept.shape
+        lead_pol = np.where(dark[draw], 0, 1).astype(np.uint8)  # leading half: covered
+        pol = np.stack(
+            [
+                np.broadcast_to(lead_pol[:, None], (m_, K)),
+                np.broadcast_to(1 - lead_pol[:, None], (m_, K)),
+            ],
+            -1,
+        )  # (m, K, 2)
+        c_lo = np.where(pol == 1, self.sensor.c_lo_on, self.sensor.c_lo_off)
+        lam = (swept[..., None] / c_lo).ravel()
+        counts = self.rng.poisson(lam).astype(np.int64)
+        total = int(counts.sum())
+        if total == 0:
+            return sil
+        job = np.empty((m_, K, 2, 8))
+        job[..., 0:2] = centre[draw, :-1, None, :]
+        job[..., 2:4] = d[:, :, None, :]
+        job[..., 4] = a[:, :, None]
+        job[..., 5] = b[:, :, None]
+        job[..., 6] = t_rel[None, :-1, None]
+        job[..., 7] = np.diff(t_rel)[None, :, None]
+        side = np.broadcast_to(np.array([1, 0], np.uint8), (m_, K, 2)).ravel()
+        blur = np.full(counts.size, _TRIANGLE * self.cfg.sensor.psf_sigma_px)
+        kept = np.zeros(counts.size, np.int64)
+        raw = self.rng.bit_generator.random_raw(total)
+        m = silhouette_kernel(
+            job.reshape(-1, 8), side, pol.ravel().copy(), counts, blur, raw,
+            self.sensor.acc_on, self.sensor.acc_off, buf.reserve(total), kept,
+        )  # fmt: skip
+        buf.commit(m)
+        sil[draw] = kept.reshape(m_, -1).sum(axis=1)
+        return sil
+
+    def _object_views(self, t_sub_us: np.ndarray, R_WC: np.ndarray):
+        """Silhouettes and pulse trains of all objects for one window (vectorised).
+
+        Returns centre (n, K+1, 2) [px], semi-axes incl. blur (n, 2) [px], dL (n,), dark
+        (n,) bool, range (n,) [m], in front (n,) bool, trains [(index, Trains)].
+        """
+        objs = self.objects
+        n, k1 = len(objs), t_sub_us.size
+        f_px = self.camera.focal_px
+        psf = self.cfg.sensor.psf_sigma_px
+        t_s = t_sub_us * 1e-6
+        t_mid_s = 0.5 * (t_s[0] + t_s[-1])
+        centre = np.empty((n, k1, 2))
+        size = np.empty((n, 2))  # full width, height [px]
+        rng_m = np.empty(n)
+        front = np.ones(n, bool)
+        c0 = np.array([o.contrast0 for o in objs]) * self.light.contrast_scale
+        world = [i for i, o in enumerate(objs) if not o.image_plane]
+        if world:
+            P = np.stack([objs[i].position_m(t_s) for i in world])  # (m, K+1, 3)
+            rays_C = np.einsum("kji,mkj->mki", R_WC, P)
+            px, fr = self._project(rays_C)
+            centre[world] = px
+            front[world] = fr.all(axis=1)
+            r = np.linalg.norm(P[:, k1 // 2], axis=1)
+            rng_m[world] = r
+            wh = np.array([objs[i].size_m(t_mid_s) for i in world])
+            size[world] = wh * (f_px / r)[:, None]
+            c0[world] *= np.exp(-r / self.cfg.visibility_m)
+        for i, o in enumerate(objs):
+            if o.image_plane:
+                centre[i] = o.centre_px(t_sub_us)
+                size[i] = o.size_px()
+                rng_m[i] = 2.0
+        ab = 0.5 * size
+        axes = np.sqrt(ab * ab + psf * psf)
+        c_pix = c0 * (ab[:, 0] * ab[:, 1]) / (axes[:, 0] * axes[:, 1])
+        dL = np.abs(np.log1p(c_pix))
+        t0, t1 = int(t_sub_us[0]), int(t_sub_us[-1])
+        trains = []
+        for i, o in enumerate(objs):
+            if front[i]:
+                tr = o.trains(t0, t1, float(rng_m[i]), f_px, self._k)
+                if tr is not None:
+                    trains.append((i, tr))
+        self._P_world = (world, P if world else None)
+        return centre, axes, dL, c0 < 0, rng_m, front, trains
+
+    # ----------------------------------------------------------------- step
+    def step(self, window_us: int | None = None) -> tuple[np.ndarray, PoseTrack, Truth]:
+        """Advance one window; returns (events, feedback pose track, truth)."""
+        cfg = self.cfg
+        W = int(cfg.window_us if window_us is None else window_us)
+        period = self.gimbal.period_us
+        if W <= 0 or W % period or (W % cfg.substep_us and cfg.substep_us < W):
+            raise ValueError(f"window_us={W} must be a positive multiple of {period} us")
+        t0, t1 = self.t_us, self.t_us + W
+        n_fb = W // period
+        true = self.gimbal.advance(n_fb)  # (n_fb + 1, 2)
+        fb = self.gimbal.feedback_samples(true)
+        t_fb = t0 + period * np.arange(n_fb + 1, dtype=np.int64)
+        poses = PoseTrack(t_fb, gimbal_quat_xyzw(fb[:, 0], fb[:, 1]))
+        self.last_feedback = (t_fb, fb)
+        moving = bool(np.abs(true - true[0]).max() > 1e-10)
+        idx = self._substeps(true, cfg.substep_us // period) if moving else np.array([0, n_fb])
+        t_sub = t_fb[idx]
+        t_rel = t_sub - t0
+        ang = true[idx]
+        R_WC = gimbal_R_WC(ang[:, 0], ang[:, 1])  # (K+1, 3, 3)
+
+        buf = self._buf
+        buf.n = 0
+        counts: dict[str, int] = {}
+        sc = self.scene
+        # --- static structure (only while turning)
+        if moving:
+            half = 0.5 * self._hfov / math.cos(min(1.4, np.abs(ang[:, 1]).max() + 0.2))
+            sel = sc.structure_near(ang[:, 0].min() - half - 0.01, ang[:, 0].max() + half + 0.01)
+            if sel.size:
+                P, front = self._segment_pixels(sc.structure, sel, R_WC, None, False)
+                s = sc.structure
+                jobs = self._edge_jobs(P, front, s.dL[sel], -s.bright[sel], s.blur_px[sel], t_rel)
+                counts["scene"] = self._run_jobs(jobs, buf)
+            # sky brightness gradient in elevation: the whole sky brightens or darkens
+            d_el = np.diff(ang[:, 1])
+            if sc.sky_gradient_per_rad and np.any(d_el):
+                el_h = float(sc.horizon_el(ang[:, 0].mean()))
+                y_h = self._cy - self._fy * math.tan(el_h - ang[:, 1].mean())
+                y_h = float(np.clip(y_h, -0.5, self.camera.height - 0.5))
+                if y_h > 0:
+                    w = self.camera.width
+                    K = d_el.size
+                    seg = np.tile([-0.5, -0.5, w - 0.5, -0.5, -0.5, y_h, w - 0.5, y_h], (K, 1))
+                    pol = (d_el * sc.sky_gradient_per_rad < 0).astype(np.uint8)
+                    c_lo = np.where(pol == 1, self.sensor.c_lo_on, self.sensor.c_lo_off)
+                    lam = w * (y_h + 0.5) * np.abs(d_el * sc.sky_gradient_per_rad) / c_lo
+                    jobs = (
+                        seg.astype(float), t_rel[:-1].astype(float),
+                        np.diff(t_rel).astype(float), lam, pol, np.zeros(K),
+                    )  # fmt: skip
+                    counts["sky"] = self._run_jobs(jobs, buf)
+        # --- clouds (drift: fire in a dwell too, slowly)
+        cl = sc.clouds
+        if cl.size:
+            half = 0.5 * self._hfov + math.radians(3.0)
+            half_el = 0.5 * self._vfov + math.radians(0.5)
+            mid_az = sc.cloud_az + cl.drift_rad_s * (0.5 * (t0 + t1) * 1e-6)
+            mid_el = sc.cloud_el
+            sel = np.flatnonzero(
+                (mid_az > ang[:, 0].min() - half - 0.05)
+                & (mid_az < ang[:, 0].max() + half + 0.05)
+                & (mid_el > ang[:, 1].min() - half_el)
+                & (mid_el < ang[:, 1].max() + half_el)
+            )
+            if sel.size:
+                P, front = self._segment_pixels(cl, sel, R_WC, t_sub * 1e-6, True)
+                jobs = self._edge_jobs(
+                    P, front, cl.dL[sel], -cl.bright[sel], cl.blur_px[sel], t_rel
+                )
+                counts["clouds"] = self._run_jobs(jobs, buf)
+        counts["static"] = buf.n
+
+        # --- objects: silhouettes (moving outlines), then pulse trains
+        self._spawn_insects(t0, W)
+        n_obj = len(self.objects)
+        centre, axes, dL, dark, rng_m, front, trains = self._object_views(t_sub, R_WC)
+        sil = self._silhouettes(centre, axes, dL, dark, front, t_rel, buf)
+        per_obj = np.zeros(n_obj, np.int64)
+        if trains:
+            t_pass, pc, tid, par, first_off, owner = pulse_passes(trains, t1, self.rng)
+            total = int(pc.sum())
+            if total:
+                raw = self.rng.bit_generator.random_raw(4 * total).reshape(total, 4)
+                m = pulse_kernel(
+                    t_pass, pc, tid, par, first_off, owner, centre, t_sub.astype(float),
+                    self.sensor.jitter_us, self.cfg.sensor.psf_sigma_px, t0, t1,
+                    self.camera.width, self.camera.height, raw, buf.reserve(total), per_obj,
+                )  # fmt: skip
+                buf.commit(m)
+        split = {o.track_id: (int(sil[i]), int(per_obj[i])) for i, o in enumerate(self.objects)}
+        obj_events = sil + per_obj
+        counts["objects"] = buf.n - counts["static"]
+
+        # --- background activity and hot pixels
+        n_noise = self.sensor.noise_count(self.rng, W)
+        self.sensor.noise_into(self.rng, n_noise, W, buf.reserve(n_noise))
+        buf.commit(n_noise)
+        counts["noise"] = n_noise
+
+        # --- one sort, dead time, rate controller
+        n = buf.n
+        if self._hist.size < W + 1:
+            self._hist = np.zeros(W + 1, np.int32)
+        # a plain sort wins below ~W/8 events (the counting sort is O(n + W))
+        small = n < W // 8
+        keys = np.sort(buf.keys[:n]) if small else counting_sort(buf.keys[:n], W, self._hist)
+        out = np.empty(n, EVENTS_DTYPE)
+        m = refractory_pack_kernel(
+            keys, t0, self.cfg.sensor.refractory_us, self.camera.width, self.sensor.last_t,
+            out["t"], out["x"], out["y"], out["p"],
+        )  # fmt: skip
+        events = out[:m]
+        sc_ = self.cfg.sensor
+        if sc_.rate_limit_ev_s > 0:
+            events = rate_limit(events, self.rng, sc_.rate_limit_ev_s, sc_.rate_limit_slice_us)
+        counts["generated"] = n
+        counts["emitted"] = int(events.size)
+
+        info = [
+            (o.track_id, o.kind, o.freq_hz(), o.rotor_hz(), o.state, o.model) for o in self.objects
+        ]
+        labels = partial(
+            self._labels, t0, t1, t_sub, ang, centre, axes, rng_m, front, obj_events, info,
+            self._P_world,
+        )  # fmt: skip
+        # insects that left the image for good
+        self.objects = [
+            o for i, o in enumerate(self.objects)
+            if not o.image_plane or self._insect_alive(centre[i, -1], axes[i])
+        ]  # fmt: skip
+        self.t_us = t1
+        truth = Truth(t0, t1, labels, t_fb, true, moving, counts, split)
+        return events, poses, truth
+
+    def _substeps(self, true: np.ndarray, min_stride: int) -> np.ndarray:
+        """Sub-step boundaries (indices into the feedback instants): the coarsest power-of-two
+        split over which the true angles deviate from linear by <= a quarter pixel and turn
+        by <= ``_MAX_SUBSTEP_RAD`` (keeps the perspective error of linear image motion small).
+        """
+        n = true.shape[0] - 1
+        tol = 0.25 * self.camera.ifov_rad
+        stride = n
+        grid = np.arange(n + 1)
+        while stride > max(1, min_stride):
+            idx = np.unique(np.r_[np.arange(0, n + 1, stride), n])
+            a = true[idx]
+            if np.abs(np.diff(a, axis=0)).max() <= _MAX_SUBSTEP_RAD:
+                err = max(np.abs(np.interp(grid, idx, a[:, i]) - true[:, i]).max() for i in (0, 1))
+                if err <= tol:
+                    return idx
+            stride //= 2
+        return np.unique(np.r_[np.arange(0, n + 1, max(1, min_stride)), n])
+
+    def _insect_alive(self, centre: np.ndarray, axes: np.ndarray) -> bool:
+        w, h = self.camera.width, self.camera.height
+        m = 2 * axes.max() + 10
+        return bool(-m < centre[0] < w + m and -m < centre[1] < h + m)
+
+    def _labels(
+        self, t0, t1, t_sub, ang, centre, axes, rng_m, front, n_events, info, P_world
+    ) -> np.ndarray:
+        rows = np.zeros(len(info), LABELS_DTYPE)
+        if not info:
+            return rows
+        t_mid = (t0 + t1) // 2
+        tt = t_sub.astype(float)
+        j = int(np.clip(np.searchsorted(tt, t_mid, side="right") - 1, 0, len(tt) - 2))
+        f = (t_mid - tt[j]) / (tt[j + 1] - tt[j])
+        w, h = self.camera.width, self.camera.height
+        c = centre[:, j] * (1 - f) + centre[:, j + 1] * f  # (n, 2)
+        visible = front & (c[:, 0] >= -0.5) & (c[:, 0] < w - 0.5)
+        visible &= (c[:, 1] >= -0.5) & (c[:, 1] < h - 0.5)
+        lo = np.floor(c - axes + 0.5)
+        hi = np.floor(c + axes + 0.5) + 1
+        box = np.stack([lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]], 1)
+        box = np.clip(box, 0, [w, h, w, h]).astype(np.int32) * visible[:, None]
+        # bearings: world objects from their positions, image-plane ones through the pose
+        a_mid = ang[j] * (1 - f) + ang[j + 1] * f
+        R_mid = gimbal_R_WC(a_mid[0], a_mid[1])[0]
+        yn = (c[:, 1] - self._cy) / self._fy
+        xn = (c[:, 0] - self._cx - self._s * yn) / self._fx
+        rays = np.stack([xn, yn, np.ones_like(xn)], 1) @ R_mid.T  # (n, 3)
+        world, P = P_world
+        if world:
+            rays[world] = P[:, j] * (1 - f) + P[:, j + 1] * f
+            rng_m = rng_m.copy()
+            rng_m[world] = np.linalg.norm(rays[world], axis=1)
+        az, el = bearing_of(rays)
+        rows["t_us"] = t_mid
+        track_id, kind, freq, rotor, state, model = zip(*info, strict=True)
+        rows["track_id"] = track_id
+        for k, name in enumerate(("x0", "y0", "x1", "y1")):
+            rows[name] = box[:, k]
+        rows["class"] = kind
+        rows["range_m"] = rng_m
+        rows["freq_hz"] = freq
+        rows["visible"] = visible
+        rows["az_rad"], rows["el_rad"] = az, el
+        rows["rotor_hz"] = rotor
+        rows["state"] = state
+        rows["model"] = model
+        rows["n_events"] = n_events
+        rows["window_us"] = t1 - t0
+        return rows

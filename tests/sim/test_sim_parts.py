@@ -1,0 +1,281 @@
+"""Simulator parts: kernels vs their references, gimbal dynamics, sensor, configs, scenarios."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sim_helpers import EMPTY_SCENE, deg, hover_scenario, replace
+
+from er_core.config import ConfigError
+from er_core.events import EVENTS_DTYPE, make_events
+from er_core.sim import SyntheticWorld, load_scenario
+from er_core.sim.config import SCENARIO_DIR, GimbalConfig
+from er_core.sim.gimbal import GimbalModel, track_axis
+from er_core.sim.kernels import (
+    counting_sort,
+    edge_events_kernel,
+    edge_events_reference,
+    noise_kernel,
+    noise_reference,
+    pack,
+    pulse_kernel,
+    pulse_reference,
+    refractory_pack_kernel,
+    refractory_reference,
+    silhouette_kernel,
+    silhouette_reference,
+    unpack,
+)
+from er_core.sim.movers import pulse_passes
+from er_core.sim.scan import make_scan
+from er_core.sim.sensor import rate_limit
+
+
+# ----------------------------------------------------------------------------- kernels
+def test_edge_kernel_matches_numpy_reference_bit_for_bit():
+    rng = np.random.default_rng(0)
+    J = 200
+    seg = rng.uniform(-20, 120, (J, 8))
+    t_a = rng.uniform(0, 900, J)
+    dt = np.full(J, 100.0)
+    counts = rng.integers(0, 50, J).astype(np.int64)
+    pol = rng.integers(0, 2, J).astype(np.uint8)
+    blur = rng.uniform(0, 3, J)
+    raw = rng.bit_generator.random_raw(int(counts.sum()))
+    acc_on = rng.integers(30000, 65537, (90, 100)).astype(np.uint32)
+    acc_off = rng.integers(30000, 65537, (90, 100)).astype(np.uint32)
+    out = np.empty(counts.sum(), np.uint64)
+    kept = np.zeros(J, np.int64)
+    m = edge_events_kernel(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off, out, kept)
+    ref, ref_kept = edge_events_reference(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off)
+    assert 0 < m < counts.sum()  # some fell outside the sensor or were thinned
+    assert np.array_equal(out[:m], ref) and np.array_equal(kept, ref_kept)
+
+
+def test_silhouette_kernel_matches_reference_and_polarity_follows_the_motion():
+    rng = np.random.default_rng(3)
+    J = 64
+    job = np.column_stack([
+        rng.uniform(10, 90, J), rng.uniform(10, 80, J), rng.normal(0, 3, J), rng.normal(0, 3, J),
+        rng.uniform(0.5, 6, J), rng.uniform(0.5, 3, J), rng.uniform(0, 900, J), np.full(J, 100.0),
+    ])  # fmt: skip
+    side = (np.arange(J) % 2).astype(np.uint8)
+    pol = rng.integers(0, 2, J).astype(np.uint8)
+    counts = rng.integers(0, 80, J).astype(np.int64)
+    blur = np.full(J, 1.4)
+    raw = rng.bit_generator.random_raw(int(counts.sum()))
+    acc = np.full((90, 100), 65536, np.uint32)
+    out, kept = np.empty(counts.sum(), np.uint64), np.zeros(J, np.int64)
+    m = silhouette_kernel(job, side, pol, counts, blur, raw, acc, acc, out, kept)
+    ref, ref_kept = silhouette_reference(job, side, pol, counts, blur, raw, acc, acc)
+    assert m == counts.sum() and np.array_equal(out[:m], ref) and np.array_equal(kept, ref_kept)
+    # a dark disc moving right: OFF events ahead of the centre, ON behind it
+    w = SyntheticWorld(hover_scenario(1000.0), seed=0)
+    from er_core.sim.world import _Buffer
+
+    buf = _Buffer(1024)
+    centre = np.array([[[100.0, 100.0], [160.0, 100.0]]])  # (1, K+1, 2): 60 px in 1 ms
+    n = w._silhouettes(centre, np.array([[3.0, 3.0]]), np.array([0.5]), np.array([True]),
+                       np.array([True]), np.array([0, 1000]), buf)[0]  # fmt: skip
+    t, x, _, p = unpack(buf.keys[: buf.n])
+    # expected: 2 halves x |d| 60 px x width 6 px x dL 0.5 / C (0.19 drawn, thinned to ~0.25)
+    assert n == buf.n and n == pytest.approx(2 * 60 * 6 * 0.5 / 0.25, rel=0.1)
+    ahead = x > 100 + 60 * t / 1000
+    assert (p[ahead] == 0).mean() > 0.95 and (p[~ahead] == 1).mean() > 0.95
+
+
+def test_pulse_kernel_matches_reference():
+    w = SyntheticWorld(hover_scenario(900.0), seed=5)
+    d = w.targets[0]
+    tr = d.trains(0, 100_000, 900.0, w.camera.focal_px, w._k)
+    t_pass, pc, tid, par, first_off, owner = pulse_passes([(0, tr)], 100_000, w.rng)
+    assert t_pass.size == pytest.approx(4 * 2 * 95 * 0.1, abs=8)  # 4 rotors x 2 blades
+    centre = np.array([[[300.0, 200.0], [340.0, 205.0], [420.0, 210.0]]])
+    t_sub = np.array([0.0, 40_000.0, 100_000.0])
+    total = int(pc.sum())
+    raw = w.rng.bit_generator.random_raw(4 * total).reshape(total, 4)
+    args = (t_pass, pc, tid, par, first_off, owner, centre, t_sub, 30.0, 0.6, 0, 100_000,
+            1280, 720, raw)  # fmt: skip
+    out, kept = np.empty(total, np.uint64), np.zeros(1, np.int64)
+    m = pulse_kernel(*args, out, kept)
+    ref, ref_kept = pulse_reference(*args)
+    assert m > 0 and np.array_equal(out[:m], ref) and np.array_equal(kept, ref_kept)
+
+
+def test_noise_kernel_matches_reference_and_pack_round_trips():
+    w = SyntheticWorld(hover_scenario(1000.0, noise=True), seed=0)
+    rng = np.random.default_rng(1)
+    n = 5000
+    raw = rng.bit_generator.random_raw(2 * n).reshape(n, 2)
+    out = np.empty(n, np.uint64)
+    noise_kernel(raw, *w.sensor.noise_arrays(), 100_000, out)
+    assert np.array_equal(out, noise_reference(raw, *w.sensor.noise_arrays(), 100_000))
+    t, x, y, p = unpack(out)
+    assert t.max() < 100_000 and x.max() < 1280 and y.max() < 720
+    bypass = (out >> np.uint64(24)) & np.uint64(1)  # background activity skips the dead time
+    assert 0.5 < bypass.mean() < 1.0  # hot pixels do not
+    assert np.array_equal(pack(t, x, y, p, bypass), out)
+
+
+def test_counting_sort_and_dead_time_match_references():
+    rng = np.random.default_rng(2)
+    n, width = 20_000, 16
+    t = rng.integers(0, 5000, n)
+    x, y, p = rng.integers(0, width, n), rng.integers(0, 8, n), rng.integers(0, 2, n)
+    keys = pack(t, x, y, p)
+    srt = counting_sort(keys, 5000, np.full(6000, 7, np.int32))
+    order = np.argsort(t, kind="stable")
+    assert np.array_equal(srt, keys[order])
+    last = np.full(width * 8, -(2**62), np.int64)
+    last[5] = 40  # pixel (5, 0) fired just before the window
+    out = np.empty(n, EVENTS_DTYPE)
+    m = refractory_pack_kernel(
+        srt, 1000, 100, width, last.copy(), out["t"], out["x"], out["y"], out["p"]
+    )
+    keep = refractory_reference(t[order] + 1000, x[order], y[order], width, 100, last)
+    ref = make_events(t[order][keep] + 1000, x[order][keep], y[order][keep], p[order][keep])
+    assert 0 < m < n and np.array_equal(out[:m], ref)
+
+
+# ----------------------------------------------------------------------------- gimbal
+def test_gimbal_respects_rate_and_acceleration_and_settles():
+    cfg = GimbalConfig(initial_yaw_deg=0.0, initial_pitch_deg=0.0, encoder_noise_urad=0.0)
+    g = GimbalModel(cfg, np.random.default_rng(0))
+    g.command(deg(60.0), deg(-5.0))
+    ang = g.advance(1000)  # 1 s at 1 kHz
+    rate = np.diff(ang[:, 0]) / 1e-3
+    acc = np.diff(rate) / 1e-3
+    assert np.abs(rate).max() <= deg(cfg.max_rate_deg_s) * 1.06  # small settling overshoot
+    assert np.abs(rate).max() >= deg(cfg.max_rate_deg_s) * 0.95  # it does reach the cap
+    assert np.percentile(np.abs(acc), 99) <= deg(cfg.max_accel_deg_s2) * 1.5
+    assert ang[-1, 0] == pytest.approx(deg(60.0), abs=1e-5)
+    assert ang[-1, 1] == pytest.approx(deg(-5.0), abs=1e-5)
+    g.command(deg(500.0), deg(90.0))  # beyond the joint limits: clipped
+    assert tuple(np.degrees(g.target)) == pytest.approx((170.0, 60.0))
+    with pytest.raises(ValueError, match="gimbal command must be finite"):
+        g.command(float("nan"), 0.0)
+
+
+def test_gimbal_kernel_matches_its_python_reference():
+    a, b = np.array([0.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 0.0])
+    oa, ob = np.empty(300), np.empty(300)
+    args = (1.0, math.pi, 4 * math.pi, 2 * math.pi * 25, 0.7, 1e-3, 300)
+    track_axis(a, *args, oa)
+    track_axis.py_func(b, *args, ob)
+    assert np.allclose(oa, ob, rtol=0, atol=1e-12) and np.allclose(a, b, atol=1e-12)
+
+
+def test_encoder_noise_and_feedback_rate():
+    cfg = GimbalConfig(encoder_noise_urad=50.0, encoder_bits=24)
+    w = SyntheticWorld(replace(load_scenario("default"), gimbal=cfg, scene=EMPTY_SCENE), seed=0)
+    _, poses, truth = w.step()
+    assert np.all(np.diff(poses.t_us) == 1000) and len(poses) == 101
+    err = w.last_feedback[1][1:] - truth.true_angles_rad[1:]
+    assert err.std() == pytest.approx(50e-6, rel=0.2)
+
+
+def test_dwell_has_no_scene_events_but_a_sweep_does():
+    w = SyntheticWorld("default", seed=0)
+    _, _, still = w.step()
+    w.command(deg(10.0), deg(1.5), rate_rad_s=deg(60))
+    _, _, moving = w.step()
+    assert not still.moving and "scene" not in still.counts
+    assert moving.moving and moving.counts["scene"] > 10_000
+
+
+# ----------------------------------------------------------------------------- sensor
+def test_rate_limiter_caps_every_slice():
+    rng = np.random.default_rng(0)
+    t = np.sort(rng.integers(0, 10_000, 50_000))
+    ev = make_events(t, rng.integers(0, 100, t.size), rng.integers(0, 100, t.size), 1)
+    out = rate_limit(ev, rng, max_ev_s=1e6, slice_us=1000)  # 1000 per ms, 5000 offered
+    per_slice = np.bincount(out["t"] // 1000)
+    assert np.all(per_slice <= 1000 * 1.1) and per_slice.mean() == pytest.approx(1000, rel=0.05)
+    assert rate_limit(ev, rng, 0.0, 1000) is ev
+
+
+def test_night_is_noisier_and_dims_the_propellers():
+    day = SyntheticWorld(hover_scenario(800.0, noise=True), seed=0)
+    night = SyntheticWorld(replace(hover_scenario(800.0, noise=True), lighting="night"), seed=0)
+    assert night.sensor.total_noise_rate_hz > 2 * day.sensor.total_noise_rate_hz
+    k_day = day.targets[0].prop_mean_count(800.0, day.camera.focal_px, day._k)
+    k_night = night.targets[0].prop_mean_count(800.0, night.camera.focal_px, night._k)
+    assert k_night < 0.3 * k_day
+
+
+# ----------------------------------------------------------------------------- configs
+@pytest.mark.parametrize("name", sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml")))
+def test_every_scenario_loads_and_steps(name):
+    cfg = load_scenario(name)
+    assert cfg.name == name
+    w = SyntheticWorld(replace(cfg, camera=replace(cfg.camera, binning=2)), seed=0)
+    scan = make_scan(cfg.scan)
+    scan(w, 0)
+    events, poses, _truth = w.step()
+    assert events.size > 0 and len(poses) == 101
+    assert {"default", "static_windows", "translation", "night", "kite_distractor"} <= {
+        p.stem for p in SCENARIO_DIR.glob("*.yaml")
+    }
+
+
+def test_distractor_classes_appear_in_the_labels():
+    w = SyntheticWorld("kite_distractor", seed=0)
+    _, _, truth = w.step()
+    classes = set(truth.labels["class"])
+    assert {"drone", "kite", "bird", "aircraft"} <= classes
+    kite = truth.labels[truth.labels["class"] == "kite"][0]
+    drone = truth.labels[truth.labels["class"] == "drone"][0]
+    assert kite["freq_hz"] == 12.0 and kite["range_m"] == pytest.approx(250, rel=0.01)
+    assert drone["freq_hz"] > 150
+
+
+def test_static_windows_targets_are_range_balanced_hovers():
+    cfg = load_scenario("static_windows")
+    ranges = sorted(t.range_m for t in cfg.targets)
+    assert ranges == [700.0, 900.0, 1100.0, 1300.0, 1500.0]
+    assert {t.state for t in cfg.targets} == {"hover"} and cfg.scan.pattern == "raster"
+
+
+def test_unknown_and_missing_keys_fail_with_their_dotted_path(tmp_path):
+    (tmp_path / "base.yaml").write_text((SCENARIO_DIR / "default.yaml").read_text())
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("inherit: base\nsensor:\n  ba_rate_hzz: 1.0\n")
+    with pytest.raises(ConfigError, match=r"bad\.sensor\.ba_rate_hzz: unknown key"):
+        load_scenario(bad)
+    text = (SCENARIO_DIR / "default.yaml").read_text().replace("  refractory_us: 100", "")
+    missing = tmp_path / "missing.yaml"
+    missing.write_text(text)
+    with pytest.raises(ConfigError, match=r"missing\.sensor\.refractory_us: missing key"):
+        load_scenario(missing)
+    nobase = tmp_path / "nobase.yaml"
+    nobase.write_text("inherit: nowhere\n")
+    with pytest.raises(ConfigError, match="inherit: no scenario 'nowhere'"):
+        load_scenario(nobase)
+    with pytest.raises(ConfigError, match="no such scenario"):
+        load_scenario("no_such_scenario")
+
+
+def test_reduced_resolution_keeps_the_field_of_view():
+    full = SyntheticWorld("default", seed=0).camera
+    cfg = load_scenario("default")
+    half = SyntheticWorld(replace(cfg, camera=replace(cfg.camera, binning=2)), seed=0).camera
+    assert (half.width, half.height) == (640, 360)
+    assert half.hfov_rad == pytest.approx(full.hfov_rad, rel=1e-3)
+    assert half.ifov_rad == pytest.approx(2 * full.ifov_rad, rel=1e-3)
+
+
+def test_custom_camera_and_bad_inputs():
+    from er_core.camera import CameraModel
+
+    cam = CameraModel.pinhole(320, 180, 11.84)
+    w = SyntheticWorld(hover_scenario(800.0), cam, np.random.default_rng(0))
+    events, _, truth = w.step()
+    assert events["x"].max() < 320 and truth.labels[0]["visible"] == 1
+    with pytest.raises(ValueError, match="pinhole model: no distortion"):
+        SyntheticWorld("default", CameraModel(320, 180, cam.K, [0.1, 0, 0, 0]))
+    with pytest.raises(ValueError, match="gimbal command must be finite"):
+        w.command(0.0, float("inf"))
+    with pytest.raises(ValueError, match="window_us=1500 must be a positive multiple of 1000"):
+        w.step(1500)

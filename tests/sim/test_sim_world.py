@@ -1,0 +1,175 @@
+"""SyntheticWorld: determinism, noise rates, range scaling, scan clutter, propeller comb,
+consistency of events with the pose track."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sim_helpers import EMPTY_SCENE, QUIET_SENSOR, deg, hover_scenario, replace
+
+from er_core.events import validate_events
+from er_core.pose import PoseTrack
+from er_core.sim import SyntheticWorld, load_scenario
+from er_core.sim.scan import make_scan
+
+
+def run(world: SyntheticWorld, n: int, scan=None):
+    out = []
+    for _ in range(n):
+        if scan is not None:
+            scan(world, world.t_us)
+        out.append(world.step())
+    return out
+
+
+def test_same_seed_same_events_bit_for_bit():
+    cfg = load_scenario("kite_distractor")
+
+    def record(seed):
+        w = SyntheticWorld(cfg, seed=seed)
+        steps = run(w, 4, make_scan(cfg.scan))
+        return [s[0] for s in steps], [s[2].labels for s in steps], [s[1].quat_xyzw for s in steps]
+
+    ev_a, lab_a, q_a = record(5)
+    ev_b, lab_b, q_b = record(5)
+    ev_c, _, _ = record(6)
+    assert sum(e.size for e in ev_a) > 100_000
+    for a, b in zip(ev_a, ev_b, strict=True):
+        assert a.tobytes() == b.tobytes()
+    for a, b in zip(lab_a, lab_b, strict=True):
+        assert a.tobytes() == b.tobytes()
+    for a, b in zip(q_a, q_b, strict=True):
+        assert np.array_equal(a, b)
+    assert ev_a[1].tobytes() != ev_c[1].tobytes()
+
+
+def test_reset_replays_the_episode():
+    w = SyntheticWorld("default", seed=0)
+    scan = make_scan(w.cfg.scan)
+    first = [s[0] for s in run(w, 3, scan)]
+    w.reset(seed=0)
+    again = [s[0] for s in run(w, 3, make_scan(w.cfg.scan))]
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(first, again, strict=True))
+
+
+def test_events_are_valid_sorted_and_inside_their_window():
+    w = SyntheticWorld("many_targets", seed=3)
+    for events, poses, truth in run(w, 3, make_scan(w.cfg.scan)):
+        validate_events(events, w.camera.width, w.camera.height)
+        assert events["t"].min() >= truth.t0_us and events["t"].max() < truth.t1_us
+        assert poses.t0_us == truth.t0_us and poses.t1_us == truth.t1_us
+        assert len(truth.labels) == len(w.objects) or w.cfg.insects.rate_hz > 0
+
+
+def test_static_camera_static_scene_emits_only_noise_and_hot_pixels_at_their_rates():
+    base = load_scenario("default")
+    cfg = replace(
+        base,
+        scene=EMPTY_SCENE,
+        targets=(),
+        sensor=replace(base.sensor, ba_rate_hz=0.2, hot_pixel_fraction=0.0005),
+    )
+    w = SyntheticWorld(cfg, seed=11)
+    steps = run(w, 10)  # 1 s, gimbal at rest
+    assert not any(t.moving for _, _, t in steps)
+    assert all(t.counts.get("static", 0) == 0 and t.counts["objects"] == 0 for *_, t in steps)
+    ev = np.concatenate([s[0] for s in steps])
+    s = w.sensor
+    pix = ev["y"].astype(np.int64) * w.camera.width + ev["x"]
+    hot = np.isin(pix, s.hot_pix)
+    n_px = w.camera.width * w.camera.height - s.hot_pix.size
+    ba_rate = (~hot).sum() / n_px / 1.0  # [Hz per pixel] over 1 s
+    assert ba_rate == pytest.approx(s.ba_rate_hz, rel=0.02)
+    # median of the configured log-normal: 0.2 Hz, mean = median * exp(sigma^2 / 2)
+    sigma = 0.2 * math.log(10)
+    assert s.ba_rate_hz == pytest.approx(0.2 * math.exp(sigma**2 / 2), rel=0.02)
+    assert ev["p"][~hot].mean() == pytest.approx(0.6, abs=0.01)
+    # hot pixels: the measured rate of each of the busiest matches its configured rate
+    # (minus the dead-time loss, rate * refractory ~ 1-5 %)
+    counts = np.bincount(np.searchsorted(s.hot_pix, pix[hot]), minlength=s.hot_pix.size)
+    busy = np.argsort(s.hot_rate_hz)[-20:]
+    expect = s.hot_rate_hz[busy] / (1 + s.hot_rate_hz[busy] * cfg.sensor.refractory_us * 1e-6)
+    assert np.allclose(counts[busy], expect, rtol=0.25)
+    assert hot.sum() == pytest.approx((s.hot_rate_hz / (1 + s.hot_rate_hz * 1e-4)).sum(), rel=0.03)
+
+
+def test_propeller_events_scale_with_range_as_the_model_predicts():
+    measured, predicted = {}, {}
+    for r_m in (600.0, 1200.0, 2400.0):
+        w = SyntheticWorld(hover_scenario(r_m), seed=2)
+        steps = run(w, 10)
+        measured[r_m] = sum(t.object_events[0][1] for *_, t in steps)
+        d = w.targets[0]
+        predicted[r_m] = d.expected_prop_events(1_000_000, r_m, w.camera.focal_px, w._k)
+        assert measured[r_m] == pytest.approx(predicted[r_m], rel=4 / math.sqrt(predicted[r_m]))
+    # the model: ~ range^-2 (apparent blade area) times the contrast's exp(-R / visibility)
+    ratio = measured[600.0] / measured[2400.0]
+    assert ratio == pytest.approx(predicted[600.0] / predicted[2400.0], rel=0.25)
+    assert 14 < ratio < 20  # 4^2 = 16 from area, x ~1.1 from attenuation
+
+
+def test_sweep_scan_clutter_swamps_the_target_by_100x():
+    cfg = load_scenario("default")
+    assert cfg.scan.rate_deg_s == 60.0
+    w = SyntheticWorld(cfg, seed=1)
+    scan = make_scan(cfg.scan)
+    checked = 0
+    for _events, _, truth in run(w, 8, scan):
+        row = truth.labels[truth.labels["track_id"] == 0][0]
+        if not row["visible"] or row["n_events"] == 0:
+            continue
+        own = int(row["n_events"])
+        clutter = truth.counts["generated"] - own
+        assert clutter >= 100 * own, (clutter, own)
+        checked += 1
+    assert checked >= 1
+
+
+def test_hovering_drone_shows_the_blade_pass_fundamental():
+    w = SyntheticWorld(hover_scenario(800.0, noise=True), seed=4)
+    steps = run(w, 5)  # 0.5 s dwell, with background activity and hot pixels
+    ev = np.concatenate([s[0] for s in steps])
+    row = steps[-1][2].labels[0]
+    roi = (
+        (ev["x"] >= row["x0"] - 2) & (ev["x"] < row["x1"] + 2)
+        & (ev["y"] >= row["y0"] - 2) & (ev["y"] < row["y1"] + 2)
+    )  # fmt: skip
+    bin_us = 250
+    n = 500_000 // bin_us
+    c = np.bincount(ev["t"][roi] // bin_us, minlength=n)[:n].astype(float)
+    spec = np.abs(np.fft.rfft((c - c.mean()) * np.hanning(n), n=8 * n))
+    f = np.fft.rfftfreq(8 * n, bin_us * 1e-6)
+    band = (f > 40) & (f < 1500)
+    peak = f[np.argmax(np.where(band, spec, 0))]
+    assert peak == pytest.approx(row["freq_hz"], abs=4.0)
+    assert spec[band].max() > 6 * np.median(spec[band])
+    assert row["freq_hz"] == pytest.approx(2 * row["rotor_hz"])
+
+
+def test_static_structure_lands_at_fixed_bearings_through_the_pose_track():
+    base = load_scenario("default")
+    scene = replace(EMPTY_SCENE, n_masts=1)
+    cfg = replace(base, scene=scene, sensor=QUIET_SENSOR, targets=())
+    w = SyntheticWorld(cfg, seed=0)
+    s = w.scene.structure
+    mast_az = s.az[s.dL > 0]  # the horizon is there with zero contrast
+    az_lo, az_hi = mast_az.min(), mast_az.max()
+    w.gimbal.reset(az_lo - deg(8), deg(1.0))
+    w.command(az_hi + deg(8), deg(1.0), rate_rad_s=deg(60))
+    evs, tracks = [], []
+    for events, poses, _ in run(w, 4):
+        evs.append(events)
+        tracks.append(poses)
+    ev = np.concatenate(evs)
+    assert ev.size > 10_000
+    poses = PoseTrack(
+        np.concatenate([tr.t_us[:-1] for tr in tracks] + [tracks[-1].t_us[-1:]]),
+        np.concatenate([tr.quat_xyzw[:-1] for tr in tracks] + [tracks[-1].quat_xyzw[-1:]]),
+    )
+    rays = w.camera.pixel_to_ray(ev["x"], ev["y"])
+    az, _ = poses.bearing(rays, ev["t"], max_err_rad=0.1 * w.camera.ifov_rad)
+    ifov = w.camera.ifov_rad
+    # every event within the mast's width plus blur, pixel rounding and encoder noise
+    assert az.min() > az_lo - 4 * ifov and az.max() < az_hi + 4 * ifov
