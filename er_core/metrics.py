@@ -232,8 +232,8 @@ def evaluate(
         labels: structured array with at least ``t_us, x0, y0, x1, y1, class`` (and
             ``range_m`` for range bins, and every ``strata`` column). Labels of other classes
             are not targets (predictions on them are false positives).
-        range_bins_m: bin edges [m]; a window belongs to the bin of its targets' range, and
-            only windows whose targets fall in the bin (plus their predictions) are used.
+        range_bins_m: bin edges [m] (half-open bins, the last one closed); a bin's metrics
+            use the windows whose targets fall in it, with all their predictions.
     """
     classes = set(target_classes)
     is_target = np.array([str(c) in classes for c in labels["class"]], bool)
@@ -256,8 +256,9 @@ def evaluate(
     if "range_m" in (labels.dtype.names or ()) and len(range_bins_m) > 1:
         rng = lab["range_m"].astype(float)
         edges = list(range_bins_m)
-        for lo, hi in itertools.pairwise(edges):
-            sel = (rng >= lo) & (rng < hi)
+        for k, (lo, hi) in enumerate(itertools.pairwise(edges)):
+            last = k == len(edges) - 2  # the last bin includes its upper edge
+            sel = (rng >= lo) & ((rng <= hi) if last else (rng < hi))
             if sel.any():
                 report.by_range[f"{lo:g}-{hi:g} m"] = sliced(sel)
     for key in strata:

@@ -1,0 +1,250 @@
+"""Running the detector over recordings or simulated episodes, and reporting the paper's table.
+
+>>> run = detect_windows(radar, recording_windows(read_recording("rec/")))
+>>> report = run.report()                       # er_core.metrics.DetectionReport
+>>> print(paper_table(report))
+
+Scoring rule (the paper's Section 7.1 protocol): every verified candidate is a scored
+prediction for AP/mAP (ranked by CHG-LISTA confidence); P, R, F1, CHR, FN, FP/win, CErr and
+NCE use the *accepted* detections (confidence at or above the verifier's threshold). Targets
+are the visible ``drone`` labels of each window; labels of other classes (birds, kites,
+aircraft) are not targets, so accepted detections on them count as false positives.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from er_core.metrics import DetectionReport, WindowDetections, detection_metrics, evaluate
+from er_core.pipeline import Detection, EventRadar, Track
+from er_core.pose import PoseTrack
+
+PAPER_ROW = {
+    "P.3": 0.911, "R.3": 0.991, "F1.3": 0.949, "mAP.3": 0.990, "R.5": 0.876,
+    "CHR": 1.000, "FN.3": 0.009, "FP/win.3": 0.098, "CErr": 2.24,
+}  # fmt: skip
+"""EventRadar on the paper's field data (its Table of overall detection results)."""
+TABLE_COLUMNS = ("P.3", "R.3", "F1.3", "mAP.3", "R.5", "CHR", "FN.3", "FP/win.3", "CErr", "NCE")
+
+
+@dataclass
+class Window:
+    """One decision window of input."""
+
+    t0_us: int
+    t1_us: int
+    events: np.ndarray  # (n,) EVENTS_DTYPE
+    poses: PoseTrack  # covering [t0_us, t1_us]
+    labels: np.ndarray | None  # ground-truth rows of this window (or None)
+
+
+def recording_windows(rec, window_us: int = 100_000) -> Iterator[Window]:
+    """Windows of a :class:`~er_core.io.recording.Recording`, aligned to its pose track."""
+    from er_core.events import iter_windows
+
+    t0 = rec.poses.t0_us
+    labels = rec.labels
+    by_t: dict[int, np.ndarray] = {}
+    if labels is not None and labels.size:
+        order = np.argsort(labels["t_us"], kind="stable")
+        lab = labels[order]
+        keys, starts = np.unique(lab["t_us"], return_index=True)
+        ends = np.r_[starts[1:], lab.size]
+        by_t = {int(k): lab[s:e] for k, s, e in zip(keys, starts, ends, strict=True)}
+    for w0, ev in iter_windows(rec.events, window_us, t0_us=t0, t1_us=rec.poses.t1_us):
+        w1 = w0 + window_us
+        lab = by_t.get((w0 + w1) // 2)
+        if lab is None and labels is not None:
+            sel = (labels["t_us"] >= w0) & (labels["t_us"] < w1)
+            lab = labels[sel]
+        yield Window(w0, w1, ev, rec.poses, lab)
+
+
+def world_windows(world, n_windows: int, window_us: int | None = None) -> Iterator[Window]:
+    """Windows stepped from a :class:`~er_core.sim.SyntheticWorld` (already reset)."""
+    for _ in range(n_windows):
+        ev, poses, truth = world.step(window_us)
+        yield Window(truth.t0_us, truth.t1_us, ev, poses, truth.labels)
+
+
+@dataclass
+class DetectionRun:
+    """Everything a run produced, window by window."""
+
+    detections: list[list[Detection]] = field(default_factory=list)  # per window
+    labels: list[np.ndarray] = field(default_factory=list)  # per window (may be empty)
+    t_us: list[int] = field(default_factory=list)  # window reference times
+    tracks: list[Track] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)  # wall time per window
+    threshold: float = 0.0
+
+    def predictions(self, accepted_only: bool) -> list[WindowDetections]:
+        out = []
+        for t, dets in zip(self.t_us, self.detections, strict=True):
+            sel = [d for d in dets if d.accepted or not accepted_only]
+            boxes = np.array([d.bbox for d in sel], float).reshape(-1, 4)
+            scores = np.array([d.confidence for d in sel], float)
+            out.append(WindowDetections(t, boxes, scores))
+        return out
+
+    def all_labels(self) -> np.ndarray | None:
+        labs = [lab for lab in self.labels if lab is not None and lab.size]
+        return np.concatenate(labs) if labs else None
+
+    def report(
+        self,
+        *,
+        strata: Sequence[str] = (),
+        range_bins_m: Sequence[float] = (700, 900, 1100, 1300, 1500),
+    ) -> DetectionReport:
+        labels = self.all_labels()
+        if labels is None:
+            raise ValueError("no ground-truth labels in this run: metrics need labels.csv")
+        if "visible" in (labels.dtype.names or ()):
+            labels = labels[labels["visible"] == 1]
+        strata = [s for s in strata if s in (labels.dtype.names or ())]
+        acc = evaluate(self.predictions(True), labels, range_bins_m=range_bins_m, strata=strata)
+        allp = evaluate(self.predictions(False), labels, range_bins_m=range_bins_m, strata=strata)
+        # AP ranks every verified candidate; the rest use the accepted detections
+        for key in ("mAP.3", "mAP.5"):
+            acc.overall[key] = allp.overall[key]
+            for name, m in acc.by_range.items():
+                m[key] = allp.by_range[name][key]
+            for s, groups in acc.by_stratum.items():
+                for g, m in groups.items():
+                    m[key] = allp.by_stratum[s][g][key]
+        return acc
+
+    def error_tradeoff(self, n: int = 25) -> list[tuple[float, float, float]]:
+        """(threshold, FN.3, FP/win.3) as the confidence threshold sweeps the scores."""
+        labels = self.all_labels()
+        if labels is None:
+            return []
+        if "visible" in (labels.dtype.names or ()):
+            labels = labels[labels["visible"] == 1]
+        labels = labels[labels["class"] == "drone"]
+        gt: dict[int, list] = {}
+        for r in labels:
+            gt.setdefault(int(r["t_us"]), []).append([r["x0"], r["y0"], r["x1"], r["y1"]])
+        gt_arr = {k: np.asarray(v, float) for k, v in gt.items()}
+        scores = np.array([d.confidence for ds in self.detections for d in ds], float)
+        if scores.size == 0:
+            return []
+        out = []
+        allp = self.predictions(False)
+        for thr in np.unique(np.quantile(scores, np.linspace(0, 1, n))):
+            wins = [
+                WindowDetections(w.t_us, w.boxes[w.scores >= thr], w.scores[w.scores >= thr])
+                for w in allp
+            ]
+            m = detection_metrics(wins, gt_arr)
+            out.append((float(thr), m["FN.3"], m["FP/win.3"]))
+        return out
+
+
+def detect_windows(
+    radar: EventRadar, windows: Iterable[Window], *, progress: bool = False
+) -> DetectionRun:
+    """Run the detector over windows in order (streaming state kept across them)."""
+    run = DetectionRun(threshold=radar.threshold)
+    it = windows
+    if progress:
+        from er_core.pipeline import _progress
+
+        it = _progress(windows, 0)
+    for w in it:
+        t = time.perf_counter()
+        dets = radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)
+        run.seconds.append(time.perf_counter() - t)
+        run.detections.append(dets)
+        run.labels.append(w.labels if w.labels is not None else None)
+        run.t_us.append((w.t0_us + w.t1_us) // 2)
+    run.tracks = radar.tracks
+    return run
+
+
+def paper_table(report: DetectionReport, *, with_paper: bool = True) -> str:
+    """Markdown table in the paper's columns: overall (+ the paper's row) and per range bin."""
+    cols = TABLE_COLUMNS
+    lines = ["| | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 1)]
+
+    def fmt(v: float | None) -> str:
+        return "-" if v is None or v != v else f"{v:.3f}"
+
+    def row(name: str, m: dict[str, float]) -> None:
+        lines.append(f"| {name} | " + " | ".join(fmt(m.get(c)) for c in cols) + " |")
+
+    row("EventRadar (ours, overall)", report.overall)
+    if with_paper:
+        row("EventRadar (paper, field data)", PAPER_ROW)
+    for name, m in report.by_range.items():
+        row(f"ours, {name}", m)
+    for key, groups in report.by_stratum.items():
+        for g, m in groups.items():
+            row(f"ours, {key}={g}", m)
+    return "\n".join(lines)
+
+
+def write_outputs(run: DetectionRun, report: DetectionReport, out: Path) -> None:
+    """detections.csv, table.md, table.csv, tracks.csv and detect.png under ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "detections.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t_us", "x0", "y0", "x1", "y1", "az_rad", "el_rad", "freq_hz",
+                    "confidence", "support", "accepted", "track_id"])  # fmt: skip
+        for dets in run.detections:
+            for d in dets:
+                w.writerow([d.t_us, *d.bbox, f"{d.az_rad:.7f}", f"{d.el_rad:.7f}",
+                            f"{d.freq_hz:.3f}", f"{d.confidence:.4f}", d.support,
+                            int(d.accepted), d.track_id])  # fmt: skip
+    with open(out / "tracks.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["track_id", "first_seen_us", "confirmed_us", "last_seen_us", "az_rad",
+                    "el_rad", "freq_hz", "n_hits"])  # fmt: skip
+        for t in run.tracks:
+            w.writerow([t.track_id, t.first_seen_us, -1 if t.confirmed_us is None else
+                        t.confirmed_us, t.last_seen_us, f"{t.az_rad:.7f}", f"{t.el_rad:.7f}",
+                        f"{t.freq_hz:.3f}", t.n_hits])  # fmt: skip
+    (out / "table.md").write_text(paper_table(report) + "\n")
+    with open(out / "table.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["slice", *TABLE_COLUMNS])
+        w.writerow(["overall", *[report.overall.get(c, "") for c in TABLE_COLUMNS]])
+        for name, m in report.by_range.items():
+            w.writerow([name, *[m.get(c, "") for c in TABLE_COLUMNS]])
+    plot_report(run, report, out / "detect.png")
+
+
+def plot_report(run: DetectionRun, report: DetectionReport, path: Path) -> None:
+    """F1.3 per range bin, and the FN.3 / FP-per-window trade-off over the threshold."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4))
+    names = list(report.by_range)
+    a.bar(range(len(names)), [report.by_range[n]["F1.3"] for n in names], color="#3465a4")
+    a.set_xticks(range(len(names)), names, rotation=20, fontsize=8)
+    a.set_ylim(0, 1)
+    a.set_ylabel("F1 @ IoU 0.3")
+    a.set_title("F1 vs range")
+    curve = run.error_tradeoff()
+    if curve:
+        thr, fn, fp = zip(*curve, strict=True)
+        b.plot(fp, fn, "o-", ms=3)
+        k = int(np.argmin(np.abs(np.asarray(thr) - run.threshold)))
+        b.plot([fp[k]], [fn[k]], "r*", ms=10, label=f"threshold {run.threshold:g}")
+        b.legend(fontsize=8)
+    b.set_xlabel("FP per target-present window @ .3")
+    b.set_ylabel("FN @ .3")
+    b.set_title("error trade-off (confidence threshold)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
