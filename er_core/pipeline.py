@@ -17,6 +17,7 @@ A frequency gate at proposal time exists only for the ablation (``frequency_gate
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -202,6 +203,7 @@ class EventRadar:
         )
         self.tracker = Tracker(self.cfg.tracker)
         self.last_candidates: list[Candidate] = []
+        self.timing: dict[str, float] = {}  # wall time of the last window's stages [s]
 
     def reset(self) -> None:
         """Forget the scene memory and all tracks (a new recording or episode)."""
@@ -223,16 +225,20 @@ class EventRadar:
         t1_us: int | None = None,
     ) -> list[Detection]:
         """Detections of one window (all verified candidates, ranked by support)."""
+        t_start = time.perf_counter()
         cands = self.memory.process(events, poses, t0_us=t0_us, t1_us=t1_us)
+        t_sage = time.perf_counter()
         cands = cands[: self.cfg.max_verified]
         self.last_candidates = cands
         t_ref = self.memory.t_us
         if not cands:
+            self.timing = {"sage_s": t_sage - t_start, "verify_s": 0.0}
             self._track(t_ref, [])
             return []
         w0 = int(events["t"][0]) if t0_us is None and events.size else int(t0_us or 0)
         w1 = int(events["t"][-1]) + 1 if t1_us is None and events.size else int(t1_us or w0 + 1)
         res = self.verifier.verify_events([c.roi_t_us for c in cands], w0, w1 - w0)
+        self.timing = {"sage_s": t_sage - t_start, "verify_s": time.perf_counter() - t_sage}
         dets = []
         for k, c in enumerate(cands):
             f = float(res.freq_hz[k])

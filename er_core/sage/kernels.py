@@ -335,3 +335,149 @@ else:  # pragma: no cover
 
     def cluster_cells(lin, cw, ch, box, thr, scratch=None):
         return cluster_cells_numpy(lin, cw, ch, box, thr)
+
+
+def explain_events_numpy(
+    cells, coarse, bounds, state, obs, protect, moving_bins, hot, b_first, n_bins, thr, min_obs
+):
+    """Reference: per event, the prior persistence ratio of its cell, whether the ratio is
+    trusted, and whether the memory explains the event as background.
+
+    Args:
+        cells, coarse: (n,) fine / coarse cell (-1 outside the field), time-sorted events.
+        bounds: (nb + 1,) event bounds of bins ``b_first ..``; state/obs: packed rings;
+        protect: (cells,) int32 protection (bin - NEVER, 0 = never); moving_bins: (nb,) bool;
+        hot: (n,) bool hot-pixel events; n_bins, thr, min_obs: persistence parameters.
+
+    Returns:
+        p: (n,) float32, known: (n,) bool, explained: (n,) bool.
+    """
+    n = cells.size
+    ev_bin = np.repeat(np.arange(b_first, b_first + bounds.size - 1), np.diff(bounds))
+    b_now = np.int64(b_first - 1)
+    c = np.where(cells >= 0, cells, 0)
+    q = np.where(coarse >= 0, coarse, 0)
+    st = state[c]
+    lag = np.minimum(np.uint64(b_now + OFFSET) - np.minimum(st >> np.uint64(32), np.uint64(
+        b_now + OFFSET)), np.uint64(63))  # fmt: skip
+    fired = ((st & LOW) << lag) & LOW
+    ob = obs[q]
+    lag_o = np.minimum(np.uint64(b_now + OFFSET) - np.minimum(ob >> np.uint64(32), np.uint64(
+        b_now + OFFSET)), np.uint64(63))  # fmt: skip
+    seen = ((ob & LOW) << lag_o) & LOW & np.uint64((1 << n_bins) - 1)
+    n_obs = np.bitwise_count(seen)
+    valid = (cells >= 0) & (coarse >= 0)
+    p = np.bitwise_count(fired & seen).astype(np.float32) / np.maximum(n_obs, 1)
+    p = np.where(valid, p, np.float32(0))
+    known = (n_obs >= min_obs) & valid
+    protected = protect[c].astype(np.int64) - OFFSET >= ev_bin
+    moving = moving_bins[ev_bin - b_first] if n else np.zeros(0, bool)
+    explained = (cells >= 0) & known & (p >= thr) & moving & ~protected & ~hot
+    return p, known, explained
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _explain_jit(cells, coarse, bounds, state, obs, protect, moving_bins, hot, b_first,
+                     n_bins, thr, min_obs, p, known, explained):  # pragma: no cover  # fmt: skip
+        low = np.uint64(0xFFFFFFFF)
+        ring = np.uint64((1 << n_bins) - 1)
+        hi_now = np.uint64(b_first - 1 + OFFSET)
+        for k in range(bounds.shape[0] - 1):
+            b = b_first + k
+            mov = moving_bins[k]
+            for i in range(bounds[k], bounds[k + 1]):
+                c = cells[i]
+                q = coarse[i]
+                p[i] = 0.0
+                known[i] = False
+                explained[i] = False
+                if c < 0 or q < 0:
+                    continue
+                s = state[c]
+                hi = min(s >> np.uint64(32), hi_now)
+                lag = min(hi_now - hi, np.uint64(63))
+                f = ((s & low) << lag) & low
+                o = obs[q]
+                hi_o = min(o >> np.uint64(32), hi_now)
+                lag_o = min(hi_now - hi_o, np.uint64(63))
+                seen = ((o & low) << lag_o) & low & ring
+                n_obs = 0
+                n_both = 0
+                x = seen
+                while x:
+                    x &= x - np.uint64(1)
+                    n_obs += 1
+                x = seen & f
+                while x:
+                    x &= x - np.uint64(1)
+                    n_both += 1
+                pi = np.float32(n_both) / np.float32(max(n_obs, 1))
+                p[i] = pi
+                kn = n_obs >= min_obs
+                known[i] = kn
+                protected = np.int64(protect[c]) - OFFSET >= b
+                explained[i] = kn and pi >= thr and mov and not protected and not hot[i]
+
+    def explain_events(
+        cells, coarse, bounds, state, obs, protect, moving_bins, hot, b_first, n_bins, thr,
+        min_obs,
+    ):  # fmt: skip
+        """Compiled :func:`explain_events_numpy` (one pass over the events)."""
+        n = cells.size
+        p = np.empty(n, np.float32)
+        known = np.empty(n, np.bool_)
+        explained = np.empty(n, np.bool_)
+        _explain_jit(cells, coarse, bounds.astype(np.int64), state, obs, protect,
+                     moving_bins, hot, int(b_first), int(n_bins), np.float32(thr),
+                     int(min_obs), p, known, explained)  # fmt: skip
+        return p, known, explained
+
+else:  # pragma: no cover
+    explain_events = explain_events_numpy
+
+
+def absorb_events_numpy(state, count, cells, bounds, protect, hot, b_first, b_last, gain):
+    """Reference: :func:`update_cells_numpy` over the events that are in the field, not hot
+    and whose cell is not protected at the event's bin."""
+    ev_bin = np.repeat(np.arange(b_first, b_first + bounds.size - 1), np.diff(bounds))
+    c = np.where(cells >= 0, cells, 0)
+    ok = (cells >= 0) & ~hot & (protect[c].astype(np.int64) - OFFSET < ev_bin)
+    sub = np.concatenate([[0], np.cumsum(ok)])[bounds]
+    update_cells_numpy(state, count, cells[ok], sub, b_first, b_last, gain)
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _absorb_jit(
+        state, count, cells, bounds, protect, hot, b_first, b_last, gain
+    ):  # pragma: no cover
+        hi = np.uint64(b_last + OFFSET)
+        low = np.uint64(0xFFFFFFFF)
+        for k in range(bounds.shape[0] - 1):
+            b = b_first + k
+            lag_k = b_last - b
+            bit = np.uint64(1) << np.uint64(lag_k) if lag_k < 32 else np.uint64(0)
+            for i in range(bounds[k], bounds[k + 1]):
+                c = cells[i]
+                if c < 0 or hot[i] or np.int64(protect[c]) - OFFSET >= b:
+                    continue
+                s = state[c]
+                lag = hi - (s >> np.uint64(32))
+                f = s & low
+                if lag > np.uint64(63):
+                    f = np.uint64(0)
+                elif lag > np.uint64(0):
+                    f = (f << lag) & low
+                state[c] = (hi << np.uint64(32)) | f | bit
+                count[c] += gain
+
+    def absorb_events(state, count, cells, bounds, protect, hot, b_first, b_last, gain):
+        """Compiled :func:`absorb_events_numpy` (one pass, no masks)."""
+        _absorb_jit(state, count, cells, bounds.astype(np.int64), protect, hot, int(b_first),
+                    int(b_last), np.float32(gain))  # fmt: skip
+
+else:  # pragma: no cover
+    absorb_events = absorb_events_numpy

@@ -32,6 +32,7 @@ per-event Python and no per-event slerp.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,7 +43,13 @@ from er_core.pose import PoseTrack, bearing_of, ray_of_bearing, sub_window_us
 from er_core.sage.config import SageConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
-from er_core.sage.kernels import OFFSET, Scratch, update_cells, world_directions
+from er_core.sage.kernels import (
+    OFFSET,
+    Scratch,
+    absorb_events,
+    explain_events,
+    world_directions,
+)
 from er_core.sage.proposal import find_components, project_pinhole
 
 READOUT_CHANNELS = ("events", "persistence", "transient", "since_observed_s", "observed")
@@ -96,13 +103,6 @@ def _aligned(bits: np.ndarray, lag: np.ndarray) -> np.ndarray:
     return out
 
 
-def _subset_bounds(bounds: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """Bin bounds of the events selected by ``keep`` (bool), given the bounds of all."""
-    if keep.all():
-        return bounds
-    return np.concatenate([[0], np.cumsum(keep)])[bounds]
-
-
 @dataclass
 class _Anchored:
     """One window's events in world bearings (internal)."""
@@ -119,8 +119,10 @@ class _Anchored:
     t0_us: int
     t1_us: int
     t_ref: int
-    rate: float  # largest angular rate in the window [rad/s]
+    rate: float  # largest bin-averaged angular rate in the window [rad/s]
     sub_us: int
+    moving_bins: np.ndarray  # (nb,) bool: the camera turns faster than the moving rate
+    shift_rad: float  # largest attitude change from the window's start [rad]
 
 
 @dataclass
@@ -134,6 +136,10 @@ class WindowStats:
     n_proposal: int = 0
     sub_us: int = 0
     rate_rad_s: float = 0.0
+    anchor_s: float = 0.0  # wall time: pixel -> bearing cells
+    explain_s: float = 0.0  # prior persistence, explanation
+    proposal_s: float = 0.0  # motion-compensated image, clustering, candidates
+    update_s: float = 0.0  # memory, coverage, readout, hot pixels
 
 
 class SceneMemory:
@@ -210,24 +216,25 @@ class SceneMemory:
             Candidates ranked by support (largest first).
         """
         cam, pc = self.camera, self.cfg.persistence
+        clock = [time.perf_counter()]
         w = self._anchor(events, poses, t0_us, t1_us)
+        clock.append(time.perf_counter())
         t, pix, cells = w.t, w.pix, w.cells
-        ev_bin = np.repeat(np.arange(w.b_first, w.b_last + 1), np.diff(w.bounds))
         coarse = self.coarse.index(w.az, w.el)
         b_first, b_last, t_ref = w.b_first, w.b_last, w.t_ref
         R_ref = poses.at([min(max(t_ref, poses.t0_us), poses.t1_us)])[0]
 
         # --- explanation by the prior memory
         in_field = cells >= 0
-        c_safe = np.where(in_field, cells, 0)
         hot = self.hot.is_hot(pix)
-        moving_bins = self._moving_bins(poses, b_first, b_last)  # (nb,) bool
-        moving = moving_bins[np.clip(ev_bin - b_first, 0, moving_bins.size - 1)]
-        p_prior, known = self._persistence(c_safe, np.where(coarse >= 0, coarse, 0), b_first - 1)
-        protected = self._protect_until(c_safe) >= ev_bin
-        explained = in_field & known & (p_prior >= pc.background_ratio) & moving & ~protected & ~hot
+        moving_bins = w.moving_bins  # (nb,) bool
+        p_prior, known, explained = explain_events(
+            cells, coarse, w.bounds, self._state, self._obs, self._protect, moving_bins, hot,
+            b_first, pc.n_bins, pc.background_ratio, pc.min_observed_bins,
+        )  # fmt: skip
         prop = np.flatnonzero(~explained & ~hot)
 
+        clock.append(time.perf_counter())
         # --- proposal on a motion-compensated image
         uv = project_pinhole(w.dirs_W[:, prop], R_ref, cam.K)
         comps = find_components(uv, cam.width, cam.height, self.cfg.proposal, self._scratch)
@@ -252,20 +259,17 @@ class SceneMemory:
                 )
             )
 
+        clock.append(time.perf_counter())
         # --- memory update (candidate and protected events stay out of the background)
         hold = pc.bin_us and max(1, self.cfg.proposal.protect_hold_us // pc.bin_us)
         if candidates:
             cc = cells[in_cand & in_field]
             fresh = cc[self._protect[cc] == 0]
             self._protect[fresh] = b_last + hold - _NEVER
-        # protected now: before this window, or freshly by this window's candidates
-        if candidates:
-            protected = self._protect_until(c_safe) >= ev_bin
-        absorb = in_field & ~hot & ~protected
-        self._update_cells(cells[absorb], _subset_bounds(w.bounds, absorb), b_first, b_last)
+        self._update_cells(cells, w.bounds, b_first, b_last, hot)
         self._book_coverage(poses, b_first, b_last, moving_bins)
         self._update_readout(w.t1_us, coarse, explained, in_cand, ~hot)
-        if w.rate * (w.t1_us - w.t0_us) * 1e-6 >= self.cfg.hot_pixels.min_motion_px * cam.ifov_rad:
+        if w.shift_rad >= self.cfg.hot_pixels.min_motion_px * cam.ifov_rad:
             self.hot.update(pix)
         self.stats = WindowStats(
             n_events=int(events.size),
@@ -276,6 +280,10 @@ class SceneMemory:
             sub_us=w.sub_us,
             rate_rad_s=w.rate,
         )
+        clock.append(time.perf_counter())
+        d = np.diff(clock)
+        self.stats.anchor_s, self.stats.explain_s = float(d[0]), float(d[1])
+        self.stats.proposal_s, self.stats.update_s = float(d[2]), float(d[3])
         return candidates
 
     def integrate(
@@ -289,10 +297,8 @@ class SceneMemory:
         """Anchor a window's events and write them all into the memory, proposing nothing
         (e.g. to pre-load the background from a recorded sweep)."""
         w = self._anchor(events, poses, t0_us, t1_us)
-        moving_bins = self._moving_bins(poses, w.b_first, w.b_last)
-        ok = (w.cells >= 0) & ~self.hot.is_hot(w.pix)
-        self._update_cells(w.cells[ok], _subset_bounds(w.bounds, ok), w.b_first, w.b_last)
-        self._book_coverage(poses, w.b_first, w.b_last, moving_bins)
+        self._update_cells(w.cells, w.bounds, w.b_first, w.b_last, self.hot.is_hot(w.pix))
+        self._book_coverage(poses, w.b_first, w.b_last, w.moving_bins)
 
     def _anchor(
         self, events: np.ndarray, poses: PoseTrack, t0_us: int | None, t1_us: int | None
@@ -313,7 +319,9 @@ class SceneMemory:
         if self._t_origin_us is None:
             self._t_origin_us = t0_us - t0_us % pc.bin_us
         self.t_us = t_ref = (t0_us + t1_us) // 2
-        rate = poses.max_rate_rad_s(t0_us, t1_us)
+        b_first, b_last = int(self._bin(t0_us)), int(self._bin(t1_us - 1))
+        bin_rate, shift = self._bin_motion(poses, b_first, b_last)
+        rate = float(bin_rate.max())
         sub_us = sub_window_us(rate, self.cfg.max_rotation_err_px * cam.ifov_rad, t1_us - t0_us)
         t = events["t"]
         pix = events["y"].astype(np.int32) * np.int32(cam.width) + events["x"]
@@ -322,7 +330,6 @@ class SceneMemory:
         x, y, z = dirs_W
         az = np.arctan2(x, z)
         el = np.arctan2(-y, np.sqrt(x * x + z * z))
-        b_first, b_last = int(self._bin(t0_us)), int(self._bin(t1_us - 1))
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
         bounds = np.searchsorted(t, edges, side="left")
         return _Anchored(
@@ -338,26 +345,28 @@ class SceneMemory:
             t0_us=t0_us,
             t1_us=t1_us,
             t_ref=t_ref,
-            rate=float(rate),
+            rate=rate,
             sub_us=int(sub_us),
+            moving_bins=bin_rate >= math.radians(pc.moving_rate_deg_s),
+            shift_rad=shift,
         )
 
     # ----------------------------------------------------------------- internals
-    def _protect_until(self, cells: np.ndarray) -> np.ndarray:
-        """(n,) int64 bin until which the cells are protected (_NEVER if never)."""
-        return self._protect[cells].astype(np.int64) + _NEVER
+    def _bin_motion(self, poses: PoseTrack, b_first: int, b_last: int) -> tuple[np.ndarray, float]:
+        """Per-bin mean angular rate (nb,) [rad/s], from the attitudes at the bins' edges,
+        and the largest attitude change from the first edge [rad].
 
-    def _moving_bins(self, poses: PoseTrack, b_first: int, b_last: int) -> np.ndarray:
-        """(nb,) bool: the camera's angular rate at each bin's midpoint exceeds the moving
-        rate (rates of the pose samples' intervals)."""
+        Rates over a whole 10 ms bin, not between consecutive feedback samples: encoder
+        noise of a still gimbal divided by a 1 ms sample interval looks like several deg/s
+        of motion, over a bin it is ten times smaller."""
         pc = self.cfg.persistence
-        rates = poses.angular_rate_rad_s()
-        nb = b_last - b_first + 1
-        if rates.size == 0:
-            return np.zeros(nb, bool)
-        mids = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 1) + pc.bin_us // 2
-        i = np.clip(np.searchsorted(poses.t_us, mids, side="right") - 1, 0, rates.size - 1)
-        return rates[i] >= math.radians(pc.moving_rate_deg_s)
+        edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
+        R = poses.at(np.clip(edges, poses.t0_us, poses.t1_us))  # (nb + 1, 3, 3)
+        rel = np.einsum("nji,njk->nik", R[:-1], R[1:])  # R_a^T R_b
+        tr = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+        rate = np.arccos(tr) / (pc.bin_us * 1e-6)
+        tr0 = np.clip((np.einsum("ij,nij->n", R[0], R) - 1) / 2, -1.0, 1.0)
+        return rate, float(np.arccos(tr0).max())
 
     def _persistence(
         self, cells: np.ndarray, coarse: np.ndarray, b_now: int
@@ -374,10 +383,12 @@ class SceneMemory:
         return p, n_obs >= pc.min_observed_bins
 
     def _update_cells(
-        self, cells: np.ndarray, bounds: np.ndarray, b_first: int, b_last: int
+        self, cells: np.ndarray, bounds: np.ndarray, b_first: int, b_last: int, hot: np.ndarray
     ) -> None:
-        """Write events into their cells. ``cells`` are time-sorted and ``bounds`` (nb + 1,)
-        splits them into the window's bins."""
+        """Write the window's events into their cells, except events outside the field, on
+        hot pixels, or in cells protected at the event's bin (before this window or freshly
+        by its candidates). ``cells`` are time-sorted; ``bounds`` (nb + 1,) splits them
+        into the window's bins."""
         pc = self.cfg.persistence
         t_last = self._t_origin_us + (b_last + 1) * pc.bin_us
         if self._count_ref_us is None:
@@ -386,7 +397,10 @@ class SceneMemory:
         if gain > 40.0:  # renormalise before float32 overflows
             self._count *= np.float32(math.exp(-gain))
             self._count_ref_us, gain = t_last, 0.0
-        update_cells(self._state, self._count, cells, bounds, b_first, b_last, math.exp(gain))
+        absorb_events(
+            self._state, self._count, cells, bounds, self._protect, hot, b_first, b_last,
+            math.exp(gain),
+        )  # fmt: skip
 
     def _book_coverage(
         self, poses: PoseTrack, b_first: int, b_last: int, moving_bins: np.ndarray

@@ -186,3 +186,36 @@ def test_cells_near_equals_brute_force():
             )
             brute = np.flatnonzero(g.rays_W @ ray >= math.cos(r))
             assert np.array_equal(np.sort(g.cells_near(ray, r)), brute)
+
+
+def test_compiled_explain_and_absorb_equal_numpy_references():
+    from er_core.sage.kernels import (
+        absorb_events,
+        absorb_events_numpy,
+        explain_events,
+        explain_events_numpy,
+    )
+
+    rng = np.random.default_rng(9)
+    n_cells, n_coarse, n = 4000, 300, 6000
+    b_first, nb = 50, 10
+    state = (np.uint64(OFFSET) + rng.integers(30, 50, n_cells).astype(np.uint64)) << np.uint64(32)
+    state |= rng.integers(0, 2**32, n_cells).astype(np.uint64)
+    state[:500] = 0  # never fired
+    obs = (np.uint64(OFFSET) + rng.integers(40, 50, n_coarse).astype(np.uint64)) << np.uint64(32)
+    obs |= rng.integers(0, 2**32, n_coarse).astype(np.uint64)
+    protect = np.where(rng.random(n_cells) < 0.1, OFFSET + rng.integers(45, 60, n_cells), 0)
+    protect = protect.astype(np.int32)
+    cells = rng.integers(-50, n_cells, n)
+    coarse = np.where(cells >= 0, rng.integers(-5, n_coarse, n), -1)
+    bounds = np.concatenate([[0], np.sort(rng.integers(0, n, nb - 1)), [n]])
+    moving = rng.random(nb) < 0.7
+    hot = rng.random(n) < 0.05
+    args = (cells, coarse, bounds, state, obs, protect, moving, hot, b_first, 32, 0.5, 3)
+    for a, b in zip(explain_events(*args), explain_events_numpy(*args), strict=True):
+        assert np.array_equal(a, b)
+    s1, s2 = state.copy(), state.copy()
+    c1, c2 = np.zeros(n_cells, np.float32), np.zeros(n_cells, np.float32)
+    absorb_events(s1, c1, cells, bounds, protect, hot, b_first, b_first + nb - 1, 2.0)
+    absorb_events_numpy(s2, c2, cells, bounds, protect, hot, b_first, b_first + nb - 1, 2.0)
+    assert np.array_equal(s1, s2) and np.allclose(c1, c2)

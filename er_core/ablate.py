@@ -1,0 +1,252 @@
+"""The paper's two controlled ablations on the simulated benchmark, and the kite case study.
+
+* **Proposal side**: the full detector (CHG-LISTA verification) behind three proposal
+  stages: fixed 32x32 tiles with a density stand-in for the frame classifier, adaptive
+  connected components on the raw accumulated event frame, and SAGE's adaptive support.
+* **Frequency scoring on a frozen candidate pool**: SAGE's candidates of every window are
+  collected once, then scored by event count, FFT peak, compressive sensing (MMV-OMP) and
+  CHG-LISTA. Top1.3 = fraction of target-present windows whose best-scored candidate
+  overlaps a drone at IoU >= 0.3; AP.3 over the pool.
+* **Kite case**: the ROI spectra of a drone and of a kite/bird from ``kite_distractor``.
+
+The benchmark is stepped in memory from seeded scenarios (the recordings' generator, not
+their files, lives in the repo): ``BENCHMARK`` lists the scenario, seed and window count.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from er_core.camera import CameraModel
+from er_core.detect import DetectionRun, Window, detect_windows, world_windows
+from er_core.metrics import average_precision, iou_matrix
+from er_core.pipeline import EventRadar, PipelineConfig
+
+BENCHMARK: tuple[tuple[str, int, int], ...] = (
+    ("static_windows", 11, 150),
+    ("translation", 12, 150),
+    ("kite_distractor", 13, 150),
+)
+"""(scenario, seed, windows of 100 ms) of the simulated ablation benchmark."""
+SCORERS = ("count", "fft", "cs", "chg")
+PROPOSALS = ("tile", "frame", "adaptive")
+
+
+@dataclass
+class BenchSet:
+    """One scenario's windows of the benchmark."""
+
+    name: str
+    camera: CameraModel
+    windows: list[Window]
+
+
+def benchmark_windows(
+    benchmark: Sequence[tuple[str, int, int]] = BENCHMARK, scale: float = 1.0
+) -> Iterable[BenchSet]:
+    """The benchmark's scenarios stepped in memory; ``scale`` shortens them (tests)."""
+    from er_core.sim import SyntheticWorld
+
+    for name, seed, n in benchmark:
+        world = SyntheticWorld(name, seed=seed)
+        world.reset(seed=seed)
+        yield BenchSet(name, world.camera, list(world_windows(world, max(1, round(n * scale)))))
+
+
+def _drone_boxes(labels: np.ndarray | None) -> np.ndarray:
+    if labels is None or labels.size == 0:
+        return np.zeros((0, 4))
+    sel = (labels["class"] == "drone") & (labels["visible"] == 1)
+    return np.stack([labels[k][sel] for k in ("x0", "y0", "x1", "y1")], axis=1).astype(float)
+
+
+def merge_runs(runs: Sequence[DetectionRun]) -> DetectionRun:
+    """One run over several sets, with window keys kept distinct (labels shifted along)."""
+    merged = DetectionRun(threshold=runs[0].threshold)
+    offset = 0
+    for r in runs:
+        merged.detections += r.detections
+        merged.t_us += [t + offset for t in r.t_us]
+        for lab in r.labels:
+            if lab is not None:
+                lab = lab.copy()
+                lab["t_us"] += offset
+            merged.labels.append(lab)
+        merged.tracks += r.tracks
+        offset = (max(merged.t_us) if merged.t_us else 0) + 10**9
+    return merged
+
+
+def proposal_ablation(
+    sets: Sequence[BenchSet], verifier, proposals: Sequence[str] = PROPOSALS
+) -> dict[str, dict[str, float]]:
+    """Overall metrics of the full detector per proposal stage, over all benchmark sets."""
+    out = {}
+    for prop in proposals:
+        runs = []
+        for b in sets:
+            radar = EventRadar(b.camera, PipelineConfig(proposal=prop), verifier=verifier)
+            runs.append(detect_windows(radar, b.windows))
+        out[prop] = merge_runs(runs).report(range_bins_m=()).overall
+    return out
+
+
+@dataclass
+class CandidatePool:
+    """SAGE's candidates of every window, frozen for scoring."""
+
+    roi_t_us: list[np.ndarray]  # one per candidate
+    t0_us: np.ndarray  # (c,) window start of each candidate
+    window: np.ndarray  # (c,) window index
+    iou: np.ndarray  # (c,) best IoU with a drone of its window
+    window_has_target: np.ndarray  # (w,) bool
+    window_us: int
+
+
+def freeze_pool(sets: Sequence[BenchSet], verifier) -> CandidatePool:
+    """SAGE's candidates on every benchmark window, with their best IoU against a drone."""
+    rois, t0s, widx, ious, has = [], [], [], [], []
+    k = 0
+    for b in sets:
+        radar = EventRadar(b.camera, verifier=verifier)
+        for w in b.windows:
+            radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)
+            gt = _drone_boxes(w.labels)
+            has.append(len(gt) > 0)
+            for c in radar.last_candidates:
+                rois.append(c.roi_t_us)
+                t0s.append(w.t0_us)
+                widx.append(k)
+                best = iou_matrix(np.array([c.bbox], float), gt).max() if len(gt) else 0.0
+                ious.append(best)
+            k += 1
+    window_us = sets[0].windows[0].t1_us - sets[0].windows[0].t0_us
+    return CandidatePool(rois, np.array(t0s, np.int64), np.array(widx, np.int64),
+                         np.array(ious, float), np.array(has, bool), window_us)  # fmt: skip
+
+
+def scoring_ablation(
+    pool: CandidatePool, scorers: Sequence[str] = SCORERS, batch: int = 1024
+) -> dict[str, dict[str, float]]:
+    """Top1.3 and AP.3 of each scorer on the frozen pool."""
+    from er_core.chg import HarmonicVerifier
+
+    out = {}
+    n_targets_windows = int(pool.window_has_target.sum())
+    for name in scorers:
+        v = HarmonicVerifier.pretrained(scorer=name)
+        conf = np.empty(len(pool.roi_t_us))
+        for s in range(0, len(pool.roi_t_us), batch):
+            res = v.verify_events(pool.roi_t_us[s : s + batch], pool.t0_us[s : s + batch],
+                                  pool.window_us)  # fmt: skip
+            conf[s : s + batch] = np.nan_to_num(res.confidence, nan=0.0)
+        top1 = 0
+        for wk in np.flatnonzero(pool.window_has_target):
+            sel = np.flatnonzero(pool.window == wk)
+            if sel.size and pool.iou[sel[np.argmax(conf[sel])]] >= 0.3:
+                top1 += 1
+        tp = pool.iou >= 0.3
+        # one true positive per target window at most: duplicates of a target are FPs
+        n_gt = n_targets_windows
+        out[name] = {
+            "Top1.3": top1 / max(n_targets_windows, 1),
+            "AP.3": average_precision(conf, _first_hits(conf, tp, pool.window), n_gt),
+            "candidates": float(len(conf)),
+        }
+    return out
+
+
+def _first_hits(conf: np.ndarray, tp: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """True positives with duplicates per window demoted (the highest score keeps it)."""
+    out = np.zeros(tp.size, bool)
+    seen: set[int] = set()
+    for i in np.argsort(-conf, kind="stable"):
+        if tp[i] and int(window[i]) not in seen:
+            out[i] = True
+            seen.add(int(window[i]))
+    return out
+
+
+def kite_case(bench: BenchSet, verifier, path: Path) -> dict[str, float]:
+    """Plot the ROI spectrum of the best drone and the best kite/bird candidate of a
+    ``kite_distractor`` run; returns their median confidences."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    radar = EventRadar(bench.camera, verifier=verifier)
+    by_class: dict[str, list] = {"drone": [], "kite": [], "bird": []}
+    for w in bench.windows:
+        radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)
+        if w.labels is None or not radar.last_candidates:
+            continue
+        vis = w.labels[w.labels["visible"] == 1]
+        for c in radar.last_candidates:
+            boxes = np.stack([vis[k] for k in ("x0", "y0", "x1", "y1")], 1).astype(float)
+            if not len(boxes):
+                continue
+            iou = iou_matrix(np.array([c.bbox], float), boxes)[0]
+            j = int(np.argmax(iou))
+            cls = str(vis["class"][j])
+            if iou[j] >= 0.1 and cls in by_class:
+                res = verifier.verify_events([c.roi_t_us], w.t0_us, w.t1_us - w.t0_us)
+                by_class[cls].append((float(res.confidence[0]), res.spectrum[0], res.freqs_hz))
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    summary = {}
+    for cls, color in (("drone", "#cc0000"), ("kite", "#3465a4"), ("bird", "#4e9a06")):
+        items = by_class[cls]
+        summary[f"{cls}_n"] = float(len(items))
+        if not items:
+            continue
+        confs = np.array([i[0] for i in items])
+        summary[f"{cls}_median_confidence"] = float(np.median(confs))
+        best = items[int(np.argsort(confs)[len(confs) // 2])]  # the median example
+        ax.plot(best[2], best[1] / max(best[1].max(), 1e-9), color=color,
+                label=f"{cls} (median conf {np.median(confs):.1f}, n={len(items)})")  # fmt: skip
+    ax.set_xlabel("candidate fundamental [Hz]")
+    ax.set_ylabel("group spectrum r (normalised)")
+    ax.set_title("kite case: ROI harmonic evidence, drone vs distractors")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return summary
+
+
+def markdown_table(rows: dict[str, dict[str, float]], columns: Sequence[str]) -> str:
+    head = "| | " + " | ".join(columns) + " |\n|" + "---|" * (len(columns) + 1)
+    body = [
+        f"| {name} | " + " | ".join(f"{m.get(c, float('nan')):.3f}" for c in columns) + " |"
+        for name, m in rows.items()
+    ]
+    return "\n".join([head, *body])
+
+
+def run_ablations(out: Path, *, scale: float = 1.0, log=print) -> dict:
+    """Both ablations and the kite case; writes Markdown tables and the figure under out."""
+    from er_core.chg import HarmonicVerifier
+
+    out.mkdir(parents=True, exist_ok=True)
+    verifier = HarmonicVerifier.pretrained()
+    sets = list(benchmark_windows(scale=scale))
+    log("benchmark: " + ", ".join(f"{b.name} ({len(b.windows)} windows)" for b in sets))
+    prop = proposal_ablation(sets, verifier)
+    t1 = markdown_table(prop, ("P.3", "R.3", "F1.3", "mAP.3", "FP/win.3", "CHR"))
+    pool = freeze_pool(sets, verifier)
+    score = scoring_ablation(pool)
+    t2 = markdown_table(score, ("Top1.3", "AP.3", "candidates"))
+    kite_set = next(b for b in sets if b.name == "kite_distractor")
+    kite = kite_case(kite_set, verifier, out / "kite_case.png")
+    (out / "proposal_ablation.md").write_text(t1 + "\n")
+    (out / "scoring_ablation.md").write_text(
+        t2 + "\n\npaper (frozen pool, Top1.3): chg 0.928, cs 0.856, fft 0.630, count 0.088\n"
+    )
+    log("proposal-side ablation (full detector, CHG-LISTA):\n" + t1)
+    log("\nscoring ablation (frozen SAGE candidate pool):\n" + t2)
+    log(f"\nkite case: {kite}")
+    return {"proposal": prop, "scoring": score, "kite": kite}
