@@ -56,6 +56,7 @@ class ProposalConfig:
     noise_sigma: float = 6.0  # seed threshold above the window's mean box count, in sqrt units
     min_support: int = 24  # events a candidate needs to form a time signal
     max_extent_px: int = 40  # larger supports are extended structure (edges, horizon)
+    bbox_trim: float = 0.05  # outlier fraction left out of the box on each side [0..0.5)
     max_candidates: int = 32  # kept per window, ranked by support
     max_canvas_px: int = 4096  # cap on the motion-compensated image side [px]
     protect_hold_us: int = 400_000  # a candidate's cells stay out of the background this long

@@ -30,6 +30,16 @@ class Component:
     extent_px: int
 
 
+def _trimmed_span(v: np.ndarray, trim: float) -> tuple[int, int]:
+    """[lo, hi) pixel span of coordinates without the ``trim`` fraction of outliers on each
+    side: background events caught in the support's dilated seed region would otherwise
+    grow a few-pixel target's box by pixels (and its IoU below 0.3)."""
+    if trim <= 0 or v.size < 20:
+        return int(v.min()), int(v.max()) + 1
+    lo, hi = np.quantile(v, [trim, 1.0 - trim], method="inverted_cdf")
+    return int(lo), int(hi) + 1
+
+
 def project_pinhole(dirs_W: np.ndarray, R_WC: np.ndarray, K: np.ndarray) -> np.ndarray:
     """(2, n) float32 undistorted pixel coordinates of (3, n) world directions seen by a
     camera at attitude ``R_WC``; directions behind the camera get NaN."""
@@ -57,7 +67,8 @@ def find_components(
     Density is measured on a raster of ``cfg.cell_px`` pixel cells (cost scales with the
     canvas / cell_px^2, not with the sensor), over a canvas that is the sensor extended to
     the events' extent (capped at ``max_canvas_px``), so events seen early or late in a sweep
-    are kept. Member bounding boxes are exact, in pixels.
+    are kept. Bounding boxes are in pixels, over the members without the ``bbox_trim``
+    outlier fraction on each side.
     """
     n = uv.shape[1]
     if n == 0:
@@ -114,9 +125,8 @@ def find_components(
     out: list[Component] = []
     for lab, s0 in zip(labs, starts, strict=True):
         members = order[s0 : s0 + support[lab]]
-        mu_, mv_ = ui[members], vi[members]
-        x0, x1 = int(mu_.min()), int(mu_.max()) + 1
-        y0, y1 = int(mv_.min()), int(mv_.max()) + 1
+        x0, x1 = _trimmed_span(ui[members], cfg.bbox_trim)
+        y0, y1 = _trimmed_span(vi[members], cfg.bbox_trim)
         extent = max(x1 - x0, y1 - y0)
         if extent <= cfg.max_extent_px:
             out.append(Component(members=members, bbox=(x0, y0, x1, y1), extent_px=extent))

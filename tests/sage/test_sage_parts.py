@@ -219,3 +219,18 @@ def test_compiled_explain_and_absorb_equal_numpy_references():
     absorb_events(s1, c1, cells, bounds, protect, hot, b_first, b_first + nb - 1, 2.0)
     absorb_events_numpy(s2, c2, cells, bounds, protect, hot, b_first, b_first + nb - 1, 2.0)
     assert np.array_equal(s1, s2) and np.allclose(c1, c2)
+
+
+def test_regression_noise_in_the_support_does_not_grow_a_tiny_targets_box():
+    """Bug: background events caught in the dilated seed region grew 3x2 px targets' boxes
+    by 2-4 px per side, so their IoU with the truth fell below 0.3."""
+    from er_core.sage.config import ProposalConfig
+    from er_core.sage.proposal import find_components
+
+    rng = np.random.default_rng(10)
+    target = np.stack([rng.integers(600, 603, 120), rng.integers(300, 302, 120)])
+    noise = np.stack([rng.integers(596, 607, 8), rng.integers(296, 306, 8)])
+    far = np.stack([rng.integers(0, 1280, 500), rng.integers(0, 720, 500)])
+    uv = np.concatenate([target, noise, far], axis=1).astype(np.float32)
+    (comp,) = find_components(uv, 1280, 720, ProposalConfig())
+    assert comp.bbox == (600, 300, 603, 302)
