@@ -86,6 +86,89 @@ def _simulate(argv: list[str]) -> int:
     return 0
 
 
+@command("detect", "run the detector on a recording and print the paper's metrics table")
+def _detect(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="eventradar detect")
+    parser.add_argument("recording", help="recording directory (events, poses.csv, labels.csv)")
+    parser.add_argument("--config", help="YAML with pipeline: and sage: sections")
+    parser.add_argument("--scorer", default="chg", choices=("chg", "comb", "cs", "fft", "count"))
+    parser.add_argument("--proposal", default="adaptive", choices=("adaptive", "frame", "tile"))
+    parser.add_argument("--out", default="out/detect", help="output directory")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    import dataclasses
+
+    from er_core.chg import HarmonicVerifier
+    from er_core.config import ConfigError, to_mapping
+    from er_core.detect import detect_windows, paper_table, recording_windows, write_outputs
+    from er_core.io.recording import RecordingError, read_recording
+    from er_core.pipeline import EventRadar, PipelineConfig
+    from er_core.sage import SageConfig
+
+    try:
+        rec = read_recording(args.recording)
+        pipe, sage = PipelineConfig(), SageConfig()
+        if args.config:
+            pipe = PipelineConfig.from_yaml(args.config)
+            sage = SageConfig.from_yaml(args.config)
+        pipe = dataclasses.replace(pipe, proposal=args.proposal)
+        radar = EventRadar(
+            rec.camera, pipe, sage=sage, verifier=HarmonicVerifier.pretrained(scorer=args.scorer)
+        )
+        run = detect_windows(
+            radar, recording_windows(rec, pipe.window_us), progress=not args.no_progress
+        )
+        report = run.report(strata=("state", "model"))
+    except (RecordingError, ConfigError, ValueError) as exc:
+        print(f"eventradar detect: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    write_outputs(run, report, out)
+    _write_run_record(
+        out,
+        argv,
+        {
+            "pipeline": to_mapping(pipe),
+            "sage": to_mapping(sage),
+            "scorer": args.scorer,
+            "recording": str(args.recording),
+        },
+    )
+    print(paper_table(report))
+    n_conf = sum(t.confirmed for t in run.tracks)
+    print(f"\n{len(run.t_us)} windows, {n_conf} confirmed tracks; outputs in {out}/")
+    return 0
+
+
+@command("ablate", "the paper's proposal and scoring ablations on the simulated benchmark")
+def _ablate(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="eventradar ablate")
+    parser.add_argument("--out", default="out/ablate", help="output directory")
+    parser.add_argument("--scale", type=float, default=1.0, help="fraction of the benchmark")
+    args = parser.parse_args(argv)
+    import torch
+
+    from er_core.ablate import BENCHMARK, run_ablations
+
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    result = run_ablations(out, scale=args.scale)
+    _write_run_record(
+        out,
+        ["ablate", *argv],
+        {"benchmark": [list(b) for b in BENCHMARK], "scale": args.scale, "result": result},
+    )
+    return 0
+
+
+def _write_run_record(out: Path, argv: list[str], resolved: dict) -> None:
+    """run.yaml beside a command's outputs: command, resolved config, version."""
+    import yaml
+
+    record = {"command": ["eventradar", *argv], "version": er_core.__version__, **resolved}
+    (out / "run.yaml").write_text(yaml.safe_dump(record, sort_keys=False))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):

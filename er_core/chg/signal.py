@@ -1,0 +1,161 @@
+"""Signal formation and preparation: ROI events -> N-bin count series -> signed residual z.
+
+Design notes:
+    The polynomial projection uses an orthonormal basis Q (N, q+1) of the nuisance
+    subspace, so ``P_perp s = s - (s Q) Q^T`` costs 4 N (q+1) FLOPs instead of N^2.
+    The robust scale is ``max(1.4826 MAD, sqrt(mean count))``: for sparse ROI trains most
+    bins hold the same (zero) count and the MAD collapses to ~0, which would blow a few
+    events up to huge z values; the Poisson floor sqrt(mean count) is the shot-noise
+    standard deviation of a bin, so z stays in noise units either way. The residual stays
+    signed (no rectification), as the paper prescribes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+MAD_TO_SIGMA = 1.4826
+
+
+def _as_t0_array(t0_us: int | np.ndarray, n_rois: int) -> np.ndarray:
+    t0 = np.asarray(t0_us)
+    if t0.ndim == 0:
+        return np.full(n_rois, int(t0), dtype=np.int64)
+    if t0.shape != (n_rois,):
+        raise ValueError(f"t0_us must be an int or a ({n_rois},) array, got shape {t0.shape}")
+    if not np.issubdtype(t0.dtype, np.integer):
+        raise ValueError(f"t0_us must hold integers [us], got dtype {t0.dtype}")
+    return t0.astype(np.int64)
+
+
+def bin_events(
+    timestamps_us: Sequence[np.ndarray],
+    t0_us: int | np.ndarray,
+    window_us: int,
+    n_bins: int,
+) -> np.ndarray:
+    """Count each ROI's events in N equal bins of ``[t0, t0 + window)``.
+
+    Args:
+        timestamps_us: B int64 arrays [us], each non-decreasing (events of one ROI).
+        t0_us: window start [us], an int or a (B,) integer array.
+        window_us: window length [us], > 0.
+        n_bins: N.
+
+    Returns:
+        counts: (B, N) float32. Events outside the window are ignored.
+
+    Raises:
+        ValueError: window_us <= 0, a non-integer or non-monotonic timestamp array,
+            or a t0_us of the wrong shape.
+    """
+    if isinstance(timestamps_us, np.ndarray) and timestamps_us.dtype != object:
+        raise TypeError("timestamps_us must be a list of B int64 arrays, one per ROI")
+    window_us = int(window_us)
+    if window_us <= 0:
+        raise ValueError(f"window_us={window_us} must be > 0")
+    n_rois = len(timestamps_us)
+    t0 = _as_t0_array(t0_us, n_rois)
+    slices, checked = [], set()
+    for b, t in enumerate(timestamps_us):
+        t = np.asarray(t)
+        if t.ndim != 1:
+            raise ValueError(f"timestamps_us[{b}] must be 1-D, got shape {t.shape}")
+        if t.size == 0:
+            slices.append(t.astype(np.int64))
+            continue
+        if not np.issubdtype(t.dtype, np.integer):
+            raise ValueError(f"timestamps_us[{b}] must hold integers [us], got dtype {t.dtype}")
+        if id(t) not in checked:  # one recording shared by many windows is checked once
+            bad = np.flatnonzero(t[1:] < t[:-1])
+            if bad.size:
+                i = int(bad[0]) + 1
+                raise ValueError(
+                    f"timestamps_us[{b}] is not monotonic: t[{i}]={int(t[i])} < "
+                    f"t[{i - 1}]={int(t[i - 1])}"
+                )
+            checked.add(id(t))
+        lo, hi = np.searchsorted(t, [t0[b], t0[b] + window_us])
+        slices.append(t[lo:hi].astype(np.int64, copy=False))
+    counts = np.zeros(n_rois * n_bins, dtype=np.float32)
+    sizes = np.array([t.size for t in slices], dtype=np.int64)
+    if sizes.sum() == 0:
+        return counts.reshape(n_rois, n_bins)
+    # one vectorised binning pass over all ROIs
+    roi = np.repeat(np.arange(n_rois), sizes)
+    rel = np.concatenate(slices) - t0[roi]
+    # integer arithmetic: bin = floor(rel * N / window) exactly, no float rounding
+    idx = roi * n_bins + (rel * n_bins) // window_us
+    counts += np.bincount(idx, minlength=n_rois * n_bins).astype(np.float32)
+    return counts.reshape(n_rois, n_bins)
+
+
+def poly_basis(n_bins: int, degree: int) -> np.ndarray:
+    """Orthonormal basis of polynomials of degree <= q on N samples, (N, q+1) float64."""
+    t = np.linspace(-1.0, 1.0, n_bins)
+    vander = np.vander(t, degree + 1, increasing=True)
+    q, _ = np.linalg.qr(vander)
+    return q
+
+
+def lower_median(x: np.ndarray) -> np.ndarray:
+    """Row-wise lower median, the ((N-1)//2)-th order statistic (torch.median's rule).
+
+    Args:
+        x: (B, N).
+
+    Returns:
+        (B,) median.
+    """
+    k = (x.shape[1] - 1) // 2
+    return np.partition(x, k, axis=1)[:, k]
+
+
+def robust_normalize(
+    resid: np.ndarray, counts: np.ndarray, eps: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Median/MAD normalisation with a Poisson floor (numpy reference).
+
+    Args:
+        resid: (B, N) detrended residual.
+        counts: (B, N) raw counts (for the shot-noise floor).
+        eps: added to the scale.
+
+    Returns:
+        z: (B, N) signed residual in noise units; scale: (B,) the divisor used.
+    """
+    med = lower_median(resid)[:, None]
+    mad = lower_median(np.abs(resid - med))
+    floor = np.sqrt(np.maximum(counts.mean(axis=1), 0.0))
+    scale = np.maximum(MAD_TO_SIGMA * mad, floor) + eps
+    return (resid - med) / scale[:, None], scale
+
+
+def prepare(counts: np.ndarray, basis: np.ndarray, eps: float) -> np.ndarray:
+    """Project out the polynomial subspace and normalise, numpy reference.
+
+    Args:
+        counts: (B, N) count series.
+        basis: (N, q+1) orthonormal nuisance basis (:func:`poly_basis`).
+        eps: scale epsilon.
+
+    Returns:
+        z: (B, N) float64.
+    """
+    s = np.asarray(counts, dtype=np.float64)
+    resid = s - (s @ basis) @ basis.T
+    z, _ = robust_normalize(resid, s, eps)
+    return z
+
+
+def prepare_fast_np(counts: np.ndarray, basis: np.ndarray, eps: float) -> np.ndarray:
+    """Float32 twin of :func:`prepare` for the inference path, (B, N) -> (B, N) float32."""
+    s = np.ascontiguousarray(counts, dtype=np.float32)
+    resid = s - (s @ basis) @ basis.T
+    med = lower_median(resid)[:, None]
+    mad = lower_median(np.abs(resid - med))
+    floor = np.sqrt(np.maximum(s.mean(axis=1), 0.0))
+    scale = np.maximum(np.float32(MAD_TO_SIGMA) * mad, floor) + np.float32(eps)
+    return ((resid - med) / scale[:, None]).astype(np.float32)
