@@ -136,11 +136,14 @@ class Tracker:
         for det in sorted(accepted, key=lambda d: -d.confidence):
             best, best_d = None, gate
             for tr in self.tracks.values():
-                if tr.track_id in hit_ids:
-                    continue
                 d = angular_distance_rad(tr.az_rad, tr.el_rad, det.az_rad, det.el_rad)
                 if d <= best_d:
                     best, best_d = tr, d
+            if best is not None and best.track_id in hit_ids:
+                # a second support of a target already updated in this window (a split
+                # cluster): it belongs to that track, and must not start a duplicate
+                det.track_id = best.track_id
+                continue
             if best is None:
                 best = Track(self._next_id, t_us, t_us, det.az_rad, det.el_rad, det.freq_hz)
                 self._next_id += 1

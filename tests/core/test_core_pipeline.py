@@ -51,3 +51,11 @@ def test_two_targets_one_window_and_timeout():
 def test_tracker_config_is_checked():
     with pytest.raises(ValueError, match="need 1 <= confirm_m <= confirm_n"):
         TrackerConfig(confirm_m=4, confirm_n=3)
+
+
+def test_regression_split_support_in_one_window_does_not_start_a_duplicate_track():
+    tr = Tracker(TrackerConfig(confirm_m=2, confirm_n=3, gate_deg=0.15))
+    tr.update(0, [det(1.0, conf=9.0), det(1.03, conf=5.0)])
+    tr.update(100_000, [det(1.01, conf=9.0), det(1.04, conf=5.0)])
+    (track,) = tr.all_tracks()
+    assert track.confirmed and track.n_hits == 2

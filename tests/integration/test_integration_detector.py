@@ -1,0 +1,88 @@
+"""End to end: simulated episodes -> SAGE -> CHG-LISTA -> tracks, and the detect CLI."""
+
+import dataclasses
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from er_core.chg import HarmonicVerifier
+from er_core.detect import detect_windows, world_windows
+from er_core.pipeline import EventRadar
+from er_core.sim import SyntheticWorld
+from er_core.sim.config import load_scenario
+
+
+@pytest.fixture(scope="module")
+def verifier():
+    return HarmonicVerifier.pretrained()
+
+
+def stare_at_one_drone(range_m: float):
+    cfg = load_scenario("static_windows")
+    target = dataclasses.replace(cfg.targets[0], az_deg=0.5, range_m=range_m)
+    scan = dataclasses.replace(cfg.scan, pattern="stare", az_range_deg=(0.0, 1.0))
+    return dataclasses.replace(cfg, targets=(target,), scan=scan)
+
+
+def run_episode(cfg, seed, n_windows, verifier):
+    world = SyntheticWorld(cfg, seed=seed)
+    world.reset(seed=seed)
+    radar = EventRadar(world.camera, verifier=verifier)
+    return detect_windows(radar, world_windows(world, n_windows))
+
+
+def test_one_hovering_drone_gives_one_confirmed_track_at_its_bearing_and_blade_pass(verifier):
+    run = run_episode(stare_at_one_drone(500.0), 4, 50, verifier)
+    labels = run.all_labels()
+    drone = labels[labels["class"] == "drone"]
+    az, el = float(drone["az_rad"].mean()), float(drone["el_rad"].mean())
+    blade_hz = float(drone["freq_hz"].mean())
+    confirmed = [t for t in run.tracks if t.confirmed]
+    assert len(confirmed) == 1
+    (track,) = confirmed
+    assert math.degrees(math.hypot((track.az_rad - az) * math.cos(el), track.el_rad - el)) < 0.05
+    assert track.freq_hz == pytest.approx(blade_hz, rel=0.03)
+    assert len(run.tracks) == 1  # no duplicate or spurious tentative tracks
+
+
+def test_no_confirmed_track_without_a_drone_among_birds_kites_and_aircraft(verifier):
+    cfg = dataclasses.replace(load_scenario("kite_distractor"), targets=())
+    run = run_episode(cfg, 3, 60, verifier)
+    classes = set(run.all_labels()["class"])
+    assert {"kite", "bird", "aircraft"} <= classes and "drone" not in classes
+    assert sum(len(d) for d in run.detections) > 100  # the distractors were proposed
+    assert not any(t.confirmed for t in run.tracks)
+
+
+def test_detector_is_deterministic(verifier):
+    cfg = stare_at_one_drone(700.0)
+    a = run_episode(cfg, 1, 12, verifier)
+    b = run_episode(cfg, 1, 12, verifier)
+    key = [[(d.bbox, round(d.confidence, 6), d.freq_hz) for d in ds] for ds in a.detections]
+    assert key == [[(d.bbox, round(d.confidence, 6), d.freq_hz) for d in ds] for ds in b.detections]
+
+
+def test_detect_cli_on_a_simulated_recording(tmp_path):
+    rec = tmp_path / "rec"
+    out = tmp_path / "out"
+    exe = [sys.executable, "-m", "er_core.cli"]
+    sim = ["simulate", "--scenario", "static_windows", "--duration", "1.5s", "--seed", "2"]
+    subprocess.run([*exe, *sim, "--out", str(rec)], check=True, capture_output=True)
+    det = ["detect", str(rec), "--out", str(out), "--no-progress"]
+    res = subprocess.run([*exe, *det], check=True, capture_output=True, text=True)
+    assert "| EventRadar (ours, overall) |" in res.stdout
+    assert "| EventRadar (paper, field data) | 0.911 | 0.991 | 0.949 | 0.990 |" in res.stdout
+    for name in ("detections.csv", "tracks.csv", "table.md", "table.csv", "detect.png", "run.yaml"):
+        assert (out / name).is_file(), name
+    rows = np.genfromtxt(out / "detections.csv", delimiter=",", names=True)
+    assert rows.size > 0 and set(np.unique(rows["accepted"])) <= {0.0, 1.0}
+
+
+def test_detect_cli_names_a_missing_recording(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "er_core.cli", "detect", str(tmp_path / "nope")],
+                         capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 2
+    assert "nope: not a recording directory" in res.stderr
