@@ -67,8 +67,13 @@ def recording_windows(rec, window_us: int = 100_000) -> Iterator[Window]:
 
 
 def world_windows(world, n_windows: int, window_us: int | None = None) -> Iterator[Window]:
-    """Windows stepped from a :class:`~er_core.sim.SyntheticWorld` (already reset)."""
+    """Windows stepped from a :class:`~er_core.sim.SyntheticWorld` (already reset), with
+    the gimbal driven by the scenario's own scan pattern (as ``eventradar simulate`` does)."""
+    from er_core.sim.scan import make_scan
+
+    scan = make_scan(world.cfg.scan)
     for _ in range(n_windows):
+        scan(world, world.t_us)
         ev, poses, truth = world.step(window_us)
         yield Window(truth.t0_us, truth.t1_us, ev, poses, truth.labels)
 
