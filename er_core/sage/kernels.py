@@ -57,37 +57,6 @@ try:
 except ImportError:  # pragma: no cover - numba is a declared dependency
     numba = None
 
-if numba is not None:
-
-    @numba.njit(cache=True, nogil=True)
-    def _update_cells_jit(state, count, cells, bounds, b_first, b_last, gain):  # pragma: no cover
-        hi = np.uint64(b_last + OFFSET)
-        low = np.uint64(0xFFFFFFFF)
-        for k in range(bounds.shape[0] - 1):
-            lag_k = b_last - (b_first + k)
-            bit = np.uint64(1) << np.uint64(lag_k) if lag_k < 32 else np.uint64(0)
-            for i in range(bounds[k], bounds[k + 1]):
-                c = cells[i]
-                s = state[c]
-                lag = hi - (s >> np.uint64(32))
-                f = s & low
-                if lag > np.uint64(63):
-                    f = np.uint64(0)
-                elif lag > np.uint64(0):
-                    f = (f << lag) & low
-                state[c] = (hi << np.uint64(32)) | f | bit
-                count[c] += gain
-
-    def update_cells(state, count, cells, bounds, b_first, b_last, gain) -> None:
-        """Compiled :func:`update_cells_numpy` (same arguments, same result)."""
-        if cells.size:
-            _update_cells_jit(
-                state, count, cells, bounds.astype(np.int64), b_first, b_last, np.float32(gain)
-            )
-
-else:  # pragma: no cover
-    update_cells = update_cells_numpy
-
 
 def world_directions_numpy(
     dirs_C: np.ndarray, t_us: np.ndarray, edges_us: np.ndarray, R_WC: np.ndarray

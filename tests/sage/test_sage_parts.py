@@ -14,8 +14,6 @@ from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
 from er_core.sage.kernels import (
     OFFSET,
-    update_cells,
-    update_cells_numpy,
     world_directions,
     world_directions_numpy,
 )
@@ -61,26 +59,6 @@ def test_polar_grid_orientation():
     # row 0 is the top (highest elevation), column 0 the lowest azimuth
     assert g.index(np.radians([0.5]), np.radians([4.5]))[0] == 0
     assert g.index(np.radians([9.5]), np.radians([0.5]))[0] == 49
-
-
-def test_numba_update_equals_numpy_reference():
-    rng = np.random.default_rng(0)
-    n_cells = 5000
-    s1 = np.zeros(n_cells, np.uint64)  # never fired
-    s1[:100] = rng.integers(0, 2**62, 100).astype(np.uint64)  # arbitrary older history
-    c1 = rng.random(n_cells).astype(np.float32)
-    s2, c2 = s1.copy(), c1.copy()
-    s1[:100] = (s1[:100] & np.uint64(0xFFFFFFFF)) | (np.uint64(OFFSET + 5) << np.uint64(32))
-    s2[:100] = s1[:100]
-    for b_first, b_last in ((10, 19), (20, 25), (70, 79)):
-        n = 3000
-        cells = rng.integers(0, n_cells, n)
-        bounds = np.sort(rng.integers(0, n, b_last - b_first)).tolist()
-        bounds = np.array([0, *bounds, n])
-        update_cells(s1, c1, cells, bounds, b_first, b_last, 1.5)
-        update_cells_numpy(s2, c2, cells, bounds, b_first, b_last, 1.5)
-        assert np.array_equal(s1, s2)
-        assert np.allclose(c1, c2)
 
 
 @pytest.mark.parametrize("dist", [None, [-0.3, 0.1, 0.0, 0.0, 0.0]])
