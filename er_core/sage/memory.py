@@ -24,9 +24,10 @@ is not protected. Consequences:
 * in the very first pass over a region nothing is known yet; extended structure is then
   rejected by the proposal's size gate, and absorbed into the memory for the next window.
 
-Cost per event: one ray-table gather, one rotation per sub-window (error bound in
-``er_core.pose``), arctan2/arcsin, and a few gathers/scatters into flat cell arrays; no
-per-event Python and no per-event slerp.
+Cost per event: a direction lookup and one rotation per sub-window (error bound in
+``er_core.pose``), two vectorised arctan2, and one compiled pass each for the explanation
+and the memory write (``er_core.sage.kernels``, each with a numpy reference); no per-event
+Python and no per-event slerp.
 """
 
 from __future__ import annotations
@@ -261,7 +262,7 @@ class SceneMemory:
 
         clock.append(time.perf_counter())
         # --- memory update (candidate and protected events stay out of the background)
-        hold = pc.bin_us and max(1, self.cfg.proposal.protect_hold_us // pc.bin_us)
+        hold = max(1, self.cfg.proposal.protect_hold_us // pc.bin_us)
         if candidates:
             cc = cells[in_cand & in_field]
             fresh = cc[self._protect[cc] == 0]
