@@ -1,0 +1,6 @@
+# The site of the scan-scheduling env (er_env): the default site and sensor, no scripted
+# target. The env spawns its intruders per episode (configs/env/*.yaml, task.intruders).
+inherit: default
+name: scan_site
+description: "default site by day; targets come from the env's intruder spawner"
+targets: []

@@ -1,0 +1,215 @@
+"""Backends: where a window's events, pose track and (optional) ground truth come from.
+
+Design notes. The env talks to every source through one small protocol, :class:`Backend`:
+``reset(seed)``, ``command(yaw, pitch)``, ``read(window_us) -> Frame``, ``close()``. A
+command is a *request*: the backend decides when it takes effect, so a real gimbal with link
+latency and a clock offset maps its own feedback onto the event clock inside ``read`` and
+returns the attitude it really had (``Frame.gimbal``); a replay ignores commands
+(``follows_commands = False``) and plays the recording; the synthetic backend runs the
+world's gimbal model, so a far target costs real slew time during which the camera sees
+scan clutter. Ground truth is optional (``Frame.truth is None`` on a real gimbal) and is
+only ever put in ``info``, never in the observation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+from er_core.camera import CameraModel
+from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC
+from er_core.sim import SyntheticWorld
+from er_core.sim.config import ScenarioConfig, TargetConfig, load_scenario
+from er_core.sim.movers import Drone
+from er_env.config import IntruderConfig
+
+
+@dataclass(frozen=True)
+class GimbalState:
+    """Attitude at the end of a window and its rates (from feedback)."""
+
+    yaw_rad: float
+    pitch_rad: float
+    yaw_rate_rad_s: float
+    pitch_rate_rad_s: float
+
+
+@dataclass(frozen=True)
+class GimbalLimits:
+    yaw_rad: tuple[float, float]  # joint limits [rad]
+    pitch_rad: tuple[float, float]
+    max_rate_rad_s: float  # slew rate limit [rad/s]
+
+
+@dataclass
+class Truth:
+    """The drones at the window's reference time ``t_us`` (its midpoint), one entry each."""
+
+    t_us: int
+    track_id: np.ndarray  # (n,) int64
+    az_rad: np.ndarray  # (n,) float64
+    el_rad: np.ndarray  # (n,) float64
+    range_m: np.ndarray  # (n,) float64
+    in_view: np.ndarray  # (n,) bool: inside the image at t_us
+
+
+@dataclass
+class Frame:
+    """One window from a backend."""
+
+    events: np.ndarray  # (n,) EVENTS_DTYPE, time-sorted, t in [t0_us, t1_us)
+    poses: PoseTrack  # camera-to-world attitudes covering the window
+    t0_us: int
+    t1_us: int
+    gimbal: GimbalState  # at t1_us
+    truth: Truth | None = None  # None where nobody knows (a real gimbal)
+
+
+class Backend(Protocol):
+    camera: CameraModel
+    limits: GimbalLimits
+    follows_commands: bool
+
+    def reset(self, seed: int | None = None) -> GimbalState: ...
+
+    def command(self, yaw_rad: float, pitch_rad: float) -> None: ...
+
+    def read(self, window_us: int) -> Frame: ...
+
+    def close(self) -> None: ...
+
+
+def _binned(scenario: ScenarioConfig, binning: int) -> ScenarioConfig:
+    if not binning or binning == scenario.camera.binning:
+        return scenario
+    return dataclasses.replace(
+        scenario, camera=dataclasses.replace(scenario.camera, binning=binning)
+    )
+
+
+class SyntheticBackend:
+    """:class:`er_core.sim.SyntheticWorld` plus intruders spawned per episode.
+
+    Args:
+        scenario: scenario name or config (``configs/scenarios``).
+        intruders: drones drawn at every reset from its seed, beyond detection range,
+            flying straight at the site (the ``approach`` state).
+        binning: camera binning override (0: the scenario's).
+    """
+
+    follows_commands: ClassVar[bool] = True
+
+    def __init__(
+        self,
+        scenario: ScenarioConfig | str = "default",
+        *,
+        intruders: IntruderConfig | None = None,
+        binning: int = 0,
+    ) -> None:
+        cfg = scenario if isinstance(scenario, ScenarioConfig) else load_scenario(scenario)
+        self.scenario = _binned(cfg, binning)
+        self.intruders = intruders or IntruderConfig(count=0)
+        self.world = SyntheticWorld(self.scenario, rng=0)
+        self.camera = self.world.camera
+        g = self.scenario.gimbal
+        self.limits = GimbalLimits(
+            tuple(math.radians(v) for v in g.yaw_limits_deg),
+            tuple(math.radians(v) for v in g.pitch_limits_deg),
+            math.radians(g.max_rate_deg_s),
+        )
+        self._period_us = self.world.gimbal.period_us
+
+    def reset(self, seed: int | None = None) -> GimbalState:
+        if seed is None:
+            raise ValueError("the synthetic backend needs a seed (drawn from the env's np_random)")
+        g_world, g_intr = np.random.default_rng(seed).spawn(2)
+        self.world.reset(int(g_world.integers(2**63)))
+        self._spawn(g_intr)
+        yaw, pitch = self.world.gimbal.angles
+        return GimbalState(float(yaw), float(pitch), 0.0, 0.0)
+
+    def _spawn(self, rng: np.random.Generator) -> None:
+        ic = self.intruders
+        tid = max((o.track_id for o in self.world.objects if o.track_id < 1000), default=-1) + 1
+        for _ in range(ic.count):
+            tc = TargetConfig(
+                model=str(rng.choice(ic.models)),
+                state="approach",
+                az_deg=float(rng.uniform(*ic.az_deg)),
+                range_m=float(rng.uniform(*ic.range_m)),
+                alt_m=float(rng.uniform(*ic.alt_m)),
+                speed_m_s=float(rng.uniform(*ic.speed_m_s)),
+            )
+            self.world.objects.append(Drone(tc, tid, rng.spawn(1)[0]))
+            tid += 1
+
+    def command(self, yaw_rad: float, pitch_rad: float) -> None:
+        self.world.command(yaw_rad, pitch_rad)
+
+    def read(self, window_us: int) -> Frame:
+        events, poses, truth = self.world.step(window_us)
+        t_fb, fb = self.world.last_feedback
+        n = min(10, fb.shape[0] - 1)  # rate over the last 10 ms of feedback
+        dt_s = (t_fb[-1] - t_fb[-1 - n]) * 1e-6
+        rate = (fb[-1] - fb[-1 - n]) / dt_s
+        gimbal = GimbalState(float(fb[-1, 0]), float(fb[-1, 1]), float(rate[0]), float(rate[1]))
+        # truth at the window's reference time (its midpoint), like SAGE's and the labels'
+        t_mid = (truth.t0_us + truth.t1_us) // 2
+        j = int(np.searchsorted(truth.t_true_us, t_mid))
+        yaw_t, pitch_t = truth.true_angles_rad[min(j, len(truth.t_true_us) - 1)]
+        return Frame(
+            events,
+            poses,
+            truth.t0_us,
+            truth.t1_us,
+            gimbal,
+            self._truth(t_mid, yaw_t, pitch_t),
+        )
+
+    def _truth(self, t_us: int, yaw_rad: float, pitch_rad: float) -> Truth:
+        drones = [o for o in self.world.objects if isinstance(o, Drone)]
+        if not drones:
+            e = np.zeros(0)
+            return Truth(t_us, np.zeros(0, np.int64), e, e.copy(), e.copy(), np.zeros(0, bool))
+        P = np.stack([d.position_m(np.array([t_us * 1e-6]))[0] for d in drones])  # (n, 3)
+        rng_m = np.linalg.norm(P, axis=1)
+        az, el = bearing_of(P / rng_m[:, None])
+        rays_C = P @ gimbal_R_WC(yaw_rad, pitch_rad)[0]  # rows: R_WC^T p
+        _, _, valid = self.camera.ray_to_pixel(rays_C / rng_m[:, None])
+        return Truth(
+            t_us,
+            np.array([d.track_id for d in drones], np.int64),
+            np.asarray(az, float),
+            np.asarray(el, float),
+            rng_m,
+            np.asarray(valid, bool) & (rays_C[:, 2] > 0),
+        )
+
+    def close(self) -> None:
+        pass
+
+
+class _Later:
+    """A backend that a later issue builds: constructing it says so."""
+
+    def __init__(self, name: str, what: str) -> None:
+        self.name, self.what = name, what
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Backend:
+        raise NotImplementedError(
+            f"backend={self.name!r} ({self.what}) is not built yet: it comes with the "
+            f"{self.name} backend issue that follows issue 6 (the env). Only 'synthetic' "
+            "is available now."
+        )
+
+
+BACKENDS: dict[str, Any] = {
+    "synthetic": SyntheticBackend,
+    "replay": _Later("replay", "recorded events + poses, ignores commands"),
+    "gimbal": _Later("gimbal", "a real gimbal over a serial port"),
+}
+"""Backends by ``type``; each takes its own keyword arguments."""

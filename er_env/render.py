@@ -1,0 +1,122 @@
+"""The ``rgb_array`` panel: polar bearing memory (transient red over persistent blue, as in
+the paper's figure) with sector outlines, the gimbal's path, the field of view and the true
+targets; below it the camera's event frame of the window with candidate boxes and
+confidences, and a text column (time, reward, per-sector latencies)."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+CELL_PX = 6  # screen pixels per memory cell
+FRAME_W = 320  # event frame width on screen [px]
+TEXT_W = 260  # text column width [px]
+
+
+def _to_px(grid, az_rad: np.ndarray, el_rad: np.ndarray, scale: float) -> np.ndarray:
+    """Screen coordinates (n, 2) of bearings on the memory panel."""
+    col = np.mod(np.asarray(az_rad) - grid.az0, 2 * math.pi) / grid.d_az
+    row = (grid.el1 - np.asarray(el_rad)) / grid.d_el
+    return np.stack([col * scale, row * scale], -1)
+
+
+def memory_image(memory: np.ndarray, scale: int) -> np.ndarray:
+    """(H*s, W*s, 3) uint8 RGB of the observation memory (channels as MEMORY_CHANNELS)."""
+    act, pers, trans, since, conf = memory[0], memory[1], memory[2], memory[3], memory[4]
+    seen = 1.0 - 0.6 * since
+    rgb = np.zeros((*act.shape, 3), np.float32)
+    rgb[..., 2] = np.clip(1.6 * act * pers, 0, 1)  # persistent: blue
+    rgb[..., 0] = np.clip(4.0 * trans + conf, 0, 1)  # transient / confident: red
+    rgb[..., 1] = 0.25 * rgb[..., 2]
+    rgb = np.maximum(rgb, (0.15 * seen)[..., None])  # observed sky is lighter than never seen
+    img = (255 * rgb).astype(np.uint8)
+    return cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+
+
+def event_image(events: np.ndarray, width: int, height: int, out_w: int) -> np.ndarray:
+    """(h, out_w, 3) uint8 RGB of the window's events binned to the screen: ON white, OFF
+    orange, brightness growing with the count from 2 events per screen pixel (a lone noise event
+    is not drawn)."""
+    s = out_w / width
+    out_h = max(1, round(height * s))
+    img = np.full((out_h, out_w, 3), 16.0, np.float32)
+    if events.size:
+        x = np.minimum((events["x"] * s).astype(np.int64), out_w - 1)
+        y = np.minimum((events["y"] * s).astype(np.int64), out_h - 1)
+        flat = y * out_w + x
+        on = events["p"] == 1
+        n = out_h * out_w
+        c_on = np.bincount(flat[on], minlength=n).reshape(out_h, out_w)
+        c_off = np.bincount(flat[~on], minlength=n).reshape(out_h, out_w)
+        a_on = np.clip((c_on - 1) / 5.0, 0.0, 1.0)[..., None]  # lone events hidden
+        a_off = np.clip((c_off - 1) / 5.0, 0.0, 1.0)[..., None]
+        img += a_off * (np.array([255.0, 140.0, 0.0]) - img)
+        img += a_on * (255.0 - img)
+    return img.astype(np.uint8)
+
+
+def render_panel(env) -> np.ndarray:
+    """The panel of the env's last step, (H, W, 3) uint8."""
+    grid = env.detector.memory.coarse
+    obs_mem = env._last_memory
+    mem = memory_image(obs_mem, CELL_PX)
+    s = float(CELL_PX)
+    for sec in env.task.sectors:
+        p0 = _to_px(grid, sec.az_rad[0], sec.el_rad[1], s)
+        p1 = _to_px(grid, sec.az_rad[1], sec.el_rad[0], s)
+        cv2.rectangle(mem, tuple(int(v) for v in p0), tuple(int(v) for v in p1), (255, 220, 0), 1)
+        cv2.putText(
+            mem,
+            sec.name,
+            (int(p0[0]) + 2, int(p0[1]) + 10),
+            cv2.FONT_HERSHEY_PLAIN,
+            0.8,
+            (255, 220, 0),
+            1,
+        )
+    if len(env._path) > 1:
+        pts = _to_px(grid, *np.array(env._path).T, s).astype(np.int32)
+        cv2.polylines(mem, [pts.reshape(-1, 1, 2)], False, (0, 200, 255), 1)
+    g = env._gimbal
+    cam = env.backend.camera
+    c = _to_px(grid, g.yaw_rad, g.pitch_rad, s)
+    half = np.array([cam.hfov_rad / grid.d_az, cam.vfov_rad / grid.d_el]) * s / 2
+    cv2.rectangle(
+        mem, tuple((c - half).astype(int)), tuple((c + half).astype(int)), (0, 255, 255), 1
+    )
+    truth = env._last_frame.truth if env._last_frame is not None else None
+    if truth is not None:
+        for k in range(truth.track_id.size):
+            st = env.task.targets.get(int(truth.track_id[k]))
+            col = (0, 255, 0) if st is not None and st.detected_us is not None else (255, 255, 0)
+            p = _to_px(grid, truth.az_rad[k], truth.el_rad[k], s).astype(int)
+            cv2.circle(mem, tuple(p), 4, col, 1)
+
+    frame = env._last_frame
+    ev = frame.events if frame is not None else np.zeros(0, [("x", "u2"), ("y", "u2"), ("p", "u1")])
+    evi = event_image(ev, cam.width, cam.height, FRAME_W)
+    sc = FRAME_W / cam.width
+    for d in env._last_detections:
+        x0, y0, x1, y1 = (int(v * sc) for v in d.bbox)
+        col = (0, 255, 0) if d.accepted else (255, 60, 60)
+        cv2.rectangle(evi, (x0 - 2, y0 - 2), (x1 + 2, y1 + 2), col, 1)
+        cv2.putText(
+            evi, f"{d.confidence:.1f}", (x0, max(8, y0 - 4)), cv2.FONT_HERSHEY_PLAIN, 0.8, col, 1
+        )
+
+    text = np.zeros((evi.shape[0], TEXT_W, 3), np.uint8)
+    t_s = (frame.t1_us if frame is not None else 0) * 1e-6
+    lines = [f"t = {t_s:6.1f} s   step {env._steps}", f"reward {env._return:+.2f}"]
+    for name, sec in env.task.summary().items():
+        lat = sec["latencies_s"]
+        med = f"{np.median(lat):.1f}s" if lat else "-"
+        lines.append(f"{name[:10]:10s} det {len(lat)} lat {med} br {sec['breaches']}")
+    lines.append(f"false tracks {env.task.false_tracks}")
+    for i, line in enumerate(lines):
+        cv2.putText(text, line, (6, 16 + 16 * i), cv2.FONT_HERSHEY_PLAIN, 0.9, (220, 220, 220), 1)
+    bottom = np.concatenate([evi, text], axis=1)
+    width = max(mem.shape[1], bottom.shape[1])
+    pad = lambda a: np.pad(a, ((0, 0), (0, width - a.shape[1]), (0, 0)))  # noqa: E731
+    return np.ascontiguousarray(np.concatenate([pad(mem), pad(bottom)], axis=0))

@@ -1,0 +1,390 @@
+"""The scan-scheduling environment: where should the narrow-FOV event camera look next?"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import warnings
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from er_core.chg import HarmonicVerifier
+from er_core.config import ConfigError
+from er_core.pipeline import Detection, EventRadar, PipelineConfig
+from er_core.sage import SageConfig
+from er_env.actions import ACTIONS, PointingRange
+from er_env.backends import BACKENDS, Backend, Frame
+from er_env.config import EnvConfig, load_env_config
+from er_env.observations import OBSERVATIONS
+from er_env.rewards import REWARDS
+from er_env.task import TaskBook
+
+PIPELINE_DIR = Path(__file__).resolve().parents[1] / "configs" / "pipeline"
+_FULL_WIDTH = 1280  # SAGE's fine cell is specified at the full EVK4 HD resolution
+
+TRAIN_SEEDS = range(0, 1_000_000)
+"""Scenario seeds for training (``reset(seed=s)``, vector envs use s, s+1, ...)."""
+TEST_SEEDS = range(1_000_000_000, 1_000_001_000)
+"""Held-out scenario seeds for evaluation; disjoint from :data:`TRAIN_SEEDS`."""
+
+
+def _pick(registry: dict[str, Any], kind: str, name: str) -> Any:
+    if name not in registry:
+        raise ValueError(f"unknown {kind} type {name!r} (valid: {', '.join(registry)})")
+    return registry[name]
+
+
+def detections_info(dets: list[Detection]) -> list[dict[str, Any]]:
+    """``info["detections"]``: one dict per verified candidate of the window (a list, so
+    vector envs can batch windows with different counts). ``freq_hz`` 0 = no evidence."""
+    return [
+        {
+            "bbox": tuple(int(v) for v in d.bbox),  # (x0, y0, x1, y1) [px]
+            "az_rad": float(d.az_rad),
+            "el_rad": float(d.el_rad),
+            "freq_hz": float(d.freq_hz) if math.isfinite(d.freq_hz) else 0.0,
+            "confidence": float(d.confidence),
+            "support": int(d.support),
+            "accepted": bool(d.accepted),
+            "track_id": int(d.track_id),
+        }
+        for d in dets
+    ]
+
+
+@functools.cache
+def shared_verifier() -> HarmonicVerifier:
+    """The shipped CHG-LISTA, loaded once per process and shared by its envs (inference
+    only: ``verify_events`` keeps no state between calls)."""
+    return HarmonicVerifier.pretrained()
+
+
+class ScanEnv(gym.Env):
+    """Active scan scheduling for a narrow-FOV event camera on a yaw/pitch gimbal.
+
+    ## Description
+
+    A gimbal points an event camera (EVK4 HD behind a 30 mm lens: 11.8 x 6.7 deg) over a
+    field of regard of protected airspace. Drones spawn beyond detection range and fly at
+    the site. Every step is one decision window (100 ms): the action becomes a gimbal
+    command, the backend (the synthetic world now; replay and a real gimbal later) returns
+    the window's events and pose track, and the EventRadar detector (SAGE bearing memory ->
+    CHG-LISTA verifier -> M-of-N tracker) turns them into detections and confirmed tracks.
+    The policy sees SAGE's polar memory, the window's candidates and the gimbal state, and
+    is rewarded for confirming each drone soon after it enters a protected sector.
+    Slewing takes real time (rate and acceleration limits), during which the camera sees
+    scan clutter rather than dwell-quality signal.
+
+    ## Action Space
+
+    Chosen by ``action.type``:
+
+    * ``discrete_grid`` (default): ``Discrete(rows x cols)``, a tile of the FOV-sized tiling
+      of the field of regard, row-major from the top-left (24 tiles by default); choosing
+      the current tile is a dwell.
+    * ``continuous``: ``Box(-1, 1, (2,), float32)``: yaw and pitch over the pointing range
+      (``mode: absolute``) or a step of up to ``max_step_deg`` (``mode: relative``).
+    * ``sector``: ``Discrete(n_sectors)`` (highest priority first); a built-in boustrophedon
+      sweeps FOV tiles inside the chosen sector, ``dwell_steps`` windows per tile.
+
+    A NaN, wrongly shaped or out-of-space action raises ``ValueError``.
+
+    ## Observation Space
+
+    ``observation.type: dict`` (default), all float32 and clipped to the bounds:
+
+    | key | shape | bounds | content |
+    |---|---|---|---|
+    | ``memory`` | (6, 20, 94) | [0, 1] | polar memory over the field of regard, 1 deg |
+    | | | | cells: activity, persistence, transient support, time since observed, |
+    | | | | best candidate confidence, confirmed tracks (``MEMORY_CHANNELS``) |
+    | ``candidates`` | (8, 8) | [0 / -1, 1] | top-K verified candidates of the window: |
+    | | | | valid, az, el, confidence, frequency, support, track age, confirmed |
+    | ``gimbal`` | (4,) | [-1, 1] | yaw, pitch over the field; rates / max slew rate |
+
+    ``observation.type: flat`` concatenates the three into one ``Box`` for MLP policies.
+    Ground truth is never in the observation; it is in ``info["truth"]``.
+
+    ## Rewards
+
+    Named components (``info["rewards"]``, weighted), summed: ``first_detection`` = w x
+    sector priority x exp(-latency / latency_tau_s) per drone first confirmed (latency from
+    entering a sector's watch volume, 0 if confirmed earlier); ``false_track`` = -w per
+    confirmed track near no drone; ``breach`` = -w x priority per drone that crosses the
+    perimeter undetected; ``slew`` = -w per degree of commanded slew.
+
+    ## Starting State
+
+    The gimbal at rest at the scenario's initial attitude, an empty scene memory and no
+    tracks; the scenario's own targets and ``task.intruders.count`` approaching drones drawn
+    from the reset seed (bearing, range 1.8-2.4 km, height, speed, airframe).
+
+    ## Episode End
+
+    Terminated when every drone of the episode is resolved (detected or breached); an
+    episode without drones never terminates. Truncated by the registered ``TimeLimit``
+    (``max_episode_steps``: 600 steps = 60 s by default). The env has no autoreset.
+
+    ## Arguments
+
+    ```python
+    gym.make("EventRadar/Scan-v0", render_mode=None, action="discrete_grid",
+             observation="dict", binning=None, backend=None, **backend_kwargs)
+    ```
+
+    * ``config``: an :class:`EnvConfig`, a name in ``configs/env`` or a YAML path.
+    * ``backend``, ``detector``, ``action``, ``observation``, ``reward``: an instance to
+      inject, or a ``type`` name overriding the config (``backend="replay"`` raises
+      ``NotImplementedError`` until its issue is built).
+    * ``binning``: camera binning override (4 = the ``-Fast`` variants).
+    * ``render_mode``: ``"rgb_array"`` (the panel of ``er_env.render``) or ``"human"``
+      (an OpenCV window where the OpenCV build has a GUI).
+
+    Ids (``import er_env`` registers them): ``EventRadar/ScanEasy-v0``, ``EventRadar/Scan-v0``
+    (default), ``EventRadar/ScanHard-v0`` and the 320x180 ``EventRadar/ScanEasy-Fast-v0``,
+    ``EventRadar/Scan-Fast-v0``, ``EventRadar/ScanHard-Fast-v0``. Train on seeds in
+    :data:`TRAIN_SEEDS`, evaluate on :data:`TEST_SEEDS` (disjoint).
+
+    ## Version History
+
+    * v0: initial version (issue 6).
+
+    Version rule: any change that can alter an episode for a given seed and action
+    sequence (scenario, task, reward weights, observation content or scaling, detector
+    defaults, simulator physics) bumps ``-vN`` of every affected id; pure speed-ups that are
+    bit-identical and new ids do not.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+
+    def __init__(
+        self,
+        config: EnvConfig | str | Path = "scan",
+        *,
+        render_mode: str | None = None,
+        backend: Backend | str | None = None,
+        detector: EventRadar | None = None,
+        action: Any = None,
+        observation: Any = None,
+        reward: Any = None,
+        binning: int | None = None,
+        **backend_kwargs: Any,
+    ) -> None:
+        cfg = config if isinstance(config, EnvConfig) else load_env_config(config)
+        if isinstance(backend, str):
+            cfg = dataclasses.replace(cfg, backend=dataclasses.replace(cfg.backend, type=backend))
+        if binning is not None:
+            cfg = dataclasses.replace(
+                cfg, backend=dataclasses.replace(cfg.backend, binning=binning)
+            )
+        for name, part in (("action", action), ("observation", observation), ("reward", reward)):
+            if isinstance(part, str):
+                sub = dataclasses.replace(getattr(cfg, name), type=part)
+                cfg = dataclasses.replace(cfg, **{name: sub})
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"{render_mode=} must be one of {self.metadata['render_modes']}")
+        self.cfg, self.render_mode = cfg, render_mode
+        self.window_us = cfg.window_us
+
+        self.backend = (
+            backend
+            if backend is not None and not isinstance(backend, str)
+            else self._make_backend(cfg, backend_kwargs)
+        )
+        cam = self.backend.camera
+        self.detector = detector if detector is not None else self._make_detector(cfg, cam)
+        self.task = TaskBook(cfg.task)
+        pointing = PointingRange.of(cfg.field, cam.hfov_rad, cam.vfov_rad)
+        self.action = (
+            action
+            if action is not None and not isinstance(action, str)
+            else _pick(ACTIONS, "action", cfg.action.type)(cfg.action, pointing, self.task.sectors)
+        )
+        self.observation = (
+            observation
+            if observation is not None and not isinstance(observation, str)
+            else _pick(OBSERVATIONS, "observation", cfg.observation.type)(
+                cfg.observation, self.detector, self.backend.limits
+            )
+        )
+        self.reward = (
+            reward
+            if reward is not None and not isinstance(reward, str)
+            else _pick(REWARDS, "reward", cfg.reward.type)(cfg.reward)
+        )
+        self.action_space = self.action.space
+        self.observation_space = self.observation.space
+        self._last_frame: Frame | None = None
+        self._window = None
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def from_config(cls, path: str | Path, **kwargs: Any) -> ScanEnv:
+        """The env of a YAML file (``configs/env`` layout); kwargs as for the constructor."""
+        return cls(load_env_config(path), **kwargs)
+
+    @staticmethod
+    def _make_backend(cfg: EnvConfig, kwargs: dict[str, Any]) -> Backend:
+        make = _pick(BACKENDS, "backend", cfg.backend.type)
+        if cfg.backend.type == "synthetic":
+            if kwargs:
+                raise TypeError(f"unexpected arguments for the synthetic backend: {sorted(kwargs)}")
+            return make(
+                cfg.backend.scenario, intruders=cfg.task.intruders, binning=cfg.backend.binning
+            )
+        return make(**kwargs)
+
+    @staticmethod
+    def _make_detector(cfg: EnvConfig, camera) -> EventRadar:
+        path = PIPELINE_DIR / f"{cfg.detector.pipeline}.yaml"
+        if not path.exists():
+            raise ConfigError(f"{path}: no such pipeline config")
+        sage = SageConfig.from_yaml(path)
+        factor = max(1, round(_FULL_WIDTH / camera.width))
+        grid = dataclasses.replace(
+            sage.grid,
+            cell_deg=cfg.detector.cell_deg * factor,
+            field_az_deg=cfg.field.az_deg,
+            field_el_deg=cfg.field.el_deg,
+            coarse_deg=cfg.field.cell_deg,
+        )
+        pipe = dataclasses.replace(PipelineConfig(), window_us=cfg.window_us)
+        return EventRadar(
+            camera,
+            pipe,
+            sage=dataclasses.replace(sage, grid=grid),
+            verifier=shared_verifier(),
+        )
+
+    # ----------------------------------------------------------------- episode
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset options are not supported, got {sorted(options)}")
+        gimbal = self.backend.reset(int(self.np_random.integers(2**63 - 1)))
+        self.detector.reset()
+        self.task.reset()
+        self.observation.reset()
+        self.action.reset(gimbal)
+        self._gimbal, self._cmd = gimbal, (gimbal.yaw_rad, gimbal.pitch_rad)
+        self._steps, self._return = 0, 0.0
+        self._path = [(gimbal.yaw_rad, gimbal.pitch_rad)]
+        self._last_frame, self._last_detections = None, []
+        obs = self.observation.observe(self.detector, [], gimbal, 0.0)
+        self._keep_memory(obs)
+        info = self._info(None, [], dict.fromkeys(self.reward.components, 0.0))
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action: Any):
+        if self._path is None:
+            raise RuntimeError("call reset() before step()")
+        target = self.action.target(action, self._gimbal)
+        slew_rad = math.hypot(target[0] - self._cmd[0], target[1] - self._cmd[1])
+        self._cmd = target
+        self.backend.command(*target)
+        frame = self.backend.read(self.window_us)
+        detections = self.detector.process(
+            frame.events, frame.poses, t0_us=frame.t0_us, t1_us=frame.t1_us
+        )
+        # a track confirmed in this window is live: the ended ones need no look
+        outcome = self.task.update(frame.truth, self.detector.tracker.tracks.values())
+        self._gimbal = frame.gimbal
+        obs = self.observation.observe(
+            self.detector, detections, frame.gimbal, self.window_us * 1e-6
+        )
+        rewards = self.reward(outcome, slew_rad)
+        reward = float(sum(rewards.values()))
+        terminated = self.task.done
+
+        self._steps += 1
+        self._return += reward
+        self._path.append((frame.gimbal.yaw_rad, frame.gimbal.pitch_rad))
+        del self._path[:-100]
+        self._last_frame, self._last_detections = frame, detections
+        self._keep_memory(obs)
+        info = self._info(frame, detections, rewards)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, False, info
+
+    _path: list | None = None
+
+    def _keep_memory(self, obs: Any) -> None:
+        if self.render_mode is not None:
+            self._last_memory = self.observation._memory.copy()
+
+    def _info(
+        self, frame: Frame | None, detections: list[Detection], rewards: dict[str, float]
+    ) -> dict[str, Any]:
+        g = self._gimbal
+        truth = frame.truth if frame is not None else None
+        info: dict[str, Any] = {
+            "t_us": 0 if frame is None else int(frame.t1_us),
+            "dt_s": 0.0 if frame is None else (frame.t1_us - frame.t0_us) * 1e-6,
+            "gimbal_rad": np.array([g.yaw_rad, g.pitch_rad]),
+            "detections": detections_info(detections),
+            "confirmed_tracks": self.task.confirmed_tracks,
+            "sectors": self.task.summary(),
+            "rewards": dict(rewards),
+        }
+        if truth is not None:
+            st = [self.task.targets.get(int(t)) for t in truth.track_id]
+            info["truth"] = {
+                "track_id": truth.track_id.copy(),
+                "az_rad": truth.az_rad.copy(),
+                "el_rad": truth.el_rad.copy(),
+                "range_m": truth.range_m.copy(),
+                "in_view": truth.in_view.copy(),
+                "detected": np.array(
+                    [s is not None and s.detected_us is not None for s in st], bool
+                ),
+                "breached": np.array([s is not None and s.breached for s in st], bool),
+            }
+        return info
+
+    # ----------------------------------------------------------------- rendering
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._path is None:
+            raise RuntimeError("call reset() before render()")
+        from er_env.render import render_panel
+
+        img = render_panel(self)
+        if self.render_mode == "rgb_array":
+            return img
+        self._show(img)
+        return None
+
+    def _show(self, img: np.ndarray) -> None:
+        import cv2
+
+        if self._window is False:
+            return
+        try:
+            cv2.imshow("EventRadar", img[..., ::-1])
+            cv2.waitKey(1)
+            self._window = True
+        except cv2.error:
+            warnings.warn(
+                "render_mode='human' needs an OpenCV build with a GUI (opencv-python, not "
+                "-headless); rendering is skipped",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            self._window = False
+
+    def close(self) -> None:
+        if self._window:
+            import cv2
+
+            cv2.destroyWindow("EventRadar")
+            self._window = None
+        self.backend.close()

@@ -1,0 +1,97 @@
+"""The rgb_array panel and video recording."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import er_env  # noqa: F401
+
+torch.set_num_threads(1)
+
+FAST = "EventRadar/Scan-Fast-v0"
+
+
+def test_rgb_array_panel_has_a_fixed_shape_and_shows_the_memory_and_events():
+    env = gym.make(FAST, render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
+    for a in (3, 3, 12, 12):
+        env.step(a)
+    img = env.render()
+    assert img.shape == first.shape
+    assert not np.array_equal(img, first)  # the memory and the event frame changed
+    # sector outlines are drawn in their colour (255, 220, 0)
+    assert np.any(np.all(img == (255, 220, 0), axis=-1))
+
+
+def test_render_without_a_mode_warns_and_returns_none():
+    env = gym.make(FAST).unwrapped
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
+
+
+def test_metadata_carries_what_video_recording_needs():
+    env = gym.make(FAST, render_mode="rgb_array")
+    assert env.metadata["render_fps"] == 10
+    assert "rgb_array" in env.metadata["render_modes"]
+
+
+def test_record_video_writes_a_file(tmp_path):
+    pytest.importorskip("moviepy", reason="gymnasium's RecordVideo writes with moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(
+        gym.make(FAST, render_mode="rgb_array"), str(tmp_path), episode_trigger=lambda e: True
+    )
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(env.action_space.sample())
+    env.close()
+    assert list(tmp_path.glob("*.mp4"))
+
+
+def test_record_video_collects_the_panels_with_moviepy_stubbed(tmp_path, monkeypatch):
+    """moviepy is not installed in this venv: stub its writer and check that RecordVideo
+    captures one panel per reset/step and hands them over at the episode's end."""
+    import sys
+    import types
+
+    from gymnasium.wrappers import RecordVideo
+
+    written = []
+
+    class ImageSequenceClip:
+        def __init__(self, frames, fps):
+            written.append((np.stack(frames), fps))
+
+        def write_videofile(self, path, logger=None):
+            open(path, "wb").close()
+
+    mods = {
+        name: types.ModuleType(name)
+        for name in (
+            "moviepy",
+            "moviepy.video",
+            "moviepy.video.io",
+            "moviepy.video.io.ImageSequenceClip",
+        )
+    }
+    mods["moviepy.video.io.ImageSequenceClip"].ImageSequenceClip = ImageSequenceClip
+    for name, mod in mods.items():
+        monkeypatch.setitem(sys.modules, name, mod)
+    env = RecordVideo(
+        gym.make(FAST, render_mode="rgb_array"),
+        str(tmp_path / "videos"),
+        episode_trigger=lambda e: True,
+    )
+    env.reset(seed=0)
+    for _ in range(4):
+        env.step(env.action_space.sample())
+    env.close()
+    ((frames, fps),) = written
+    assert frames.shape[0] == 5 and frames.dtype == np.uint8 and fps == 10
