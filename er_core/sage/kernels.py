@@ -450,3 +450,121 @@ if numba is not None:
 
 else:  # pragma: no cover
     absorb_events = absorb_events_numpy
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _bearing_cells_jit(az, el, f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_scale, f_off,
+                           c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f, wrap_c,
+                           cells, coarse):  # pragma: no cover  # fmt: skip
+        two_pi = np.float32(2 * np.pi)
+        for i in range(az.shape[0]):
+            a = az[i]
+            e = el[i]
+            d = a - f_az0
+            if wrap_f:
+                d = d - two_pi * np.floor(d / two_pi)
+            rf = (e - f_el0) * f_inv_cell
+            if rf >= 0 and rf < f_rows and d >= 0 and d < f_span_in:
+                r = np.int64(rf)
+                cells[i] = f_off[r] + np.int64(d * f_scale[r])
+            else:
+                cells[i] = -1
+            dc = a - c_az0
+            if wrap_c:
+                dc = dc - two_pi * np.floor(dc / two_pi)
+            cf = dc * c_inv_daz
+            rc = (c_el1 - e) * c_inv_del
+            if cf >= 0 and cf < c_naz and rc >= 0 and rc < c_nel:
+                coarse[i] = np.int64(rc) * c_naz + np.int64(cf)
+            else:
+                coarse[i] = -1
+
+
+def bearing_cells(grid, polar, az: np.ndarray, el: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fine (:class:`SphereGrid`) and coarse (:class:`PolarGrid`) cell of every bearing in
+    one compiled pass; equal to ``grid.index(az, el), polar.index(az, el)`` (tested)."""
+    import math
+
+    az = np.ascontiguousarray(az, np.float32)
+    el = np.ascontiguousarray(el, np.float32)
+    if numba is None:  # pragma: no cover
+        return grid.index(az, el), polar.index(az, el)
+    cells = np.empty(az.size, np.int64)
+    coarse = np.empty(az.size, np.int64)
+    wrap_f = grid.az0 < -math.pi or grid.az0 + grid.span_az > math.pi
+    wrap_c = polar.az0 < -math.pi or polar.az0 + polar.span_az > math.pi
+    _bearing_cells_jit(
+        az, el, np.float32(grid.az0), np.float32(grid.el0), np.float32(1.0 / grid.cell_rad),
+        grid.n_rows, grid._span_in, grid._scale32, grid._off32,
+        np.float32(polar.az0), np.float32(polar.el1), np.float32(1.0 / polar.d_az),
+        np.float32(1.0 / polar.d_el), polar.n_az, polar.n_el, wrap_f, wrap_c, cells, coarse,
+    )  # fmt: skip
+    return cells, coarse
+
+
+def readout_add_numpy(coarse, explained, in_cand, hot, w, events, background, transient):
+    """Reference: add weight ``w`` per valid event to the readout sums (all events, those
+    explained as background, those in candidates), in place."""
+    ok = (coarse >= 0) & ~hot
+    for arr, sel in ((events, ok), (background, ok & explained), (transient, ok & in_cand)):
+        np.add.at(arr, coarse[sel], np.float32(w))
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _readout_add_jit(
+        coarse, explained, in_cand, hot, w, events, background, transient
+    ):  # pragma: no cover
+        for i in range(coarse.shape[0]):
+            q = coarse[i]
+            if q < 0 or hot[i]:
+                continue
+            events[q] += w
+            if explained[i]:
+                background[q] += w
+            if in_cand[i]:
+                transient[q] += w
+
+    def readout_add(coarse, explained, in_cand, hot, w, events, background, transient) -> None:
+        """Compiled :func:`readout_add_numpy` (one pass)."""
+        _readout_add_jit(coarse, explained, in_cand, hot, np.float32(w), events, background,
+                         transient)  # fmt: skip
+
+else:  # pragma: no cover
+    readout_add = readout_add_numpy
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _project_jit(dirs, idx, R, fx, skew, cx, fy, cy, out):  # pragma: no cover
+        nan = np.float32(np.nan)
+        for j in range(idx.shape[0]):
+            i = idx[j]
+            x, y, z = dirs[0, i], dirs[1, i], dirs[2, i]
+            xc = R[0, 0] * x + R[1, 0] * y + R[2, 0] * z
+            yc = R[0, 1] * x + R[1, 1] * y + R[2, 1] * z
+            zc = R[0, 2] * x + R[1, 2] * y + R[2, 2] * z
+            if zc > 0:
+                inv = np.float32(1.0) / zc
+                out[0, j] = fx * xc * inv + skew * yc * inv + cx
+                out[1, j] = fy * yc * inv + cy
+            else:
+                out[0, j] = nan
+                out[1, j] = nan
+
+
+def project_selected(dirs_W: np.ndarray, idx: np.ndarray, R_WC: np.ndarray, K: np.ndarray):
+    """``project_pinhole(dirs_W[:, idx], R_WC, K)`` in one compiled pass (no gather copy)."""
+    from er_core.sage.proposal import project_pinhole
+
+    if numba is None:  # pragma: no cover
+        return project_pinhole(dirs_W[:, idx], R_WC, K)
+    out = np.empty((2, idx.size), np.float32)
+    f = np.float32
+    _project_jit(dirs_W, idx.astype(np.int64), R_WC.astype(np.float32), f(K[0, 0]),
+                 f(K[0, 1]), f(K[0, 2]), f(K[1, 1]), f(K[1, 2]), out)  # fmt: skip
+    return out

@@ -48,10 +48,13 @@ from er_core.sage.kernels import (
     OFFSET,
     Scratch,
     absorb_events,
+    bearing_cells,
     explain_events,
+    project_selected,
+    readout_add,
     world_directions,
 )
-from er_core.sage.proposal import find_components, project_pinhole
+from er_core.sage.proposal import find_components
 
 READOUT_CHANNELS = ("events", "persistence", "transient", "since_observed_s", "observed")
 """Polar readout channels: decayed event rate [events/s/cell], fraction of those events that
@@ -112,6 +115,7 @@ class _Anchored:
     pix: np.ndarray  # (n,) int64 flat pixel index y*W + x
     dirs_W: np.ndarray  # (3, n) float32 world directions (not normalised)
     cells: np.ndarray  # (n,) int64 fine cell, -1 outside the field
+    coarse: np.ndarray  # (n,) int64 coarse (coverage / readout) cell, -1 outside
     az: np.ndarray  # (n,) float32 bearing [rad]
     el: np.ndarray  # (n,) float32
     bounds: np.ndarray  # (nb + 1,) event index bounds of the window's bins
@@ -221,7 +225,7 @@ class SceneMemory:
         w = self._anchor(events, poses, t0_us, t1_us)
         clock.append(time.perf_counter())
         t, pix, cells = w.t, w.pix, w.cells
-        coarse = self.coarse.index(w.az, w.el)
+        coarse = w.coarse
         b_first, b_last, t_ref = w.b_first, w.b_last, w.t_ref
         R_ref = poses.at([min(max(t_ref, poses.t0_us), poses.t1_us)])[0]
 
@@ -237,7 +241,7 @@ class SceneMemory:
 
         clock.append(time.perf_counter())
         # --- proposal on a motion-compensated image
-        uv = project_pinhole(w.dirs_W[:, prop], R_ref, cam.K)
+        uv = project_selected(w.dirs_W, prop, R_ref, cam.K)
         comps = find_components(uv, cam.width, cam.height, self.cfg.proposal, self._scratch)
         candidates: list[Candidate] = []
         in_cand = np.zeros(events.size, bool)
@@ -269,7 +273,7 @@ class SceneMemory:
             self._protect[fresh] = b_last + hold - _NEVER
         self._update_cells(cells, w.bounds, b_first, b_last, hot)
         self._book_coverage(poses, b_first, b_last, moving_bins)
-        self._update_readout(w.t1_us, coarse, explained, in_cand, ~hot)
+        self._update_readout(w.t1_us, coarse, explained, in_cand, hot)
         if w.shift_rad >= self.cfg.hot_pixels.min_motion_px * cam.ifov_rad:
             self.hot.update(pix)
         self.stats = WindowStats(
@@ -331,13 +335,15 @@ class SceneMemory:
         x, y, z = dirs_W
         az = np.arctan2(x, z)
         el = np.arctan2(-y, np.sqrt(x * x + z * z))
+        cells, coarse = bearing_cells(self.grid, self.coarse, az, el)
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
         bounds = np.searchsorted(t, edges, side="left")
         return _Anchored(
             t=t,
             pix=pix,
             dirs_W=dirs_W,
-            cells=self.grid.index(az, el),
+            cells=cells,
+            coarse=coarse,
             az=az,
             el=el,
             bounds=bounds,
@@ -451,11 +457,11 @@ class SceneMemory:
         coarse: np.ndarray,
         explained: np.ndarray,
         in_cand: np.ndarray,
-        valid: np.ndarray,
+        hot: np.ndarray,
     ) -> None:
-        """Add this window's events to the readout's decayed sums. The sums are kept scaled
-        by exp(+t/tau) from ``_rd_ref_us`` (as the cell counts are), so a window costs only
-        its own events, not a pass over the whole field of regard."""
+        """Add this window's events (hot pixels left out) to the readout's decayed sums.
+        The sums are kept scaled by exp(+t/tau) from ``_rd_ref_us`` (as the cell counts
+        are), so a window costs only its own events, not a pass over the field of regard."""
         tau = self.cfg.persistence.readout_tau_s
         if self._rd_ref_us is None:
             self._rd_ref_us = t_us
@@ -465,13 +471,8 @@ class SceneMemory:
                 arr *= np.float32(math.exp(-g))
             self._rd_ref_us, g = t_us, 0.0
         w = np.float32(math.exp(g) / tau)  # decayed event sums become rates [events/s]
-        ok = (coarse >= 0) & valid
-        for arr, sel in (
-            (self._rd_events, ok),
-            (self._rd_background, ok & explained),
-            (self._rd_transient, ok & in_cand),
-        ):
-            np.add.at(arr, coarse[sel], w)
+        readout_add(coarse, explained, in_cand, hot, w, self._rd_events, self._rd_background,
+                    self._rd_transient)  # fmt: skip
         self._rd_t_us = t_us
 
     # ----------------------------------------------------------------- feedback and queries

@@ -212,3 +212,47 @@ def test_regression_noise_in_the_support_does_not_grow_a_tiny_targets_box():
     uv = np.concatenate([target, noise, far], axis=1).astype(np.float32)
     (comp,) = find_components(uv, 1280, 720, ProposalConfig())
     assert comp.bbox == (600, 300, 603, 302)
+
+
+@pytest.mark.parametrize("field_deg", [(-180.0, 180.0), (150.0, 210.0), (-45.0, 45.0)])
+def test_compiled_bearing_cells_equal_the_grids(field_deg):
+    from er_core.sage.kernels import bearing_cells
+
+    fa = tuple(math.radians(v) for v in field_deg)
+    fe = (math.radians(-10), math.radians(30))
+    g, p = SphereGrid(fa, fe, math.radians(0.03)), PolarGrid(fa, fe, math.radians(0.25))
+    rng = np.random.default_rng(11)
+    az = rng.uniform(-math.pi, math.pi, 20000).astype(np.float32)
+    el = rng.uniform(-0.3, 0.7, 20000).astype(np.float32)
+    cells, coarse = bearing_cells(g, p, az, el)
+    assert np.array_equal(cells, g.index(az, el)) and np.array_equal(coarse, p.index(az, el))
+
+
+def test_compiled_readout_add_equals_numpy_reference():
+    from er_core.sage.kernels import readout_add, readout_add_numpy
+
+    rng = np.random.default_rng(12)
+    n, m = 5000, 300
+    coarse = rng.integers(-20, m, n)
+    flags = [rng.random(n) < f for f in (0.6, 0.1, 0.05)]
+    a = [np.zeros(m, np.float32) for _ in range(3)]
+    b = [np.zeros(m, np.float32) for _ in range(3)]
+    readout_add(coarse, *flags, 0.5, *a)
+    readout_add_numpy(coarse, *flags, 0.5, *b)
+    assert all(np.allclose(x, y) for x, y in zip(a, b, strict=True))
+
+
+def test_compiled_projection_equals_numpy_reference():
+    from er_core.sage.kernels import project_selected
+    from er_core.sage.proposal import project_pinhole
+
+    rng = np.random.default_rng(13)
+    dirs = rng.normal(size=(3, 3000)).astype(np.float32)
+    dirs[2] += 3.0
+    dirs[2, :50] = -1.0  # behind the camera
+    idx = np.sort(rng.choice(3000, 1200, replace=False))
+    R = PoseTrack.from_gimbal([0, 1], [0.1, 0.1], [0.05, 0.05]).at([0])[0]
+    K = CameraModel.default().K
+    a, b = project_selected(dirs, idx, R, K), project_pinhole(dirs[:, idx], R, K)
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    assert np.allclose(np.nan_to_num(a), np.nan_to_num(b), rtol=1e-6, atol=1e-3)
