@@ -39,7 +39,8 @@ def _bench(argv: list[str]) -> int:
     bench_dir = Path(er_core.__file__).resolve().parent.parent / "bench"
     scripts = sorted(bench_dir.glob("bench_*.py"))
     if not scripts:
-        print(f"no benchmarks found under {bench_dir} (they live in the source checkout)")
+        print(f"no benchmarks found under {bench_dir} (they live in the source checkout)",
+              file=sys.stderr)  # fmt: skip
         return 2
     if args.names:
         scripts = [s for s in scripts if s.stem.removeprefix("bench_") in args.names]
@@ -178,7 +179,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0 if argv else 2
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        print(f"eventradar: unknown command {name!r} (valid: {', '.join(COMMANDS)})")
+        print(f"eventradar: unknown command {name!r} (valid: {', '.join(COMMANDS)})",
+              file=sys.stderr)  # fmt: skip
         return 2
     return COMMANDS[name][1](rest)
 
