@@ -162,7 +162,7 @@ def detect_windows(
     if progress:
         from er_core.pipeline import _progress
 
-        it = _progress(windows, 0)
+        it = _progress(windows, len(windows) if hasattr(windows, "__len__") else None)
     for w in it:
         t = time.perf_counter()
         dets = radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)

@@ -291,8 +291,8 @@ class EventRadar:
             yield t0, self.process(ev, poses, t0_us=t0, t1_us=t0 + w)
 
 
-def _progress(it: Iterable, total: int) -> Iterator:
-    """A minimal text progress bar on stderr (tqdm when installed)."""
+def _progress(it: Iterable, total: int | None) -> Iterator:
+    """A minimal text progress bar on stderr (tqdm when installed); ``total`` may be None."""
     try:
         from tqdm import tqdm
 
@@ -304,7 +304,7 @@ def _progress(it: Iterable, total: int) -> Iterator:
 
     for k, item in enumerate(it, 1):
         if k % 10 == 0 or k == total:
-            sys.stderr.write(f"\r{k}/{total} windows")
+            sys.stderr.write(f"\r{k}/{total} windows" if total else f"\r{k} windows")
             sys.stderr.flush()
         yield item
     sys.stderr.write("\n")
