@@ -144,3 +144,43 @@ def load_section(cls: type[T], path: str | Path, section: str) -> T:
             raise ConfigError(f"{path}: {section}: missing section")
         data = data[part]
     return from_mapping(cls, data, f"{stem}.{section}")
+
+
+def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def resolve_mapping(path: str | Path, kind: str = "scenario", _depth: int = 0) -> dict[str, Any]:
+    """A YAML file's mapping with its ``inherit: <name>`` chain merged in (the named base
+    file sits beside it; nested mappings merge key by key, the child wins)."""
+    path = Path(path)
+    data = load_yaml(path)
+    base_name = data.pop("inherit", None)
+    if base_name is None:
+        return data
+    if _depth > 8:
+        raise ConfigError(f"{path}: inherit chain too deep")
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{path}: inherit: expected a {kind} name, got {base_name!r}")
+    base_path = path.parent / f"{base_name}.yaml"
+    if not base_path.exists():
+        raise ConfigError(f"{path}: inherit: no {kind} {base_name!r} at {base_path}")
+    return _merge(resolve_mapping(base_path, kind, _depth + 1), data)
+
+
+def load_named(cls: type[T], path_or_name: str | Path, directory: Path, kind: str) -> T:
+    """Load ``cls`` from a YAML path, or from ``<directory>/<name>.yaml``, ``inherit``
+    resolved; an unknown name lists the known ones."""
+    path = Path(path_or_name)
+    if path.suffix not in (".yaml", ".yml"):
+        path = directory / f"{path_or_name}.yaml"
+    if not path.exists():
+        known = sorted(p.stem for p in directory.glob("*.yaml"))
+        raise ConfigError(f"{path}: no such {kind} (known: {', '.join(known)})")
+    return from_mapping(cls, resolve_mapping(path, kind), path.stem)

@@ -14,8 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from er_core.config import ConfigError, from_mapping
-from er_core.sim.config import resolve_mapping
+from er_core.config import load_named
 
 ENV_CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "env"
 
@@ -152,11 +151,5 @@ class EnvConfig:
 
 
 def load_env_config(path_or_name: str | Path = "scan") -> EnvConfig:
-    """Load an env YAML (a path, or a name in ``configs/env``)."""
-    path = Path(path_or_name)
-    if path.suffix not in (".yaml", ".yml"):
-        path = ENV_CONFIG_DIR / f"{path_or_name}.yaml"
-    if not path.exists():
-        known = sorted(p.stem for p in ENV_CONFIG_DIR.glob("*.yaml"))
-        raise ConfigError(f"{path}: no such env config (known: {', '.join(known)})")
-    return from_mapping(EnvConfig, resolve_mapping(path), path.stem)
+    """Load an env YAML (a path, or a name in ``configs/env``), ``inherit`` resolved."""
+    return load_named(EnvConfig, path_or_name, ENV_CONFIG_DIR, "env config")

@@ -9,12 +9,11 @@ Degrees appear only here (``_deg``); the simulator converts once, at constructio
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
-from er_core.config import ConfigError, from_mapping, load_yaml
+from er_core.config import load_named
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 
@@ -212,39 +211,7 @@ class ScenarioConfig:
             raise ValueError(f"visibility_m={self.visibility_m} must be > 0")
 
 
-def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def resolve_mapping(path: str | Path, _depth: int = 0) -> dict[str, Any]:
-    """The scenario file's mapping with its ``inherit`` chain merged in."""
-    path = Path(path)
-    data = load_yaml(path)
-    base_name = data.pop("inherit", None)
-    if base_name is None:
-        return data
-    if _depth > 8:
-        raise ConfigError(f"{path}: inherit chain too deep")
-    if not isinstance(base_name, str):
-        raise ConfigError(f"{path}: inherit: expected a scenario name, got {base_name!r}")
-    base_path = path.parent / f"{base_name}.yaml"
-    if not base_path.exists():
-        raise ConfigError(f"{path}: inherit: no scenario {base_name!r} at {base_path}")
-    return _merge(resolve_mapping(base_path, _depth + 1), data)
-
-
 def load_scenario(path_or_name: str | Path = "default") -> ScenarioConfig:
-    """Load a scenario YAML (a path, or a name in ``configs/scenarios``)."""
-    path = Path(path_or_name)
-    if path.suffix not in (".yaml", ".yml"):
-        path = SCENARIO_DIR / f"{path_or_name}.yaml"
-    if not path.exists():
-        known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
-        raise ConfigError(f"{path}: no such scenario (known: {', '.join(known)})")
-    return from_mapping(ScenarioConfig, resolve_mapping(path), path.stem)
+    """Load a scenario YAML (a path, or a name in ``configs/scenarios``), ``inherit``
+    chain resolved."""
+    return load_named(ScenarioConfig, path_or_name, SCENARIO_DIR, "scenario")
