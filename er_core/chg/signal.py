@@ -58,6 +58,11 @@ def bin_events(
         raise ValueError(f"window_us={window_us} must be > 0")
     n_rois = len(timestamps_us)
     t0 = _as_t0_array(t0_us, n_rois)
+    arrays = [np.asarray(t) for t in timestamps_us]
+    if len({id(t) for t in arrays}) == n_rois and all(
+        t.ndim == 1 and np.issubdtype(t.dtype, np.integer) for t in arrays
+    ):
+        return _bin_distinct(arrays, t0, window_us, n_bins)
     slices, checked = [], set()
     for b, t in enumerate(timestamps_us):
         t = np.asarray(t)
@@ -159,3 +164,32 @@ def prepare_fast_np(counts: np.ndarray, basis: np.ndarray, eps: float) -> np.nda
     floor = np.sqrt(np.maximum(s.mean(axis=1), 0.0))
     scale = np.maximum(np.float32(MAD_TO_SIGMA) * mad, floor) + np.float32(eps)
     return ((resid - med) / scale[:, None]).astype(np.float32)
+
+
+def _bin_distinct(
+    arrays: list[np.ndarray], t0: np.ndarray, window_us: int, n_bins: int
+) -> np.ndarray:
+    """:func:`bin_events` for B distinct 1-D integer arrays (the detector's case: one ROI
+    per candidate) in whole-batch numpy passes instead of a Python loop over ROIs; windows
+    over one shared recording take the per-ROI path with its slicing."""
+    n_rois = len(arrays)
+    sizes = np.array([t.size for t in arrays], dtype=np.int64)
+    counts = np.zeros(n_rois * n_bins, dtype=np.float32)
+    if sizes.sum() == 0:
+        return counts.reshape(n_rois, n_bins)
+    t = np.concatenate(arrays).astype(np.int64, copy=False)
+    roi = np.repeat(np.arange(n_rois), sizes)
+    dec = np.flatnonzero((t[1:] < t[:-1]) & (roi[1:] == roi[:-1]))
+    if dec.size:
+        j = int(dec[0]) + 1
+        b = int(roi[j])
+        i = j - int(sizes[:b].sum())
+        raise ValueError(
+            f"timestamps_us[{b}] is not monotonic: t[{i}]={int(t[j])} < t[{i - 1}]={int(t[j - 1])}"
+        )
+    rel = t - t0[roi]
+    keep = (rel >= 0) & (rel < window_us)
+    # integer arithmetic: bin = floor(rel * N / window) exactly, no float rounding
+    idx = roi[keep] * n_bins + (rel[keep] * n_bins) // window_us
+    counts += np.bincount(idx, minlength=n_rois * n_bins).astype(np.float32)
+    return counts.reshape(n_rois, n_bins)
