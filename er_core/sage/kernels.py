@@ -204,6 +204,18 @@ if numba is not None:
         return a
 
     @numba.njit(cache=True, nogil=True)
+    def _paint(label, cell, cw, ch, value):  # pragma: no cover
+        """Set the 3x3 neighbourhood of a raster cell (a seed dilated by one cell)."""
+        r, c = divmod(cell, cw)
+        for dr in range(-1, 2):
+            rr = r + dr
+            if 0 <= rr < ch:
+                for dc in range(-1, 2):
+                    cc = c + dc
+                    if 0 <= cc < cw:
+                        label[rr * cw + cc] = value
+
+    @numba.njit(cache=True, nogil=True)
     def _cluster_cells_jit(lin, cw, ch, box, thr, count, slot, label):  # pragma: no cover
         n = lin.shape[0]
         uniq = np.empty(n, np.int64)
@@ -262,27 +274,13 @@ if numba is not None:
                 n_comp += 1
                 comp[a] = n_comp
             seed_label[i] = comp[a]
-            r, c = divmod(seeds[i], cw)
-            for dr in range(-1, 2):
-                rr = r + dr
-                if 0 <= rr < ch:
-                    for dc in range(-1, 2):
-                        cc = c + dc
-                        if 0 <= cc < cw:
-                            label[rr * cw + cc] = comp[a]
+            _paint(label, seeds[i], cw, ch, comp[a])
         ev_label = np.empty(n, np.int64)
         for i in range(n):
             ev_label[i] = label[lin[i]]
         for i in range(n_s):  # restore the scratch buffers
             slot[seeds[i]] = -1
-            r, c = divmod(seeds[i], cw)
-            for dr in range(-1, 2):
-                rr = r + dr
-                if 0 <= rr < ch:
-                    for dc in range(-1, 2):
-                        cc = c + dc
-                        if 0 <= cc < cw:
-                            label[rr * cw + cc] = 0
+            _paint(label, seeds[i], cw, ch, 0)
         return ev_label, n_comp, seeds, seed_label
 
     def cluster_cells(lin, cw, ch, box, thr, scratch: Scratch | None = None):
