@@ -15,9 +15,9 @@ from __future__ import annotations
 import gymnasium as gym
 
 from er_env.config import load_env_config
-from er_env.scan_env import TEST_SEEDS, TRAIN_SEEDS, ScanEnv
+from er_env.scan_env import TEST_SEEDS, TRAIN_SEEDS, VAL_SEEDS, ScanEnv
 
-__all__ = ["ENV_IDS", "TEST_SEEDS", "TRAIN_SEEDS", "ScanEnv", "register_envs"]
+__all__ = ["ENV_IDS", "TEST_SEEDS", "TRAIN_SEEDS", "VAL_SEEDS", "ScanEnv", "register_envs"]
 
 _TASKS = {"ScanEasy": "scan_easy", "Scan": "scan", "ScanHard": "scan_hard"}
 ENV_IDS = tuple(f"EventRadar/{name}{suffix}-v0" for suffix in ("", "-Fast") for name in _TASKS)

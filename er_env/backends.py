@@ -170,6 +170,11 @@ class SyntheticBackend:
             self._truth(t_mid, yaw_t, pitch_t),
         )
 
+    def truth_at_reset(self) -> Truth:
+        """The drones at the episode's start (before the first window)."""
+        yaw, pitch = self.world.gimbal.angles
+        return self._truth(0, float(yaw), float(pitch))
+
     def _truth(self, t_us: int, yaw_rad: float, pitch_rad: float) -> Truth:
         drones = [o for o in self.world.objects if isinstance(o, Drone)]
         if not drones:

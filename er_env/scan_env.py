@@ -28,6 +28,9 @@ _FULL_WIDTH = 1280  # SAGE's fine cell is specified at the full EVK4 HD resoluti
 
 TRAIN_SEEDS = range(0, 1_000_000)
 """Scenario seeds for training (``reset(seed=s)``, vector envs use s, s+1, ...)."""
+VAL_SEEDS = range(500_000_000, 500_001_000)
+"""Scenario seeds for model selection during training (``EvalCallback``); disjoint from
+:data:`TRAIN_SEEDS` and :data:`TEST_SEEDS`."""
 TEST_SEEDS = range(1_000_000_000, 1_000_001_000)
 """Held-out scenario seeds for evaluation; disjoint from :data:`TRAIN_SEEDS`."""
 
@@ -127,7 +130,7 @@ class ScanEnv(gym.Env):
 
     Terminated when every drone of the episode is resolved (detected or breached); an
     episode without drones never terminates. Truncated by the registered ``TimeLimit``
-    (``max_episode_steps``: 600 steps = 60 s by default). The env has no autoreset.
+    (``max_episode_steps``: 1200 steps = 120 s for the shipped tasks). The env has no autoreset.
 
     ## Arguments
 
@@ -274,6 +277,8 @@ class ScanEnv(gym.Env):
         self._steps, self._return = 0, 0.0
         self._path = [(gimbal.yaw_rad, gimbal.pitch_rad)]
         self._last_frame, self._last_detections = None, []
+        peek = getattr(self.backend, "truth_at_reset", None)
+        self._reset_truth = peek() if peek is not None else None
         obs = self.observation.observe(self.detector, [], gimbal, 0.0)
         self._keep_memory(obs)
         info = self._info(None, [], dict.fromkeys(self.reward.components, 0.0))
@@ -314,6 +319,15 @@ class ScanEnv(gym.Env):
         return obs, reward, terminated, False, info
 
     _path: list | None = None
+
+    @property
+    def truth(self):
+        """Ground truth of the latest window (after ``reset``: at the episode's start), for
+        evaluation-only policies such as the oracle; never part of the observation. None
+        where the backend has none (a real gimbal)."""
+        if self._last_frame is not None:
+            return self._last_frame.truth
+        return self._reset_truth
 
     def _keep_memory(self, obs: Any) -> None:
         if self.render_mode is not None:
