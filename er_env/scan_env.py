@@ -154,7 +154,8 @@ class ScanEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version (issue 6).
+    * v0: initial version (issue 6); provisional until that issue closes (the detector's
+      per-window threshold became 2.0 before any result was published).
 
     Version rule: any change that can alter an episode for a given seed and action
     sequence (scenario, task, reward weights, observation content or scaling, detector
@@ -255,7 +256,9 @@ class ScanEnv(gym.Env):
             field_el_deg=cfg.field.el_deg,
             coarse_deg=cfg.field.cell_deg,
         )
-        pipe = dataclasses.replace(PipelineConfig(), window_us=cfg.window_us)
+        pipe = dataclasses.replace(
+            PipelineConfig(), window_us=cfg.window_us, threshold=cfg.detector.threshold
+        )
         return EventRadar(
             camera,
             pipe,
