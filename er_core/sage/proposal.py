@@ -36,8 +36,11 @@ def _trimmed_span(v: np.ndarray, trim: float) -> tuple[int, int]:
     grow a few-pixel target's box by pixels (and its IoU below 0.3)."""
     if trim <= 0 or v.size < 20:
         return int(v.min()), int(v.max()) + 1
-    lo, hi = np.quantile(v, [trim, 1.0 - trim], method="inverted_cdf")
-    return int(lo), int(hi) + 1
+    # the order statistics of np.quantile(..., method="inverted_cdf"), 5x cheaper
+    n = v.size
+    k_lo, k_hi = max(0, math.ceil(trim * n) - 1), max(0, math.ceil((1.0 - trim) * n) - 1)
+    part = np.partition(v, (k_lo, k_hi))
+    return int(part[k_lo]), int(part[k_hi]) + 1
 
 
 def project_pinhole(dirs_W: np.ndarray, R_WC: np.ndarray, K: np.ndarray) -> np.ndarray:

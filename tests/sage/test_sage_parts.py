@@ -256,3 +256,18 @@ def test_compiled_projection_equals_numpy_reference():
     a, b = project_selected(dirs, idx, R, K), project_pinhole(dirs[:, idx], R, K)
     assert np.array_equal(np.isnan(a), np.isnan(b))
     assert np.allclose(np.nan_to_num(a), np.nan_to_num(b), rtol=1e-6, atol=1e-3)
+
+
+def test_trimmed_span_is_the_inverted_cdf_quantile_pair():
+    from er_core.sage.proposal import _trimmed_span
+
+    rng = np.random.default_rng(3)
+    for n in (1, 5, 19, 20, 21, 99, 100, 101, 1000, 1237):
+        v = rng.integers(0, 1280, n)
+        for trim in (0.0, 0.05, 0.1, 0.25):
+            if trim == 0 or n < 20:
+                want = (int(v.min()), int(v.max()) + 1)
+            else:
+                lo, hi = np.quantile(v, [trim, 1 - trim], method="inverted_cdf")
+                want = (int(lo), int(hi) + 1)
+            assert _trimmed_span(v, trim) == want, (n, trim)
