@@ -116,6 +116,12 @@ def angular_distance_rad(az1: float, el1: float, az2: float, el2: float) -> floa
     return 2 * math.asin(min(1.0, math.sqrt(s)))
 
 
+def angular_distances_rad(az1: np.ndarray, el1: np.ndarray, az2: float, el2: float) -> np.ndarray:
+    """:func:`angular_distance_rad` from many bearings to one (vectorised)."""
+    s = np.sin((el2 - el1) / 2) ** 2 + np.cos(el1) * math.cos(el2) * np.sin((az2 - az1) / 2) ** 2
+    return 2 * np.arcsin(np.minimum(1.0, np.sqrt(s)))
+
+
 class Tracker:
     """M-of-N confirmation with bearing gating (nearest track within the gate)."""
 
@@ -133,12 +139,19 @@ class Tracker:
         cfg = self.cfg
         gate = math.radians(cfg.gate_deg)
         hit_ids: set[int] = set()
+        live = list(self.tracks.values())
+        n = len(live)
+        az = np.empty(n + len(accepted))  # track bearings, grown by the tracks born here
+        el = np.empty_like(az)
+        az[:n] = [tr.az_rad for tr in live]
+        el[:n] = [tr.el_rad for tr in live]
         for det in sorted(accepted, key=lambda d: -d.confidence):
-            best, best_d = None, gate
-            for tr in self.tracks.values():
-                d = angular_distance_rad(tr.az_rad, tr.el_rad, det.az_rad, det.el_rad)
-                if d <= best_d:
-                    best, best_d = tr, d
+            best = None
+            if n:
+                d = angular_distances_rad(az[:n], el[:n], det.az_rad, det.el_rad)
+                k = int(np.argmin(d))  # the nearest track, if inside the gate
+                if d[k] <= gate:
+                    best = live[k]
             if best is not None and best.track_id in hit_ids:
                 # a second support of a target already updated in this window (a split
                 # cluster): it belongs to that track, and must not start a duplicate
@@ -148,7 +161,10 @@ class Tracker:
                 best = Track(self._next_id, t_us, t_us, det.az_rad, det.el_rad, det.freq_hz)
                 self._next_id += 1
                 self.tracks[best.track_id] = best
+                live.append(best)
+                k, n = n, n + 1
             best.az_rad, best.el_rad, best.freq_hz = det.az_rad, det.el_rad, det.freq_hz
+            az[k], el[k] = det.az_rad, det.el_rad
             best.last_seen_us = t_us
             det.track_id = best.track_id
             hit_ids.add(best.track_id)
