@@ -31,6 +31,20 @@ def _demo(argv: list[str]) -> int:
     return 0
 
 
+@command("train", "train an SB3 agent on a scan-scheduling env (agents.train)")
+def _train(argv: list[str]) -> int:
+    from agents.train import main as train_main
+
+    return train_main(argv)
+
+
+@command("evaluate", "compare scan policies on held-out scenario seeds (agents.evaluate)")
+def _evaluate(argv: list[str]) -> int:
+    from agents.evaluate import main as evaluate_main
+
+    return evaluate_main(argv)
+
+
 @command("bench", "run the performance suite in bench/ (source checkout) and print tables")
 def _bench(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="eventradar bench")

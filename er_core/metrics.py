@@ -283,8 +283,9 @@ def latency_stats(
 
     Returns:
         ``p_detect`` (fraction confirmed), ``mean_s`` / ``median_s`` / ``p90_s`` of the
-        latency over confirmed targets, and ``km_median_s``: the Kaplan-Meier median, which
-        counts missed targets as censored at their horizon (NaN if never reached).
+        latency over confirmed targets (missed ones left out), and ``km_median_s`` /
+        ``km_p90_s``: Kaplan-Meier quantiles, which count missed targets as censored at
+        their horizon (NaN if never reached).
     """
     d = np.asarray(detectable_us, float)
     c = np.asarray(confirmed_us, float)
@@ -299,15 +300,38 @@ def latency_stats(
         "p90_s": float(np.percentile(lat, 90)) if lat.size else float("nan"),
     }
     # Kaplan-Meier estimate of the latency distribution with censored misses
-    times = np.where(hit, c - d, h - d) * 1e-6
-    order = np.argsort(times, kind="stable")
-    times, events = times[order], hit[order]
-    surv, at_risk, km_median = 1.0, d.size, float("nan")
-    for tt, ev in zip(times, events, strict=True):
-        if ev:
-            surv *= 1 - 1 / at_risk
-            if surv <= 0.5 and math.isnan(km_median):
-                km_median = float(tt)
-        at_risk -= 1
-    out["km_median_s"] = km_median
+    t, surv = kaplan_meier(np.where(hit, c - d, h - d) * 1e-6, hit)
+    out["km_median_s"] = km_quantile(t, surv, 0.5)
+    out["km_p90_s"] = km_quantile(t, surv, 0.9)
     return out
+
+
+def kaplan_meier(times: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Kaplan-Meier survival estimate of right-censored times.
+
+    Args:
+        times: (n,) float, event or censoring time of each subject.
+        observed: (n,) bool, True = the event happened at ``times`` (a confirmed target),
+            False = censored there (still unseen when observation ended).
+
+    Returns:
+        ``(t, S)``: the distinct event times, increasing, and the survival S(t) just after
+        each (a right-continuous step function, S = 1 before ``t[0]``). At a tie, subjects
+        censored at t count as at risk at t (the usual convention).
+    """
+    x = np.asarray(times, float).ravel()
+    ev = np.asarray(observed, bool).ravel()
+    if x.shape != ev.shape:
+        raise ValueError(f"times {x.shape} and observed {ev.shape} must have the same length")
+    t, deaths = np.unique(x[ev], return_counts=True)
+    at_risk = x.size - np.searchsorted(np.sort(x), t, side="left")  # (k,) subjects with x >= t
+    return t, np.cumprod(1.0 - deaths / at_risk)
+
+
+def km_quantile(t: np.ndarray, surv: np.ndarray, q: float) -> float:
+    """The q-quantile of a Kaplan-Meier estimate: the first event time with S(t) <= 1 - q
+    (NaN if the estimate never gets there, e.g. too many targets were missed)."""
+    if not 0 < q < 1:
+        raise ValueError(f"{q=} must be in (0, 1)")
+    hit = np.nonzero(np.asarray(surv) <= 1 - q + 1e-12)[0]
+    return float(t[hit[0]]) if hit.size else float("nan")

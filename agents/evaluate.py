@@ -1,0 +1,608 @@
+"""Compare scan policies on the same held-out scenarios: ``eventradar evaluate``.
+
+```
+eventradar evaluate --policies raster,greedy,ppo:runs/x/model.zip \\
+    --env EventRadar/Scan-v0 --episodes 10 [--seeds 1000000000-1000000009] \\
+    [--max-steps 600] [--reps 2000] --out out/evaluate
+```
+
+Every policy plays every scenario seed (paired: policy A and B see the same intruders and
+noise in episode k). Default seeds: the first ``--episodes`` of ``er_env.TEST_SEEDS``.
+Outputs under ``--out``:
+
+=====================  ==================================================================
+``episodes.csv``       one row per policy and episode: return, reward components, steps,
+                       duration, drones, detections, breaches, false tracks, score
+``targets.csv``        one row per policy, episode and drone: sector, priority, watched
+                       time, detected, latency or censoring time, breached
+``sectors.md/.csv``    per policy and protected sector (and ``unsectored``, ``all``)
+``scores.md/.csv``     normalised score: IQM, mean, median with 95 % CIs; P(> raster)
+``latency_cdf.png``    Kaplan-Meier latency CDF per sector, one line per policy
+``profile.png``        rliable performance profile of the normalised scores
+``config.yaml`` ...    ``config.yaml`` (resolved), ``args.yaml``, ``command.txt``,
+                       ``run.yaml`` (versions, wall time)
+=====================  ==================================================================
+
+Definitions (see ``er_env.task``). A drone belongs to the sector in which it was first
+watched (or detected, or breached). **p_detect**: detected (before any breach: a breached
+drone is resolved and can no longer be detected) over the drones of the sector, pending ones
+at the episode end counting as missed. **Latency**: from the first watched window to the
+first confirmed track (0 if confirmed before being watched); a missed drone is *censored* at
+the time it was watched until it breached or the episode ended, and ``lat_median_s`` /
+``lat_p90_s`` are Kaplan-Meier quantiles (``er_core.metrics.latency_stats``; ``-`` = the
+estimate never reaches that fraction), while ``lat_mean_s`` averages the detected drones
+only. A drone never watched nor detected has no latency and stays out of it; one that was
+also never breached (still far away at the episode end) has no sector and is in
+``targets.csv`` only. **False
+tracks**: confirmed tracks near no drone, in the sector containing their bearing at
+confirmation, per minute of evaluated time. **Score**: the episode return (the env's
+reward, ``info["rewards"]`` summed), normalised per seed as (R - R_random) /
+(R_oracle - R_random), so random = 0 and oracle = 1 (``random`` and ``oracle`` are run for
+that even when not asked for; a seed on which they tie has no score). IQM, mean and median
+over seeds with stratified-bootstrap 95 % CIs and the probability of improvement over
+``raster`` come from rliable (:mod:`agents.stats`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import shlex
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+NORMALISERS = ("random", "oracle")
+REFERENCE = "raster"  # probability of improvement is reported against this baseline
+BOOTSTRAP_SEED = 0
+
+
+@dataclass
+class Entry:
+    """One policy of an evaluation."""
+
+    spec: str
+    label: str
+    env_kwargs: dict[str, Any]
+    auxiliary: bool  # run only for normalisation / the reference, not asked for
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+    targets: list[dict[str, Any]] = field(default_factory=list)
+
+
+# --------------------------------------------------------------------------- one episode
+def _attribute_false_tracks(new_tracks: list, truth: dict | None, n_false: int) -> list:
+    """The ``n_false`` of this window's newly confirmed tracks that the task book counted
+    as false: those farthest from every drone (a false track is one with no drone within
+    ``match_deg``, so the false ones are exactly the farthest)."""
+    if n_false <= 0:
+        return []
+    from er_core.pipeline import angular_distance_rad
+
+    def nearest(tr) -> float:
+        if truth is None or len(truth["az_rad"]) == 0:
+            return math.inf
+        return min(
+            angular_distance_rad(tr.az_rad, tr.el_rad, float(a), float(e))
+            for a, e in zip(truth["az_rad"], truth["el_rad"], strict=True)
+        )
+
+    return sorted(new_tracks, key=lambda tr: (-nearest(tr), tr.track_id))[:n_false]
+
+
+def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Play one episode of ``policy`` (deterministic ``predict``) from ``reset(seed=seed)``.
+
+    Returns:
+        ``(episode, targets)``: the episode's row and one row per drone (see the module
+        docstring; times [s] from the episode start).
+    """
+    u = env.unwrapped
+    task = u.task
+    obs, info = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    seen: set[int] = set()
+    breach_us: dict[int, int] = {}
+    false_sectors: Counter[str] = Counter()
+    rewards: Counter[str] = Counter()
+    ret, steps, duration_s, terminated, truncated = 0.0, 0, 0.0, False, False
+    t_us = 0
+    while not (terminated or truncated):
+        action, _ = policy.predict(obs, deterministic=True)
+        false_before = task.false_tracks
+        obs, reward, terminated, truncated, info = env.step(action)
+        ret += float(reward)
+        steps += 1
+        duration_s += float(info["dt_s"])
+        t_us = int(info["t_us"])
+        rewards.update(info["rewards"])
+        for tid, st in task.targets.items():
+            if st.breached and tid not in breach_us:
+                breach_us[tid] = t_us
+        new = [
+            tr
+            for tr in u.detector.tracker.tracks.values()
+            if tr.confirmed_us is not None and tr.track_id not in seen
+        ]
+        seen.update(tr.track_id for tr in new)
+        for tr in _attribute_false_tracks(new, info.get("truth"), task.false_tracks - false_before):
+            false_sectors[task.sector_of(tr.az_rad, tr.el_rad) or "unsectored"] += 1
+
+    priority = {s.name: s.priority for s in task.sectors}
+    targets = []
+    for tid, st in sorted(task.targets.items()):
+        watched = st.watched_us is not None
+        detected = st.detected_us is not None
+        end_us = breach_us.get(tid, t_us)
+        if detected:
+            km_time = float(st.latency_s)
+        elif watched:
+            km_time = max(0, end_us - st.watched_us) * 1e-6
+        else:
+            km_time = math.nan
+        targets.append(
+            {
+                "track_id": int(tid),
+                "sector": st.sector or "",
+                "priority": priority.get(st.sector, task.cfg.unsectored_priority)
+                if st.sector
+                else math.nan,
+                "watched": watched,
+                "watched_s": st.watched_us * 1e-6 if watched else math.nan,
+                "detected": detected,
+                "detected_s": st.detected_us * 1e-6 if detected else math.nan,
+                "latency_s": float(st.latency_s) if detected else math.nan,
+                "breached": bool(st.breached),
+                "breach_s": breach_us[tid] * 1e-6 if tid in breach_us else math.nan,
+                "km_time_s": km_time,  # latency, or the censoring time of a miss
+                "km_event": detected,
+            }
+        )
+    episode = {
+        "seed": int(seed),
+        "return": ret,
+        **{f"r_{k}": float(v) for k, v in sorted(rewards.items())},
+        "steps": steps,
+        "duration_s": duration_s,
+        "terminated": bool(terminated),
+        "truncated": bool(truncated),
+        "drones": len(targets),
+        "detected": sum(t["detected"] for t in targets),
+        "breaches": sum(t["breached"] for t in targets),
+        "false_tracks": int(task.false_tracks),
+        "confirmed_tracks": int(task.confirmed_tracks),
+        "false_by_sector": dict(false_sectors),
+    }
+    assert sum(false_sectors.values()) == task.false_tracks
+    return episode, targets
+
+
+# --------------------------------------------------------------------------- tables
+def _fmt(v: Any, digits: int = 3) -> str:
+    if isinstance(v, bool) or v is None:
+        return str(v)
+    if isinstance(v, float | np.floating):
+        return "-" if not math.isfinite(v) else f"{v:.{digits}f}"
+    return str(v)
+
+
+def markdown_table(rows: list[dict[str, Any]], columns: Sequence[str]) -> str:
+    head = "| " + " | ".join(columns) + " |"
+    rule = "|" + "---|" * len(columns)
+    body = ["| " + " | ".join(_fmt(r.get(c)) for c in columns) + " |" for r in rows]
+    return "\n".join([head, rule, *body])
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str] | None = None) -> None:
+    cols = list(columns) if columns is not None else list(dict.fromkeys(k for r in rows for k in r))
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in cols})
+
+
+TARGET_COLUMNS = (
+    "policy", "seed", "episode", "track_id", "sector", "priority", "watched", "watched_s",
+    "detected", "detected_s", "latency_s", "breached", "breach_s", "km_time_s", "km_event",
+)  # fmt: skip
+
+
+SECTOR_COLUMNS = (
+    "policy", "sector", "drones", "detected", "p_detect", "lat_mean_s", "lat_median_s",
+    "lat_p90_s", "breaches", "false_tracks", "false_per_min",
+)  # fmt: skip
+
+
+def sector_rows(entry: Entry, sectors: Sequence[str]) -> list[dict[str, Any]]:
+    """Per-sector statistics of one policy (protected sectors, ``unsectored`` when it has
+    drones or false tracks, ``all`` pooled)."""
+    from er_core.metrics import latency_stats
+
+    minutes = sum(e["duration_s"] for e in entry.episodes) / 60.0
+    false = Counter()
+    for e in entry.episodes:
+        false.update(e["false_by_sector"])
+    names = list(sectors)
+    if any(t["sector"] == "unsectored" for t in entry.targets) or false["unsectored"]:
+        names.append("unsectored")
+    rows = []
+    for name in [*names, "all"]:
+        mine = [t for t in entry.targets if (t["sector"] == name if name != "all" else t["sector"])]
+        timed = [t for t in mine if math.isfinite(t["km_time_s"])]
+        lat = latency_stats(
+            np.zeros(len(timed)),
+            np.array([t["km_time_s"] * 1e6 if t["km_event"] else np.nan for t in timed]),
+            np.array([t["km_time_s"] * 1e6 for t in timed]),
+        )
+        n_false = sum(false.values()) if name == "all" else false[name]
+        rows.append(
+            {
+                "policy": entry.label,
+                "sector": name,
+                "drones": len(mine),
+                "detected": sum(t["detected"] for t in mine),
+                "p_detect": sum(t["detected"] for t in mine) / len(mine) if mine else math.nan,
+                "lat_mean_s": lat["mean_s"],
+                "lat_median_s": lat["km_median_s"],
+                "lat_p90_s": lat["km_p90_s"],
+                "breaches": sum(t["breached"] for t in mine),
+                "false_tracks": n_false,
+                "false_per_min": n_false / minutes if minutes > 0 else math.nan,
+            }
+        )
+    return rows
+
+
+SCORE_COLUMNS = (
+    "policy", "seeds", "iqm", "iqm_lo", "iqm_hi", "mean", "mean_lo", "mean_hi", "median",
+    "median_lo", "median_hi", "p_improve_vs_raster", "poi_lo", "poi_hi", "mean_return",
+)  # fmt: skip
+
+
+def score_rows(
+    entries: Sequence[Entry], by_label: dict[str, Entry], *, reps: int
+) -> tuple[list[dict[str, Any]], dict[str, np.ndarray], list[str]]:
+    """Normalised scores per policy (also written into each episode row as ``score``),
+    the rliable estimates, and notes."""
+    from agents import stats
+
+    notes = []
+    rand = np.array([e["return"] for e in by_label["random"].episodes])
+    orac = np.array([e["return"] for e in by_label["oracle"].episodes])
+    scores = {}
+    for entry in by_label.values():
+        s = stats.normalised_scores([e["return"] for e in entry.episodes], rand, orac)
+        for ep, v in zip(entry.episodes, s, strict=True):
+            ep["score"] = float(v)
+        scores[entry.label] = s
+    ok = np.isfinite(scores["random"]) & np.isfinite(scores["oracle"])
+    if not ok.all():
+        notes.append(
+            f"{int((~ok).sum())} of {ok.size} seeds have oracle return == random return: "
+            "their normalised score is NaN and they are left out of the score statistics"
+        )
+    valid = {k: v[ok] for k, v in scores.items()}
+    rows = []
+    if ok.sum() == 0:
+        notes.append("no seed has a normalised score: the score table is NaN")
+        ci = {}
+    else:
+        if ok.sum() < 10:
+            notes.append(
+                f"{int(ok.sum())} scored seeds: rliable's CIs are unreliable below 10 (--episodes)"
+            )
+        ci = stats.interval_estimates(
+            {e.label: valid[e.label] for e in entries}, reps=reps, seed=BOOTSTRAP_SEED
+        )
+    ref = by_label[REFERENCE].label
+    for entry in entries:
+        row: dict[str, Any] = {
+            "policy": entry.label,
+            "seeds": int(ok.sum()),
+            "mean_return": float(np.mean([e["return"] for e in entry.episodes])),
+        }
+        if entry.label in ci:
+            for name in ("iqm", "mean", "median"):
+                iv = ci[entry.label][name]
+                row.update({name: iv.value, f"{name}_lo": iv.lo, f"{name}_hi": iv.hi})
+            if entry.label != ref:
+                poi = stats.probability_of_improvement(
+                    valid[entry.label], valid[ref], reps=reps, seed=BOOTSTRAP_SEED
+                )
+                row.update({"p_improve_vs_raster": poi.value, "poi_lo": poi.lo, "poi_hi": poi.hi})
+        rows.append(row)
+    return rows, valid, notes
+
+
+def _score_markdown(rows: list[dict[str, Any]]) -> str:
+    def iv(r: dict, k: str, lo: str, hi: str) -> str:
+        if k not in r:
+            return "-"
+        return f"{_fmt(r[k])} [{_fmt(r[lo])}, {_fmt(r[hi])}]"
+
+    table = [
+        {
+            "policy": r["policy"],
+            "seeds": r["seeds"],
+            "IQM [95% CI]": iv(r, "iqm", "iqm_lo", "iqm_hi"),
+            "mean [95% CI]": iv(r, "mean", "mean_lo", "mean_hi"),
+            "median [95% CI]": iv(r, "median", "median_lo", "median_hi"),
+            "P(> raster) [95% CI]": iv(r, "p_improve_vs_raster", "poi_lo", "poi_hi"),
+            "mean return": r["mean_return"],
+        }
+        for r in rows
+    ]
+    return markdown_table(table, list(table[0]))
+
+
+# --------------------------------------------------------------------------- plots
+def plot_latency_cdf(path: Path, entries: Sequence[Entry], sectors: Sequence[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from agents.stats import km_cdf
+
+    names = list(sectors)
+    if any(t["sector"] == "unsectored" for e in entries for t in e.targets):
+        names.append("unsectored")
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False)
+    for ax, name in zip(axes[0], names, strict=True):
+        drawn = 0
+        for entry in entries:
+            timed = [
+                t for t in entry.targets if t["sector"] == name and math.isfinite(t["km_time_s"])
+            ]
+            if not timed:
+                continue
+            t, cdf = km_cdf([x["km_time_s"] for x in timed], [x["km_event"] for x in timed])
+            ax.step(t, cdf, where="post", label=f"{entry.label} (n={len(timed)})")
+            drawn += 1
+        ax.set_title(name)
+        ax.set_xlabel("latency since watched [s]")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        if drawn:
+            ax.legend(fontsize=7, loc="lower right")
+        else:
+            ax.text(0.5, 0.5, "no watched drones", ha="center", transform=ax.transAxes)
+    axes[0][0].set_ylabel("P(detected by t), Kaplan-Meier")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_profile(path: Path, scores: dict[str, np.ndarray], *, reps: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from agents import stats
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    finite = np.concatenate([v for v in scores.values()]) if scores else np.zeros(0)
+    if finite.size == 0:
+        ax.text(0.5, 0.5, "no normalised scores", ha="center", transform=ax.transAxes)
+    else:
+        from rliable import plot_utils
+
+        lo, hi = min(0.0, float(finite.min())), max(1.0, float(finite.max()))
+        taus = np.linspace(lo, hi, 101)
+        prof, cis = stats.performance_profiles(scores, taus, reps=reps, seed=BOOTSTRAP_SEED)
+        plot_utils.plot_performance_profiles(
+            prof, taus, performance_profile_cis=cis, ax=ax,
+            xlabel=r"normalised score $\tau$ (random 0, oracle 1)",
+            ylabel=r"fraction of seeds with score $> \tau$",
+            labelsize="medium", ticklabelsize="medium",
+        )  # fmt: skip
+        ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------- the command
+def _entries(specs: Sequence[str]) -> tuple[list[Entry], list[Entry], list[str]]:
+    """(asked-for entries, auxiliary ones added for normalisation / reference, notes)."""
+    from agents.policies import parse_spec, policy_env_kwargs, policy_label
+
+    asked = []
+    for spec in specs:
+        parse_spec(spec)  # an unknown spec fails before anything runs
+        asked.append(Entry(spec, policy_label(spec), policy_env_kwargs(spec), False))
+    labels = [e.label for e in asked]
+    for e in asked:
+        if labels.count(e.label) > 1:
+            e.label = e.spec
+    if len({e.label for e in asked}) != len(asked):
+        raise ValueError(f"policies {list(specs)} name the same policy twice")
+    have = {e.label for e in asked}
+    extra = [Entry(n, n, {}, True) for n in (*NORMALISERS, REFERENCE) if n not in have]
+    notes = []
+    if extra:
+        notes.append(
+            f"also ran {', '.join(e.label for e in extra)} (not asked for) for the "
+            f"normalisation (random = 0, oracle = 1) and P(> {REFERENCE}); they are in the "
+            "CSVs but not in the tables"
+        )
+    return asked, extra, notes
+
+
+def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    """Run the evaluation parsed by :func:`build_parser`; returns the resolved config."""
+    import gymnasium as gym
+    import torch
+    import yaml
+
+    import er_env
+    from agents.policies import load_policy, parse_spec, split_policies
+    from agents.seeding import held_out_seeds, parse_seeds
+    from agents.train import write_run_files, write_run_record
+
+    t_start = time.perf_counter()
+    torch.set_num_threads(1)
+    gym.spec(args.env)  # an unknown id fails here
+    if args.seeds is not None:
+        seeds = parse_seeds(args.seeds)
+        if args.episodes is not None and args.episodes != len(seeds):
+            raise ValueError(f"--episodes={args.episodes} but --seeds lists {len(seeds)} seeds")
+    else:
+        seeds = held_out_seeds(10 if args.episodes is None else args.episodes)
+    if args.max_steps is not None and args.max_steps < 1:
+        raise ValueError(f"--max-steps={args.max_steps} must be >= 1")
+    if args.reps < 10:
+        raise ValueError(f"--reps={args.reps} must be >= 10")
+    asked, extra, notes = _entries(split_policies(args.policies))
+    if any(s not in er_env.TEST_SEEDS for s in seeds):
+        notes.append("some seeds lie outside TEST_SEEDS: those scenarios are not held out")
+    entries = [*asked, *extra]
+
+    out = Path(args.out)
+    config = {
+        "env_id": args.env,
+        "max_steps": args.max_steps,
+        "seeds": seeds,
+        "policies": [
+            {"spec": e.spec, "label": e.label, "env_kwargs": e.env_kwargs, "auxiliary": e.auxiliary}
+            for e in entries
+        ],
+        "score": "episode return, per seed (R - R_random) / (R_oracle - R_random)",
+        "bootstrap": {"reps": args.reps, "seed": BOOTSTRAP_SEED, "ci": 0.95},
+        "deterministic": True,
+    }
+    write_run_files(out, "eventradar evaluate", argv, args, config)
+
+    envs: dict[str, Any] = {}
+
+    def env_for(kwargs: dict[str, Any]):
+        key = yaml.safe_dump(kwargs, sort_keys=True)
+        if key not in envs:
+            extra_kw = {} if args.max_steps is None else {"max_episode_steps": args.max_steps}
+            try:
+                envs[key] = gym.make(args.env, **kwargs, **extra_kw)
+            except TypeError as exc:
+                raise ValueError(f"{args.env} with env_kwargs {kwargs}: {exc}") from exc
+        return envs[key]
+
+    total, done = len(entries) * len(seeds), 0
+    sectors = env_for(entries[0].env_kwargs).unwrapped.task.sectors
+    try:
+        for entry in entries:
+            env = env_for(entry.env_kwargs)
+            shared = load_policy(entry.spec, env) if parse_spec(entry.spec).learned else None
+            for k, seed in enumerate(seeds):
+                t0 = time.perf_counter()
+                # a baseline is built per episode, seeded by the scenario: an episode's result
+                # does not depend on which other seeds are evaluated, or in which order
+                policy = shared if shared is not None else load_policy(entry.spec, env, seed=seed)
+                ep, targets = run_episode(env, policy, seed)
+                ep = {"policy": entry.label, "spec": entry.spec, "episode": k, **ep}
+                entry.episodes.append(ep)
+                entry.targets += [
+                    {"policy": entry.label, "seed": seed, "episode": k, **t} for t in targets
+                ]
+                done += 1
+                print(
+                    f"[{done}/{total}] {entry.label} seed={seed}: return={ep['return']:.3f} "
+                    f"steps={ep['steps']} detected={ep['detected']}/{ep['drones']} "
+                    f"breaches={ep['breaches']} false={ep['false_tracks']} "
+                    f"({time.perf_counter() - t0:.1f} s)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    finally:
+        for env in envs.values():
+            env.close()
+
+    by_label = {e.label: e for e in entries}  # holds random, oracle and raster by name
+    rows, valid, score_notes = score_rows(asked, by_label, reps=args.reps)
+    notes += score_notes
+    sector_names = [s.name for s in sectors]
+    srows = [r for e in asked for r in sector_rows(e, sector_names)]
+
+    ep_rows = []
+    for e in entries:
+        for ep in e.episodes:
+            row = {k: v for k, v in ep.items() if k != "false_by_sector"}
+            row["auxiliary"] = e.auxiliary
+            ep_rows.append(row)
+    write_csv(out / "episodes.csv", ep_rows)
+    write_csv(out / "targets.csv", [t for e in entries for t in e.targets], TARGET_COLUMNS)
+    write_csv(out / "sectors.csv", srows, SECTOR_COLUMNS)
+    write_csv(out / "scores.csv", rows, SCORE_COLUMNS)
+    sectors_md = markdown_table(srows, SECTOR_COLUMNS)
+    scores_md = _score_markdown(rows)
+    head = f"{args.env}, {len(seeds)} seeds" + (
+        f", episodes capped at {args.max_steps} steps" if args.max_steps else ""
+    )
+    (out / "sectors.md").write_text(f"# Per sector: {head}\n\n{sectors_md}\n")
+    note_md = "".join(f"\n* {n}" for n in notes)
+    (out / "scores.md").write_text(f"# Normalised scores: {head}\n\n{scores_md}\n{note_md}\n")
+    plot_latency_cdf(out / "latency_cdf.png", asked, sector_names)
+    plot_profile(out / "profile.png", {e.label: valid[e.label] for e in asked}, reps=args.reps)
+    write_run_record(
+        out,
+        {
+            "command": shlex.join(["eventradar", "evaluate", *argv]),
+            "wall_time_s": round(time.perf_counter() - t_start, 3),
+            "episodes": total,
+            "notes": notes,
+        },
+    )
+    print(f"{head}\n\n{sectors_md}\n\n{scores_md}")
+    for n in notes:
+        print(f"note: {n}")
+    print(f"outputs in {out}/")
+    return config
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="eventradar evaluate",
+        description="Compare scan policies on the same held-out scenario seeds "
+        "(see agents/evaluate.py for the definitions).",
+    )
+    p.add_argument(
+        "--policies",
+        required=True,
+        help="comma-separated specs: raster, sector_raster, greedy, random, oracle "
+        "(NAME:key=value,... for options), pretrained, ALGO:PATH (ppo:runs/x/model.zip)",
+    )
+    p.add_argument("--env", default="EventRadar/Scan-v0", help="env id (default Scan-v0)")
+    p.add_argument("--episodes", type=int, help="episodes per policy (default 10)")
+    p.add_argument(
+        "--seeds", help="scenario seeds, e.g. 1000000000-1000000009,1000000042 "
+        "(default: the first --episodes TEST_SEEDS)"
+    )  # fmt: skip
+    p.add_argument("--max-steps", type=int, help="cap episode length [steps] (TimeLimit)")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    p.add_argument("--out", default="out/evaluate", help="output directory")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``eventradar evaluate``: exit code 0, or 2 with a one-line message for a bad input."""
+    import gymnasium as gym
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    try:
+        evaluate(args, argv)
+    except (ValueError, FileNotFoundError, gym.error.Error) as exc:
+        print(f"eventradar evaluate: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

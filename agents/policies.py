@@ -1,0 +1,318 @@
+"""Policies by name: baselines, the shipped PPO model and trained SB3 models, plus the
+small CNN feature extractor for the polar memory grid.
+
+A *policy spec* is one of
+
+* a baseline name from :data:`agents.baselines.BASELINES` (``raster``, ``sector_raster``,
+  ``greedy``, ``random``, ``oracle``), optionally with keyword arguments after a colon:
+  ``raster:dwell_steps=8`` or ``greedy:dwell_steps=4,patience=3`` (values are read as
+  YAML scalars: ints, floats, booleans; never evaluated as Python);
+* ``pretrained``: the PPO model shipped in ``agents/pretrained/ppo_scan.zip``;
+* ``ALGO:PATH`` with ALGO in :data:`ALGOS`: an SB3 model file, e.g.
+  ``ppo:runs/x/model.zip`` (what ``eventradar train`` writes).
+
+Every loaded policy has SB3's ``predict(obs, state=None, episode_start=None,
+deterministic=True)`` and a ``reset()`` called at the start of each episode. A model's env
+keyword arguments (``env_kwargs`` in the ``config.yaml`` that ``train`` wrote beside it, e.g.
+``action: continuous`` for SAC) are returned by :func:`policy_env_kwargs`, so evaluation
+builds the env the model was trained on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+from gymnasium import spaces
+from stable_baselines3 import A2C, DQN, PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "a2c": A2C, "dqn": DQN, "sac": SAC}
+"""SB3 algorithms by the name used in specs, ``--algo`` and ``configs/agents/<name>.yaml``."""
+
+PRETRAINED_PATH = Path(__file__).resolve().parent / "pretrained" / "ppo_scan.zip"
+"""The PPO model that the ``pretrained`` spec loads."""
+
+BASELINE_NAMES = ("random", "raster", "sector_raster", "greedy", "oracle")
+"""The baseline names (kept here so errors can list them without importing the baselines)."""
+
+
+def _baselines() -> dict[str, Any]:
+    from agents.baselines import BASELINES  # lazily: the env stack is imported only on use
+
+    return BASELINES
+
+
+# --------------------------------------------------------------------------- specs
+@dataclass(frozen=True)
+class PolicySpec:
+    """A parsed policy spec: ``kind`` is ``baseline``, ``pretrained`` or ``sb3``."""
+
+    text: str
+    kind: str
+    name: str  # baseline name, or the algorithm
+    path: Path | None = None  # sb3 / pretrained: the model file
+    kwargs: tuple[tuple[str, Any], ...] = ()  # baseline keyword arguments
+
+    @property
+    def learned(self) -> bool:
+        return self.kind != "baseline"
+
+
+def _scalar(text: str) -> Any:
+    """A keyword value: int, float (``1e-3`` included), bool/null/list by YAML, else str."""
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    value = yaml.safe_load(text)
+    return text if isinstance(value, dict) else value
+
+
+def _valid_specs() -> str:
+    return (
+        f"{', '.join(BASELINE_NAMES)} (baselines, optionally NAME:key=value,...), "
+        f"pretrained, or ALGO:PATH with ALGO in {', '.join(ALGOS)}"
+    )
+
+
+def parse_spec(spec: str) -> PolicySpec:
+    """Parse a policy spec (see the module docstring).
+
+    Raises:
+        ValueError: an unknown name or algorithm, or a malformed keyword argument.
+    """
+    text = spec.strip()
+    head, sep, rest = text.partition(":")
+    head = head.strip()
+    if head.lower() in ALGOS:
+        head = head.lower()
+    if text == "pretrained":
+        return PolicySpec(text, "pretrained", "ppo", PRETRAINED_PATH)
+    if head in ALGOS:
+        if not rest.strip():
+            raise ValueError(f"policy {spec!r}: {head}:PATH needs a model file path")
+        return PolicySpec(text, "sb3", head, Path(rest.strip()).expanduser())
+    if head in BASELINE_NAMES:
+        kwargs = []
+        if sep:
+            for item in rest.split(","):
+                key, eq, value = item.partition("=")
+                if not eq or not key.strip().isidentifier():
+                    raise ValueError(f"policy {spec!r}: {item!r} is not key=value")
+                kwargs.append((key.strip(), _scalar(value.strip())))
+        return PolicySpec(text, "baseline", head, None, tuple(kwargs))
+    raise ValueError(f"unknown policy {spec!r} (valid: {_valid_specs()})")
+
+
+def split_policies(text: str) -> list[str]:
+    """Split a ``--policies`` list at commas, keeping a baseline's ``key=value,...``
+    together: ``"raster:dwell_steps=8,overlap=0.2,greedy"`` -> 2 specs."""
+    out: list[str] = []
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        if out and "=" in part and ":" not in part:
+            out[-1] += "," + part
+        else:
+            out.append(part)
+    if not out:
+        raise ValueError(f"policies={text!r} names no policy")
+    return out
+
+
+def policy_label(spec: str) -> str:
+    """Short row label of a spec: the baseline spec itself, ``pretrained``, or for a model
+    file ``ALGO:RUN`` (``ppo:runs/x/model.zip`` -> ``ppo:x``; ``.../best_model.zip`` ->
+    ``ppo:x/best_model``)."""
+    p = parse_spec(spec)
+    if p.kind != "sb3":
+        return p.text
+    assert p.path is not None
+    run = p.path.parent.name or "."
+    return f"{p.name}:{run}" if p.path.stem == "model" else f"{p.name}:{run}/{p.path.stem}"
+
+
+def _model_file(p: PolicySpec) -> Path:
+    assert p.path is not None
+    path = p.path
+    if not path.exists() and path.suffix != ".zip" and path.with_suffix(".zip").exists():
+        path = path.with_suffix(".zip")
+    if not path.is_file():
+        what = "the shipped pretrained model" if p.kind == "pretrained" else "model file"
+        raise FileNotFoundError(f"policy {p.text!r}: {what} {path} not found")
+    return path
+
+
+def policy_env_kwargs(spec: str) -> dict[str, Any]:
+    """Env keyword arguments a spec's model was trained with (``env_kwargs`` of the
+    ``config.yaml`` beside the model file), ``{}`` for baselines or without that file."""
+    p = parse_spec(spec)
+    if not p.learned:
+        return {}
+    cfg = _model_file(p).parent / "config.yaml"
+    if not cfg.is_file():
+        return {}
+    data = yaml.safe_load(cfg.read_text()) or {}
+    kwargs = data.get("env_kwargs") or {}
+    if not isinstance(kwargs, dict):
+        raise ValueError(f"{cfg}: env_kwargs must be a mapping, got {kwargs!r}")
+    return dict(kwargs)
+
+
+# --------------------------------------------------------------------------- loading
+class SB3Policy:
+    """An SB3 model behind the policy interface (``reset`` does nothing: the models here
+    are feed-forward)."""
+
+    def __init__(self, model: BaseAlgorithm, path: Path) -> None:
+        self.model, self.path = model, path
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return self.model.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+
+    def reset(self) -> None:
+        pass
+
+    def __repr__(self) -> str:
+        return f"SB3Policy({type(self.model).__name__}, {str(self.path)!r})"
+
+
+def _check_spaces(model: BaseAlgorithm, env: Any, spec: str) -> None:
+    for name in ("observation_space", "action_space"):
+        want, have = getattr(model, name), getattr(env, name)
+        if want != have:
+            raise ValueError(
+                f"policy {spec!r} was trained with {name} {want}, the env has {have} "
+                "(build the env with the model's env_kwargs: agents.policies.policy_env_kwargs)"
+            )
+
+
+def load_policy(spec: str, env: Any, seed: int = 0) -> Any:
+    """The policy of a spec, for ``env`` (a single gymnasium env).
+
+    Args:
+        spec: see the module docstring.
+        env: the env the policy acts in (baselines read its geometry).
+        seed: the baseline's own seed (only ``random`` draws from it); SB3 models are
+            evaluated deterministically and ignore it.
+
+    Raises:
+        ValueError: an unknown spec, bad keyword arguments, or a model whose spaces differ
+            from the env's.
+        FileNotFoundError: the model file (for ``pretrained``: the shipped one) is absent.
+    """
+    p = parse_spec(spec)
+    if p.kind == "baseline":
+        cls = _baselines()[p.name]
+        try:
+            return cls(env, seed=seed, **dict(p.kwargs))
+        except TypeError as exc:
+            raise ValueError(f"policy {spec!r}: {exc}") from exc
+    path = _model_file(p)
+    model = ALGOS[p.name].load(path, device="cpu")
+    _check_spaces(model, env, spec)
+    return SB3Policy(model, path)
+
+
+# --------------------------------------------------------------------------- CNN
+class GridConv(nn.Module):
+    """3x3 conv, stride 2, over a (B, C, n_el, n_az) grid: zero padding in elevation,
+    circular (``circular_az``) or zero padding in azimuth."""
+
+    def __init__(self, c_in: int, c_out: int, *, circular_az: bool) -> None:
+        super().__init__()
+        self.conv = nn.Conv2d(c_in, c_out, 3, stride=2)
+        self.az_mode = "circular" if circular_az else "constant"
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = nn.functional.pad(x, (1, 1, 0, 0), mode=self.az_mode)
+        return self.conv(nn.functional.pad(x, (0, 0, 1, 1)))
+
+
+class PolarGridExtractor(BaseFeaturesExtractor):
+    """Features of the Dict observation: two strided 3x3 convs + a linear layer over the
+    polar memory grid (``grid_key``), the other keys flattened, all concatenated.
+
+    Args:
+        observation_space: the env's ``Dict`` space; ``grid_key`` must be a (C, n_el, n_az)
+            ``Box``.
+        channels: output channels of the two convs.
+        grid_dim: size of the grid's feature vector.
+        circular_az: pad azimuth circularly; right only when the grid spans 360 deg of
+            azimuth (``agents.train`` sets it from the env's field of regard).
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        *,
+        grid_key: str = "memory",
+        channels: tuple[int, int] = (16, 32),
+        grid_dim: int = 128,
+        circular_az: bool = False,
+    ) -> None:
+        if not isinstance(observation_space, spaces.Dict) or grid_key not in (
+            observation_space.spaces
+        ):
+            raise ValueError(
+                f"features: cnn needs a Dict observation with a {grid_key!r} key "
+                f"(observation: dict), got {type(observation_space).__name__}"
+            )
+        grid = observation_space[grid_key]
+        if len(grid.shape) != 3:
+            raise ValueError(f"observation[{grid_key!r}] shape {grid.shape} is not (C, H, W)")
+        others = [k for k in observation_space.spaces if k != grid_key]
+        flat = sum(math.prod(observation_space[k].shape) for k in others)
+        super().__init__(observation_space, features_dim=grid_dim + flat)
+        c1, c2 = channels
+        self.grid_key, self.others = grid_key, others
+        self.cnn = nn.Sequential(
+            GridConv(grid.shape[0], c1, circular_az=circular_az),
+            nn.ReLU(),
+            GridConv(c1, c2, circular_az=circular_az),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
+        with torch.no_grad():
+            n = self.cnn(torch.zeros(1, *grid.shape)).shape[1]
+        self.linear = nn.Sequential(nn.Linear(n, grid_dim), nn.ReLU())
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        parts = [self.linear(self.cnn(observations[self.grid_key]))]
+        parts += [torch.flatten(observations[k], start_dim=1) for k in self.others]
+        return torch.cat(parts, dim=1)
+
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {
+    "relu": nn.ReLU,
+    "tanh": nn.Tanh,
+    "elu": nn.ELU,
+    "leaky_relu": nn.LeakyReLU,
+}
+"""``policy_kwargs.activation_fn`` values allowed in ``configs/agents/*.yaml``."""
+
+__all__ = [
+    "ACTIVATIONS",
+    "ALGOS",
+    "BASELINE_NAMES",
+    "PRETRAINED_PATH",
+    "GridConv",
+    "PolarGridExtractor",
+    "PolicySpec",
+    "SB3Policy",
+    "load_policy",
+    "parse_spec",
+    "policy_env_kwargs",
+    "policy_label",
+    "split_policies",
+]

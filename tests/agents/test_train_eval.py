@@ -1,0 +1,440 @@
+"""agents.train / agents.evaluate / agents.policies / agents.seeding, and the ``train`` and
+``evaluate`` commands run as subprocesses into a temporary directory.
+
+Rollouts use ``EventRadar/ScanEasy-Fast-v0`` capped at 30-40 steps (the registered limit is
+1200); the whole file (slow test aside) runs in well under a minute and a half on one core.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import shlex
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+import yaml
+
+import er_env
+from agents import evaluate as ev
+from agents import policies, seeding, train
+from agents.policies import PolarGridExtractor, SB3Policy, load_policy, parse_spec
+
+ENV = "EventRadar/ScanEasy-Fast-v0"
+EVENTRADAR = str(Path(sys.executable).with_name("eventradar"))
+
+
+def _make(max_steps: int = 30, **kwargs):
+    return gym.make(ENV, max_episode_steps=max_steps, **kwargs)
+
+
+def _same(a, b) -> None:
+    """Equality of episode / target rows, NaN equal to NaN."""
+    assert a.keys() == b.keys()
+    for k in a:
+        x, y = a[k], b[k]
+        if isinstance(x, float) and math.isnan(x):
+            assert isinstance(y, float) and math.isnan(y), k
+        else:
+            assert x == y, k
+
+
+# --------------------------------------------------------------------------- seeding
+class _Recorder(gym.Env):
+    observation_space = gym.spaces.Discrete(1)
+    action_space = gym.spaces.Discrete(1)
+
+    def __init__(self) -> None:
+        self.calls: list[tuple] = []
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.calls.append((seed, options))
+        return 0, {}
+
+    def step(self, action):
+        return 0, 0.0, True, False, {}
+
+
+def test_scenario_seeds_replace_the_reset_seed_and_forward_options():
+    rec = _Recorder()
+    env = seeding.ScenarioSeeds(rec, [7, 8], repeat=True)
+    for _ in range(3):
+        env.reset(seed=123, options={"k": 1})  # an autoreset or VecEnv.seed: replaced
+    env.rewind()
+    env.reset()
+    assert rec.calls == [(7, {"k": 1}), (8, {"k": 1}), (7, {"k": 1}), (7, None)]
+    rec2 = _Recorder()
+    once = seeding.ScenarioSeeds(rec2, [5], repeat=False)
+    once.reset(seed=1)
+    once.reset(seed=2)
+    assert rec2.calls == [(5, None), (None, None)]  # seeded once, then the generator goes on
+
+
+def test_seed_sets_are_disjoint_and_validated():
+    assert seeding.train_seeds(3, 2) == [3000, 3001]
+    assert set(seeding.train_seeds(0, 1000)).isdisjoint(seeding.train_seeds(1, 1000))
+    assert all(s in er_env.TRAIN_SEEDS for s in seeding.train_seeds(999, 1000))
+    with pytest.raises(ValueError, match=r"seed=1000 must be in \[0, 999\]"):
+        seeding.train_seeds(1000, 2)
+    assert seeding.val_seeds(2) == [500_000_000, 500_000_001]
+    assert seeding.held_out_seeds(1) == [1_000_000_000]
+    assert seeding.parse_seeds("4-6, 9") == [4, 5, 6, 9]
+    with pytest.raises(ValueError, match="'x' is not a non-negative integer"):
+        seeding.parse_seeds("1,x")
+    with pytest.raises(ValueError, match="range '6-4' decreases"):
+        seeding.parse_seeds("6-4")
+    with pytest.raises(ValueError, match="repeats a seed"):
+        seeding.parse_seeds("1,0-2")
+
+
+# --------------------------------------------------------------------------- hyper-parameters
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn", "sac"])
+def test_every_shipped_yaml_resolves_for_every_id(algo):
+    for env_id in er_env.ENV_IDS:
+        hp = train.load_hyperparams(algo, env_id)
+        assert hp["policy"] == "MultiInputPolicy" and hp["features"] in train.FEATURES
+        assert isinstance(hp["learning_rate"], float)
+        assert isinstance(hp["policy_kwargs"]["net_arch"], list)
+    assert train.load_hyperparams(algo, ENV)["env_kwargs"] == (
+        {"action": "continuous"} if algo == "sac" else {}
+    )
+
+
+def test_hyperparams_merge_default_id_entry_and_dotted_overrides(tmp_path):
+    conf = tmp_path / "ppo.yaml"
+    conf.write_text(
+        "default: {policy: MultiInputPolicy, n_steps: 256, policy_kwargs: {net_arch: [64, 64]}}\n"
+        f"{ENV}: {{n_steps: 128}}\n"
+    )
+    hp = train.load_hyperparams(
+        "ppo",
+        ENV,
+        conf=conf,
+        params=train.parse_params(["policy_kwargs.net_arch=[8]", "gamma=0.9"]),
+    )
+    assert hp["n_steps"] == 128 and hp["gamma"] == 0.9
+    assert hp["policy_kwargs"] == {"net_arch": [8]}
+    assert train.load_hyperparams("ppo", "EventRadar/Scan-v0", conf=conf)["n_steps"] == 256
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("default: {policy: MultiInputPolicy, n_stepz: 3}", r"ppo.yaml:.*\.n_stepz: unknown key"),
+        ("default: {policy: MultiInputPolicy, learning_rate: 3e-4}", "write the number with a dot"),
+        ("default: {policy: MultiInputPolicy, seed: 3}", r"\.seed: set by the command line"),
+        ("default: {n_steps: 3}", r"\.policy: missing key"),
+        ("default: {policy: MlpPolicy, features: resnet}", "features: 'resnet' must be one of"),
+        (
+            "default: {policy: MlpPolicy, policy_kwargs: {activation_fn: gelu}}",
+            r"activation_fn: 'gelu' \(valid: relu",
+        ),
+        ("Other-v0: {policy: MlpPolicy}", "no entry for"),
+    ],
+)
+def test_bad_hyperparams_fail_with_the_dotted_path(tmp_path, text, match):
+    conf = tmp_path / "ppo.yaml"
+    conf.write_text(text + "\n")
+    with pytest.raises(ValueError, match=match):
+        train.load_hyperparams("ppo", ENV, conf=conf)
+
+
+def test_model_kwargs_select_the_cnn_or_flatten_extractor():
+    hp = train.load_hyperparams("ppo", ENV)
+    _, kw = train.model_kwargs(hp)
+    assert kw["policy_kwargs"]["features_extractor_class"] is PolarGridExtractor
+    assert kw["policy_kwargs"]["activation_fn"] is torch.nn.Tanh
+    _, kw = train.model_kwargs({**hp, "features": "flatten"})
+    assert "features_extractor_class" not in kw["policy_kwargs"]
+
+
+def test_cnn_pads_azimuth_circularly_only_when_asked():
+    x = torch.zeros(1, 1, 4, 8)
+    x[..., -1] = 1.0  # the last azimuth column
+    for circular, expect in ((True, True), (False, False)):
+        conv = policies.GridConv(1, 1, circular_az=circular)
+        with torch.no_grad():
+            conv.conv.weight.fill_(1.0)
+            conv.conv.bias.zero_()
+            y = conv(x)
+        assert y.shape == (1, 1, 2, 4)
+        assert bool((y[..., 0] > 0).all()) is expect  # the first column sees the last one
+
+
+# --------------------------------------------------------------------------- policy specs
+def test_policy_specs_parse_split_and_label():
+    assert parse_spec("raster:dwell_steps=8,overlap=0.25").kwargs == (
+        ("dwell_steps", 8),
+        ("overlap", 0.25),
+    )
+    assert policies.split_policies("raster:dwell_steps=8,overlap=0.2,greedy,ppo:r/x/model.zip") == [
+        "raster:dwell_steps=8,overlap=0.2",
+        "greedy",
+        "ppo:r/x/model.zip",
+    ]
+    assert policies.policy_label("ppo:runs/x/model.zip") == "ppo:x"
+    assert policies.policy_label("sac:runs/y/best_model.zip") == "sac:y/best_model"
+    assert policies.policy_label("greedy:dwell_steps=4") == "greedy:dwell_steps=4"
+    with pytest.raises(ValueError, match=r"unknown policy 'rastr' \(valid: random, raster"):
+        parse_spec("rastr")
+    with pytest.raises(ValueError, match="'dwell' is not key=value"):
+        parse_spec("raster:dwell")
+
+
+def test_missing_model_files_name_their_path(tmp_path, monkeypatch):
+    env = _make()
+    with pytest.raises(FileNotFoundError, match=r"model file .*nope\.zip not found"):
+        load_policy(f"ppo:{tmp_path}/nope.zip", env)
+    monkeypatch.setattr(policies, "PRETRAINED_PATH", tmp_path / "ppo_scan.zip")
+    with pytest.raises(FileNotFoundError, match=r"shipped pretrained model .*ppo_scan\.zip"):
+        load_policy("pretrained", env)
+    with pytest.raises(ValueError, match="unexpected keyword argument 'speed'"):
+        load_policy("raster:speed=2", env)
+    env.close()
+
+
+# --------------------------------------------------------------------------- evaluation
+def test_evaluation_on_a_fixed_seed_is_deterministic():
+    from stable_baselines3 import PPO
+
+    env = _make(30)
+    model = PPO("MultiInputPolicy", env, n_steps=8, batch_size=8, seed=0, device="cpu")
+    for make in (lambda: load_policy("random", env, seed=5), lambda: SB3Policy(model, None)):
+        first = ev.run_episode(env, make(), 1_000_000_007)
+        again = ev.run_episode(env, make(), 1_000_000_007)
+        _same(first[0], again[0])
+        assert len(first[1]) == len(again[1]) == 1  # ScanEasy: one drone
+        for a, b in zip(first[1], again[1], strict=True):
+            _same(a, b)
+        assert first[0]["steps"] == 30 and first[0]["truncated"]
+        assert first[0]["return"] == pytest.approx(
+            sum(first[0][k] for k in first[0] if k[:2] == "r_")
+        )
+    env.close()
+
+
+def test_false_tracks_go_to_the_farthest_new_tracks():
+    tracks = [
+        types.SimpleNamespace(track_id=i, az_rad=az, el_rad=0.0)
+        for i, az in enumerate((0.0, 0.1, 0.3))
+    ]
+    truth = {"az_rad": np.array([0.001]), "el_rad": np.array([0.0])}
+    picked = ev._attribute_false_tracks(tracks, truth, 2)
+    assert [t.track_id for t in picked] == [2, 1]
+    assert ev._attribute_false_tracks(tracks, truth, 0) == []
+
+
+def _target(sector, detected, km_time, breached=False, watched=True):
+    return {
+        "sector": sector, "detected": detected, "km_time_s": km_time, "km_event": detected,
+        "breached": breached, "watched": watched,
+    }  # fmt: skip
+
+
+def test_sector_rows_by_hand():
+    entry = ev.Entry("x", "x", {}, False)
+    entry.episodes = [
+        {"duration_s": 60.0, "false_by_sector": {"runway": 1, "unsectored": 2}},
+        {"duration_s": 60.0, "false_by_sector": {"west": 1}},
+    ]
+    entry.targets = [
+        _target("runway", True, 2.0),
+        _target("runway", True, 4.0),
+        _target("runway", False, 3.0, breached=True),  # censored at 3 s
+        _target("runway", False, 10.0),  # pending at the end: censored at 10 s
+        _target("west", False, math.nan, watched=False),  # no latency, counts as missed
+        _target("", False, math.nan, watched=False),  # never watched: in no row
+    ]
+    rows = {r["sector"]: r for r in ev.sector_rows(entry, ["runway", "west", "east"])}
+    assert list(rows) == ["runway", "west", "east", "unsectored", "all"]
+    rw = rows["runway"]
+    assert (rw["drones"], rw["detected"], rw["breaches"]) == (4, 2, 1)
+    assert rw["p_detect"] == 0.5 and rw["lat_mean_s"] == 3.0
+    # KM: S(2) = 3/4, S(4) = 3/4 * 1/2 = 3/8 (one censored at 3 s) -> median 4 s, p90 never
+    assert rw["lat_median_s"] == 4.0 and math.isnan(rw["lat_p90_s"])
+    assert rw["false_tracks"] == 1 and rw["false_per_min"] == 0.5
+    assert rows["west"]["p_detect"] == 0.0 and math.isnan(rows["west"]["lat_median_s"])
+    assert rows["unsectored"]["false_tracks"] == 2 and rows["unsectored"]["drones"] == 0
+    assert rows["all"]["drones"] == 5 and rows["all"]["false_per_min"] == 2.0
+    assert np.isnan(rows["east"]["p_detect"])
+
+
+def test_latency_cdf_plot_draws_a_line_per_policy_and_sector(tmp_path):
+    import matplotlib.image
+
+    entries = []
+    for name in ("a", "b"):
+        e = ev.Entry(name, name, {}, False)
+        e.targets = [_target("runway", True, 1.0), _target("runway", False, 4.0)]
+        entries.append(e)
+    ev.plot_latency_cdf(tmp_path / "cdf.png", entries, ["runway", "west"])
+    img = matplotlib.image.imread(tmp_path / "cdf.png")
+    assert img.shape[1] > img.shape[0] > 100  # two panels side by side
+
+
+# --------------------------------------------------------------------------- commands
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [EVENTRADAR, *args], capture_output=True, text=True, timeout=600,
+        env={"PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "HOME": "/tmp"},
+    )  # fmt: skip
+
+
+def test_train_and_evaluate_commands_run_end_to_end(tmp_path):
+    run = tmp_path / "run"
+    train_args = [
+        "train", "--algo", "ppo", "--env", ENV, "--steps", "256", "--seed", "1",
+        "--n-envs", "2", "--max-episode-steps", "40", "--eval-freq", "128",
+        "--eval-episodes", "1", "--params", "n_steps=64", "batch_size=64",
+        "--out", str(run), "--no-progress",
+    ]  # fmt: skip
+    res = _run(*train_args)
+    assert res.returncode == 0, res.stderr
+    assert "steps/s" in res.stdout
+    for name in ("model.zip", "best_model.zip", "evaluations.npz", "config.yaml", "args.yaml",
+                 "command.txt", "run.yaml"):  # fmt: skip
+        assert (run / name).is_file(), name
+    assert list((run / "tb").iterdir()) and (run / "checkpoints").is_dir()
+    assert shlex.split((run / "command.txt").read_text()) == ["eventradar", *train_args]
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["n_steps"] == 64 and cfg["n_timesteps"] == 256 and cfg["features"] == "cnn"
+    assert yaml.safe_load((run / "args.yaml").read_text())["seed"] == 1
+    rec = yaml.safe_load((run / "run.yaml").read_text())
+    assert rec["seeds"]["train_workers"] == [1000, 1001]
+    assert rec["seeds"]["eval"] == [er_env.VAL_SEEDS[0]]
+    assert rec["steps"]["done"] >= 256 and rec["steps_per_s"] > 0
+    assert rec["versions"]["eventradar"] == "0.1.0"
+    evals = np.load(run / "evaluations.npz")
+    assert evals["timesteps"].tolist() == [128, 256]
+
+    out = tmp_path / "eval"
+    eval_args = [
+        "evaluate", "--policies", f"raster,ppo:{run}/model.zip", "--env", ENV,
+        "--episodes", "1", "--max-steps", "30", "--reps", "100", "--out", str(out),
+    ]  # fmt: skip
+    res = _run(*eval_args)
+    assert res.returncode == 0, res.stderr
+    assert "also ran random, oracle" in res.stdout and "| ppo:run |" in res.stdout
+    assert "[4/4]" in res.stderr  # a progress line per episode: 2 asked + random, oracle
+    for name in ("episodes.csv", "targets.csv", "sectors.md", "sectors.csv", "scores.md",
+                 "scores.csv", "latency_cdf.png", "profile.png", "config.yaml", "args.yaml",
+                 "command.txt"):  # fmt: skip
+        assert (out / name).is_file(), name
+    assert shlex.split((out / "command.txt").read_text()) == ["eventradar", *eval_args]
+    with (out / "episodes.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert {r["policy"] for r in rows} == {"raster", "ppo:run", "random", "oracle"}
+    assert {r["seed"] for r in rows} == {str(er_env.TEST_SEEDS[0])}  # paired
+    scores = {r["policy"]: r for r in rows}
+    assert float(scores["random"]["score"]) == 0.0 and float(scores["oracle"]["score"]) == 1.0
+    cfg = yaml.safe_load((out / "config.yaml").read_text())
+    assert cfg["seeds"] == [er_env.TEST_SEEDS[0]] and cfg["max_steps"] == 30
+
+
+@pytest.mark.parametrize(
+    ("algo", "params"),
+    [
+        ("a2c", ["n_steps=8"]),
+        ("dqn", ["buffer_size=256", "learning_starts=16", "train_freq=4"]),
+        ("sac", ["buffer_size=256", "learning_starts=16", "features=flatten"]),
+    ],
+)
+def test_other_algorithms_train_and_evaluate_in_process(tmp_path, capsys, algo, params):
+    run = tmp_path / algo
+    argv = [
+        "--algo", algo, "--env", ENV, "--steps", "48", "--n-envs", "1",
+        "--max-episode-steps", "16", "--eval-freq", "48", "--eval-episodes", "1",
+        "--out", str(run), "--no-progress", "--params", *params,
+    ]  # fmt: skip
+    assert train.main(argv) == 0, capsys.readouterr().err
+    assert (run / "model.zip").is_file() and (run / "best_model.zip").is_file()
+    kwargs = policies.policy_env_kwargs(f"{algo}:{run}/model.zip")
+    assert kwargs == ({"action": "continuous"} if algo == "sac" else {})
+    if algo == "sac":  # evaluation builds the model's continuous env from config.yaml
+        out = tmp_path / "eval"
+        evargs = ["--policies", f"sac:{run}/model.zip", "--env", ENV, "--episodes", "1",
+                  "--max-steps", "8", "--reps", "20", "--out", str(out)]  # fmt: skip
+        assert ev.main(evargs) == 0, capsys.readouterr().err
+        cfg = yaml.safe_load((out / "config.yaml").read_text())
+        assert cfg["policies"][0]["env_kwargs"] == {"action": "continuous"}
+        env = _make()
+        with pytest.raises(ValueError, match="was trained with action_space Box"):
+            load_policy(f"sac:{run}/model.zip", env)  # the default discrete env
+        env.close()
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["evaluate", "--policies", "rastr"], "unknown policy 'rastr'"),
+        (["evaluate", "--policies", "ppo:/nonexistent/model.zip"], "not found"),
+        (["evaluate", "--policies", "raster", "--seeds", "1,1"], "repeats a seed"),
+        (["evaluate", "--policies", "raster", "--env", "EventRadar/Nope-v0"], "Nope"),
+        (["train", "--algo", "ppo", "--env", "EventRadar/Nope-v0", "--out", "x"], "Nope"),
+        (["train", "--algo", "ppo", "--seed", "5000", "--steps", "8", "--out", "x"], "seed=5000"),
+    ],
+)
+def test_bad_inputs_exit_2_with_one_line(tmp_path, capsys, argv, match):
+    from er_core.cli import main
+
+    argv = [a if a != "x" else str(tmp_path / "x") for a in argv]
+    if argv[0] == "evaluate":
+        argv += ["--out", str(tmp_path / "e")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and match in err and "Traceback" not in err
+
+
+def test_help_does_not_import_the_agents():
+    code = (
+        "import sys, er_core.cli as c; c.main(['--help']); "
+        "print('stable_baselines3' in sys.modules, 'agents.train' in sys.modules)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "train " in res.stdout and "evaluate " in res.stdout
+    assert res.stdout.strip().endswith("False False")
+
+
+# --------------------------------------------------------------------------- learnability
+@pytest.mark.slow
+def test_short_ppo_beats_random(tmp_path):
+    """3072 PPO steps on ScanEasy-Fast (episodes capped at 100 windows) beat the random
+    baseline, and the same model before training, on 5 held-out seeds.
+
+    With drones rarely confirmed at 320x180 (docs/env.md) the return is mostly the slew
+    cost, so what PPO learns here is to stop slewing: a learnability check of the training
+    path, not of detection. An untrained deterministic PPO already slews less than random
+    (its argmax rarely changes), which is why the untrained model is the second bar."""
+    from stable_baselines3 import PPO
+
+    run = tmp_path / "run"
+    argv = [
+        "--algo", "ppo", "--env", ENV, "--steps", "3072", "--seed", "0", "--n-envs", "2",
+        "--max-episode-steps", "100", "--eval-freq", "100000", "--eval-episodes", "1",
+        "--params", "n_steps=128", "--out", str(run), "--no-progress",
+    ]  # fmt: skip
+    assert train.main(argv) == 0
+    env = _make(100)
+    seeds = seeding.held_out_seeds(5)
+    policy, kwargs = train.model_kwargs(
+        train.load_hyperparams("ppo", ENV, params=[("n_steps", 128)])
+    )
+    untrained = SB3Policy(PPO(policy, env, seed=0, device="cpu", **kwargs), None)
+    trained = load_policy(f"ppo:{run}/model.zip", env)
+
+    def mean_return(make) -> float:
+        return float(np.mean([ev.run_episode(env, make(s), s)[0]["return"] for s in seeds]))
+
+    ppo = mean_return(lambda s: trained)
+    before = mean_return(lambda s: untrained)
+    rnd = mean_return(lambda s: load_policy("random", env, seed=s))
+    env.close()
+    assert ppo > rnd, (ppo, rnd)
+    assert ppo > before, (ppo, before)
