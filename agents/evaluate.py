@@ -411,6 +411,90 @@ def plot_profile(path: Path, scores: dict[str, np.ndarray], *, reps: int) -> Non
     plt.close(fig)
 
 
+# --------------------------------------------------------------------------- running jobs
+_ENVS: dict[str, Any] = {}  # per process: one env per (id, env_kwargs, cap)
+_POLICIES: dict[str, Any] = {}  # per process: learned policies, loaded once
+
+
+def _episode_env(env_id: str, kwargs: dict[str, Any], max_steps: int | None):
+    import gymnasium as gym
+    import yaml
+
+    key = yaml.safe_dump([env_id, kwargs, max_steps], sort_keys=True)
+    if key not in _ENVS:
+        extra = {} if max_steps is None else {"max_episode_steps": max_steps}
+        try:
+            _ENVS[key] = gym.make(env_id, **kwargs, **extra)
+        except TypeError as exc:
+            raise ValueError(f"{env_id} with env_kwargs {kwargs}: {exc}") from exc
+    return _ENVS[key]
+
+
+def _close_envs() -> None:
+    for env in _ENVS.values():
+        env.close()
+    _ENVS.clear()
+    _POLICIES.clear()
+
+
+def _job(env_id: str, max_steps: int | None, spec: str, env_kwargs: dict[str, Any], seed: int):
+    """One episode of one policy (in this process or a worker): ``(episode, targets, wall)``."""
+    import torch
+
+    import er_env  # noqa: F401  (registers the ids in a fresh worker)
+    from agents.policies import load_policy, parse_spec
+
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    env = _episode_env(env_id, env_kwargs, max_steps)
+    if parse_spec(spec).learned:
+        if spec not in _POLICIES:
+            _POLICIES[spec] = load_policy(spec, env)
+        policy = _POLICIES[spec]
+    else:
+        # a baseline is built per episode, seeded by the scenario: an episode's result
+        # does not depend on which other seeds are evaluated, or in which order
+        policy = load_policy(spec, env, seed=seed)
+    ep, targets = run_episode(env, policy, seed)
+    return ep, targets, time.perf_counter() - t0
+
+
+def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
+    """Every (policy, seed) episode, in job order whatever ``--workers`` is (each episode
+    depends only on its policy and seed, so the outputs do not depend on the workers)."""
+    total = len(jobs)
+
+    def report(n: int, job: tuple, res: tuple) -> None:
+        (i, _, seed), (ep, _, wall_s) = job, res
+        print(
+            f"[{n}/{total}] {specs[i][0]} seed={seed}: return={ep['return']:.3f} "
+            f"steps={ep['steps']} detected={ep['detected']}/{ep['drones']} "
+            f"breaches={ep['breaches']} false={ep['false_tracks']} ({wall_s:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    calls = [(args.env, args.max_steps, *specs[i], seed) for i, _, seed in jobs]
+    if args.workers <= 1:
+        out = []
+        for n, (job, call) in enumerate(zip(jobs, calls, strict=True), 1):
+            out.append(_job(*call))
+            report(n, job, out[-1])
+        return out
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+    out: list = [None] * total
+    with ProcessPoolExecutor(args.workers, mp_context=ctx) as pool:
+        futures = {pool.submit(_job, *call): n for n, call in enumerate(calls)}
+        for done, fut in enumerate(as_completed(futures), 1):
+            n = futures[fut]
+            out[n] = fut.result()
+            report(done, jobs[n], out[n])
+    return out
+
+
 # --------------------------------------------------------------------------- the command
 def _entries(specs: Sequence[str]) -> tuple[list[Entry], list[Entry], list[str]]:
     """(asked-for entries, auxiliary ones added for normalisation / reference, notes)."""
@@ -442,10 +526,9 @@ def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     """Run the evaluation parsed by :func:`build_parser`; returns the resolved config."""
     import gymnasium as gym
     import torch
-    import yaml
 
     import er_env
-    from agents.policies import load_policy, parse_spec, split_policies
+    from agents.policies import split_policies
     from agents.seeding import held_out_seeds, parse_seeds
     from agents.train import write_run_files, write_run_record
 
@@ -460,6 +543,8 @@ def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         seeds = held_out_seeds(10 if args.episodes is None else args.episodes)
     if args.max_steps is not None and args.max_steps < 1:
         raise ValueError(f"--max-steps={args.max_steps} must be >= 1")
+    if args.workers < 1:
+        raise ValueError(f"--workers={args.workers} must be >= 1")
     if args.reps < 10:
         raise ValueError(f"--reps={args.reps} must be >= 10")
     asked, extra, notes = _entries(split_policies(args.policies))
@@ -482,47 +567,16 @@ def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     }
     write_run_files(out, "eventradar evaluate", argv, args, config)
 
-    envs: dict[str, Any] = {}
-
-    def env_for(kwargs: dict[str, Any]):
-        key = yaml.safe_dump(kwargs, sort_keys=True)
-        if key not in envs:
-            extra_kw = {} if args.max_steps is None else {"max_episode_steps": args.max_steps}
-            try:
-                envs[key] = gym.make(args.env, **kwargs, **extra_kw)
-            except TypeError as exc:
-                raise ValueError(f"{args.env} with env_kwargs {kwargs}: {exc}") from exc
-        return envs[key]
-
-    total, done = len(entries) * len(seeds), 0
-    sectors = env_for(entries[0].env_kwargs).unwrapped.task.sectors
-    try:
-        for entry in entries:
-            env = env_for(entry.env_kwargs)
-            shared = load_policy(entry.spec, env) if parse_spec(entry.spec).learned else None
-            for k, seed in enumerate(seeds):
-                t0 = time.perf_counter()
-                # a baseline is built per episode, seeded by the scenario: an episode's result
-                # does not depend on which other seeds are evaluated, or in which order
-                policy = shared if shared is not None else load_policy(entry.spec, env, seed=seed)
-                ep, targets = run_episode(env, policy, seed)
-                ep = {"policy": entry.label, "spec": entry.spec, "episode": k, **ep}
-                entry.episodes.append(ep)
-                entry.targets += [
-                    {"policy": entry.label, "seed": seed, "episode": k, **t} for t in targets
-                ]
-                done += 1
-                print(
-                    f"[{done}/{total}] {entry.label} seed={seed}: return={ep['return']:.3f} "
-                    f"steps={ep['steps']} detected={ep['detected']}/{ep['drones']} "
-                    f"breaches={ep['breaches']} false={ep['false_tracks']} "
-                    f"({time.perf_counter() - t0:.1f} s)",
-                    file=sys.stderr,
-                    flush=True,
-                )
-    finally:
-        for env in envs.values():
-            env.close()
+    jobs = [(i, k, seed) for i in range(len(entries)) for k, seed in enumerate(seeds)]
+    specs = [(e.spec, e.env_kwargs) for e in entries]
+    sectors = _episode_env(args.env, entries[0].env_kwargs, args.max_steps).unwrapped.task.sectors
+    results = _run_jobs(args, specs, jobs)
+    for (i, k, seed), (ep, targets, _) in zip(jobs, results, strict=True):
+        entry = entries[i]
+        ep = {"policy": entry.label, "spec": entry.spec, "episode": k, **ep}
+        entry.episodes.append(ep)
+        entry.targets += [{"policy": entry.label, "seed": seed, "episode": k, **t} for t in targets]
+    _close_envs()
 
     by_label = {e.label: e for e in entries}  # holds random, oracle and raster by name
     rows, valid, score_notes = score_rows(asked, by_label, reps=args.reps)
@@ -555,7 +609,8 @@ def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         {
             "command": shlex.join(["eventradar", "evaluate", *argv]),
             "wall_time_s": round(time.perf_counter() - t_start, 3),
-            "episodes": total,
+            "episodes": len(jobs),
+            "workers": args.workers,
             "notes": notes,
         },
     )
@@ -586,6 +641,9 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument("--max-steps", type=int, help="cap episode length [steps] (TimeLimit)")
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    p.add_argument(
+        "--workers", type=int, default=1, help="episodes run in parallel processes (default 1)"
+    )
     p.add_argument("--out", default="out/evaluate", help="output directory")
     return p
 

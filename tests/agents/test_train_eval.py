@@ -338,6 +338,19 @@ def test_train_and_evaluate_commands_run_end_to_end(tmp_path):
     assert cfg["seeds"] == [er_env.TEST_SEEDS[0]] and cfg["max_steps"] == 30
 
 
+def test_parallel_workers_give_the_same_outputs(tmp_path, capsys):
+    base = [
+        "--policies", "raster,greedy", "--env", ENV, "--seeds", "1000000003,1000000004",
+        "--max-steps", "20", "--reps", "50",
+    ]  # fmt: skip
+    assert ev.main([*base, "--out", str(tmp_path / "one")]) == 0
+    assert ev.main([*base, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
+    for name in ("episodes.csv", "targets.csv", "sectors.csv", "scores.csv"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+    assert ev.main([*base, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2
+    assert "--workers=0 must be >= 1" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("algo", "params"),
     [
