@@ -126,10 +126,10 @@ class ObservationConfig:
 class RewardConfig:
     type: str = "weighted"  # registry in er_env.rewards.REWARDS
     first_detection: float = 1.0  # x priority x exp(-latency / latency_tau_s)
-    latency_tau_s: float = 10.0  # [s]
+    latency_tau_s: float = 30.0  # [s]
     false_track: float = 0.2  # per false confirmed track
     breach: float = 1.0  # x priority, per breach
-    slew: float = 0.001  # per degree of commanded slew [1/deg]
+    slew: float = 0.0001  # per degree of commanded slew [1/deg]
 
 
 @dataclass(frozen=True)

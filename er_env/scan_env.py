@@ -154,8 +154,9 @@ class ScanEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version (issue 6); provisional until that issue closes (the detector's
-      per-window threshold became 2.0 before any result was published).
+    * v0: initial version (issue 6); provisional until that issue closes (before any
+      result was published: the detector's per-window threshold became 2.0, the latency
+      decay 30 s and the slew cost 1e-4 per degree).
 
     Version rule: any change that can alter an episode for a given seed and action
     sequence (scenario, task, reward weights, observation content or scaling, detector

@@ -57,7 +57,9 @@ observation:
 reward:
   type: weighted
   first_detection: 1.0         # x priority x exp(-latency / latency_tau_s)
-  latency_tau_s: 10.0          # [s]
+  latency_tau_s: 30.0          # [s] (confirming takes ~0.5 km of approach, 20-40 s: with
+                               # 10 s every realistic detection was worth < 0.05)
   false_track: 0.2             # per false confirmed track
   breach: 1.0                  # x priority, per breach
-  slew: 0.001                  # per degree of commanded slew [1/deg]
+  slew: 0.0001                 # per degree of commanded slew [1/deg] (a raster slews
+                               # ~2 deg per window: 0.001 outweighed every detection)

@@ -44,7 +44,8 @@ def test_pointing_at_one_drone_confirms_it_and_pays_the_first_detection_reward()
     (tr,) = [t for t in env.detector.tracks if t.confirmed]
     assert (paid - 1) * 100_000 <= tr.confirmed_us < paid * 100_000
     assert lat[0] == pytest.approx((tr.confirmed_us - 50_000) * 1e-6, abs=1e-12)
-    assert info["rewards"]["first_detection"] == pytest.approx(math.exp(-lat[0] / 10.0))
+    tau = cfg.reward.latency_tau_s
+    assert info["rewards"]["first_detection"] == pytest.approx(math.exp(-lat[0] / tau))
     assert terminated and info["truth"]["detected"].all()
     assert any(d["accepted"] for d in info["detections"])
     assert info["confirmed_tracks"] >= 1
