@@ -61,7 +61,7 @@ import yaml
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "agents"
 """``<algo>.yaml`` hyper-parameter files."""
 
-ZOO_KEYS = ("policy", "features", "features_kwargs", "env_kwargs", "n_timesteps")
+ZOO_KEYS = ("policy", "features", "features_kwargs", "env_kwargs", "n_timesteps", "pretrain")
 """YAML keys that are not algorithm keyword arguments."""
 
 CLI_KEYS = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
@@ -165,6 +165,10 @@ def load_hyperparams(
     for key in ("policy_kwargs", "features_kwargs", "env_kwargs"):
         if not isinstance(hp.setdefault(key, {}), dict):
             raise ValueError(f"{where}.{key}: must be a mapping, got {hp[key]!r}")
+    if hp.get("pretrain") is not None:
+        from agents.imitation import check_config
+
+        hp["pretrain"] = check_config(hp["pretrain"], f"{where}.pretrain")
     act = hp["policy_kwargs"].get("activation_fn")
     if act is not None and act not in ACTIVATIONS:
         raise ValueError(
@@ -367,6 +371,16 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
             save_path=str(out / "checkpoints"),
             name_prefix=args.algo,
         )
+        bc = None
+        if hp.get("pretrain") is not None:
+            from agents.imitation import pretrain
+
+            bc = pretrain(model, vec_env, args.env, env_kwargs, hp["pretrain"], args.seed)
+            print(
+                f"pretrained on {bc['transitions']} {bc['expert']} transitions: action "
+                f"agreement {bc['action_agreement']:.3f}",
+                flush=True,
+            )
         t_learn = time.perf_counter()
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "Training and eval env are not of the same type")
@@ -406,6 +420,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         "steps_per_s": round(done / learn_s, 2),
         "steps_per_s_excl_eval": round(done / train_s, 2),
         "torch_threads": torch.get_num_threads(),
+        "pretrain": bc,
     }
     write_run_record(out, record)
     return record

@@ -35,3 +35,13 @@ EventRadar/Scan-Fast-v0:
   n_steps: 128
 EventRadar/ScanHard-Fast-v0:
   n_steps: 128
+
+# The leaderboard task: behaviour cloning from the greedy heuristic first (agents.imitation),
+# then PPO with a smaller step size so the first updates do not undo the cloned policy.
+EventRadar/Scan-v0:
+  n_timesteps: 40000
+  n_steps: 512
+  batch_size: 128
+  learning_rate: 1.0e-4
+  ent_coef: 0.001
+  pretrain: {expert: greedy, steps: 6000, epochs: 10, batch_size: 128, learning_rate: 1.0e-3}
