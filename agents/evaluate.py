@@ -217,13 +217,15 @@ TARGET_COLUMNS = (
 
 SECTOR_COLUMNS = (
     "policy", "sector", "drones", "detected", "p_detect", "lat_mean_s", "lat_median_s",
-    "lat_p90_s", "breaches", "false_tracks", "false_per_min",
+    "lat_median_lo", "lat_median_hi", "lat_p90_s", "breaches", "false_tracks", "false_per_min",
 )  # fmt: skip
 
 
-def sector_rows(entry: Entry, sectors: Sequence[str]) -> list[dict[str, Any]]:
+def sector_rows(entry: Entry, sectors: Sequence[str], reps: int = 2000) -> list[dict[str, Any]]:
     """Per-sector statistics of one policy (protected sectors, ``unsectored`` when it has
-    drones or false tracks, ``all`` pooled)."""
+    drones or false tracks, ``all`` pooled); the median latency's 95 % CI resamples seeds
+    (:func:`agents.stats.km_quantile_ci`)."""
+    from agents.stats import km_quantile_ci
     from er_core.metrics import latency_stats
 
     minutes = sum(e["duration_s"] for e in entry.episodes) / 60.0
@@ -242,6 +244,14 @@ def sector_rows(entry: Entry, sectors: Sequence[str]) -> list[dict[str, Any]]:
             np.array([t["km_time_s"] * 1e6 if t["km_event"] else np.nan for t in timed]),
             np.array([t["km_time_s"] * 1e6 for t in timed]),
         )
+        med = km_quantile_ci(
+            np.array([t["km_time_s"] for t in timed]),
+            np.array([bool(t["km_event"]) for t in timed]),
+            np.array([t["seed"] for t in timed]),
+            0.5,
+            reps=reps,
+            seed=BOOTSTRAP_SEED,
+        )
         n_false = sum(false.values()) if name == "all" else false[name]
         rows.append(
             {
@@ -252,6 +262,8 @@ def sector_rows(entry: Entry, sectors: Sequence[str]) -> list[dict[str, Any]]:
                 "p_detect": sum(t["detected"] for t in mine) / len(mine) if mine else math.nan,
                 "lat_mean_s": lat["mean_s"],
                 "lat_median_s": lat["km_median_s"],
+                "lat_median_lo": med.lo,
+                "lat_median_hi": med.hi,
                 "lat_p90_s": lat["km_p90_s"],
                 "breaches": sum(t["breached"] for t in mine),
                 "false_tracks": n_false,
@@ -582,7 +594,7 @@ def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     rows, valid, score_notes = score_rows(asked, by_label, reps=args.reps)
     notes += score_notes
     sector_names = [s.name for s in sectors]
-    srows = [r for e in asked for r in sector_rows(e, sector_names)]
+    srows = [r for e in asked for r in sector_rows(e, sector_names, reps=args.reps)]
 
     ep_rows = []
     for e in entries:

@@ -29,6 +29,7 @@ __all__ = [
     "iqm",
     "km_cdf",
     "km_quantile",
+    "km_quantile_ci",
     "normalised_scores",
     "performance_profiles",
     "probability_of_improvement",
@@ -170,3 +171,40 @@ def km_cdf(times_s: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, np.nd
     cdf = 1.0 - surv
     last = float(cdf[-1]) if cdf.size else 0.0
     return np.concatenate([[0.0], t, [end]]), np.concatenate([[0.0], cdf, [last]])
+
+
+def km_quantile_ci(
+    times_s: np.ndarray,
+    detected: np.ndarray,
+    groups: np.ndarray,
+    q: float = 0.5,
+    *,
+    reps: int = 2000,
+    seed: int = 0,
+    ci: float = 0.95,
+) -> Interval:
+    """The Kaplan-Meier ``q``-quantile of censored latencies with a bootstrap CI that
+    resamples whole ``groups`` (scenario seeds: the drones of one episode stay together).
+
+    A replicate whose estimate never reaches ``q`` (too many misses) counts as +inf, so an
+    upper bound of ``inf`` says "not below the observed times"; the point estimate is NaN
+    in that case, as :func:`km_quantile` gives it.
+    """
+    x = np.asarray(times_s, float).ravel()
+    ev = np.asarray(detected, bool).ravel()
+    g = np.asarray(groups).ravel()
+    if not x.size:
+        return Interval(float("nan"), float("nan"), float("nan"))
+    value = km_quantile(*kaplan_meier(x, ev), q)
+    names, inv = np.unique(g, return_inverse=True)
+    members = [np.flatnonzero(inv == k) for k in range(names.size)]
+    rng = np.random.default_rng(seed)
+    vals = np.empty(reps)
+    for r in range(reps):
+        pick = np.concatenate([members[k] for k in rng.integers(0, names.size, names.size)])
+        v = km_quantile(*kaplan_meier(x[pick], ev[pick]), q)
+        vals[r] = np.inf if np.isnan(v) else v
+    a = (1.0 - ci) / 2
+    lo = float(np.quantile(vals, a, method="lower"))
+    hi = float(np.quantile(vals, 1 - a, method="higher"))
+    return Interval(value, lo, hi)

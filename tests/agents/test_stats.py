@@ -96,3 +96,27 @@ def test_bad_score_shapes_are_rejected():
         stats.iqm(np.zeros(0))
     with pytest.raises(ValueError, match=r"q=1\.5 must be in"):
         km_quantile(np.zeros(1), np.zeros(1), 1.5)
+
+
+def test_km_quantile_ci_resamples_whole_seeds():
+    from agents.stats import km_quantile_ci
+
+    # every seed holds the same two drones (detected at 10 s and 30 s): any resample of
+    # seeds gives the same estimate, so the CI collapses onto the point (10 s: S drops to
+    # 0.5 at the first event)
+    t = np.tile([10.0, 30.0], 5)
+    seeds = np.repeat(np.arange(5), 2)
+    iv = km_quantile_ci(t, np.ones(10, bool), seeds, 0.5, reps=200)
+    assert (iv.value, iv.lo, iv.hi) == (10.0, 10.0, 10.0)
+    # one seed detects at 5 s, one misses (censored at 60 s): half the resamples hold only
+    # the miss (+inf), so the upper bound is inf; the point estimate is 5 s
+    iv = km_quantile_ci(np.array([5.0, 60.0]), np.array([True, False]), np.array([0, 1]),
+                        0.5, reps=400)  # fmt: skip
+    assert iv.value == 5.0 and iv.lo == 5.0 and iv.hi == np.inf
+    # all missed: no estimate
+    iv = km_quantile_ci(np.array([5.0, 6.0]), np.zeros(2, bool), np.array([0, 1]), reps=50)
+    assert np.isnan(iv.value) and iv.lo == iv.hi == np.inf
+    # deterministic in its seed
+    a = km_quantile_ci(np.arange(1.0, 21.0), np.ones(20, bool), np.arange(20), reps=300, seed=4)
+    b = km_quantile_ci(np.arange(1.0, 21.0), np.ones(20, bool), np.arange(20), reps=300, seed=4)
+    assert a == b and a.lo < a.value < a.hi

@@ -231,10 +231,10 @@ def test_false_tracks_go_to_the_farthest_new_tracks():
     assert ev._attribute_false_tracks(tracks, truth, 0) == []
 
 
-def _target(sector, detected, km_time, breached=False, watched=True):
+def _target(sector, detected, km_time, breached=False, watched=True, seed=1):
     return {
         "sector": sector, "detected": detected, "km_time_s": km_time, "km_event": detected,
-        "breached": breached, "watched": watched,
+        "breached": breached, "watched": watched, "seed": seed,
     }  # fmt: skip
 
 
@@ -247,8 +247,8 @@ def test_sector_rows_by_hand():
     entry.targets = [
         _target("runway", True, 2.0),
         _target("runway", True, 4.0),
-        _target("runway", False, 3.0, breached=True),  # censored at 3 s
-        _target("runway", False, 10.0),  # pending at the end: censored at 10 s
+        _target("runway", False, 3.0, breached=True, seed=2),  # censored at 3 s
+        _target("runway", False, 10.0, seed=2),  # pending at the end: censored at 10 s
         _target("west", False, math.nan, watched=False),  # no latency, counts as missed
         _target("", False, math.nan, watched=False),  # never watched: in no row
     ]
@@ -259,6 +259,8 @@ def test_sector_rows_by_hand():
     assert rw["p_detect"] == 0.5 and rw["lat_mean_s"] == 3.0
     # KM: S(2) = 3/4, S(4) = 3/4 * 1/2 = 3/8 (one censored at 3 s) -> median 4 s, p90 never
     assert rw["lat_median_s"] == 4.0 and math.isnan(rw["lat_p90_s"])
+    # seeds resampled whole: {1, 1} -> 2 s, {1, 2} -> 4 s, {2, 2} -> no estimate (inf)
+    assert (rw["lat_median_lo"], rw["lat_median_hi"]) == (2.0, math.inf)
     assert rw["false_tracks"] == 1 and rw["false_per_min"] == 0.5
     assert rows["west"]["p_detect"] == 0.0 and math.isnan(rows["west"]["lat_median_s"])
     assert rows["unsectored"]["false_tracks"] == 2 and rows["unsectored"]["drones"] == 0
