@@ -17,8 +17,9 @@ Outputs under ``--out``:
                        time, detected, latency or censoring time, breached
 ``sectors.md/.csv``    per policy and protected sector (and ``unsectored``, ``all``)
 ``scores.md/.csv``     normalised score: IQM, mean, median with 95 % CIs; P(> raster)
+                       (not with ``--no-normalise``)
 ``latency_cdf.png``    Kaplan-Meier latency CDF per sector, one line per policy
-``profile.png``        rliable performance profile of the normalised scores
+``profile.png``        rliable performance profile of the normalised scores (idem)
 ``config.yaml`` ...    ``config.yaml`` (resolved), ``args.yaml``, ``command.txt``,
                        ``run.yaml`` (versions, wall time)
 =====================  ==================================================================
@@ -508,7 +509,9 @@ def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
 
 
 # --------------------------------------------------------------------------- the command
-def _entries(specs: Sequence[str]) -> tuple[list[Entry], list[Entry], list[str]]:
+def _entries(
+    specs: Sequence[str], normalise: bool = True
+) -> tuple[list[Entry], list[Entry], list[str]]:
     """(asked-for entries, auxiliary ones added for normalisation / reference, notes)."""
     from agents.policies import parse_spec, policy_env_kwargs, policy_label
 
@@ -523,6 +526,8 @@ def _entries(specs: Sequence[str]) -> tuple[list[Entry], list[Entry], list[str]]
     if len({e.label for e in asked}) != len(asked):
         raise ValueError(f"policies {list(specs)} name the same policy twice")
     have = {e.label for e in asked}
+    if not normalise:
+        return asked, [], ["--no-normalise: no normalised scores (per-sector tables only)"]
     extra = [Entry(n, n, {}, True) for n in (*NORMALISERS, REFERENCE) if n not in have]
     notes = []
     if extra:
@@ -559,7 +564,7 @@ def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         raise ValueError(f"--workers={args.workers} must be >= 1")
     if args.reps < 10:
         raise ValueError(f"--reps={args.reps} must be >= 10")
-    asked, extra, notes = _entries(split_policies(args.policies))
+    asked, extra, notes = _entries(split_policies(args.policies), args.normalise)
     if any(s not in er_env.TEST_SEEDS for s in seeds):
         notes.append("some seeds lie outside TEST_SEEDS: those scenarios are not held out")
     entries = [*asked, *extra]
@@ -591,8 +596,10 @@ def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     _close_envs()
 
     by_label = {e.label: e for e in entries}  # holds random, oracle and raster by name
-    rows, valid, score_notes = score_rows(asked, by_label, reps=args.reps)
-    notes += score_notes
+    rows, valid = [], {}
+    if args.normalise:
+        rows, valid, score_notes = score_rows(asked, by_label, reps=args.reps)
+        notes += score_notes
     sector_names = [s.name for s in sectors]
     srows = [r for e in asked for r in sector_rows(e, sector_names, reps=args.reps)]
 
@@ -605,17 +612,19 @@ def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     write_csv(out / "episodes.csv", ep_rows)
     write_csv(out / "targets.csv", [t for e in entries for t in e.targets], TARGET_COLUMNS)
     write_csv(out / "sectors.csv", srows, SECTOR_COLUMNS)
-    write_csv(out / "scores.csv", rows, SCORE_COLUMNS)
+    if args.normalise:
+        write_csv(out / "scores.csv", rows, SCORE_COLUMNS)
     sectors_md = markdown_table(srows, SECTOR_COLUMNS)
-    scores_md = _score_markdown(rows)
+    scores_md = _score_markdown(rows) if args.normalise else ""
     head = f"{args.env}, {len(seeds)} seeds" + (
         f", episodes capped at {args.max_steps} steps" if args.max_steps else ""
     )
     (out / "sectors.md").write_text(f"# Per sector: {head}\n\n{sectors_md}\n")
     note_md = "".join(f"\n* {n}" for n in notes)
-    (out / "scores.md").write_text(f"# Normalised scores: {head}\n\n{scores_md}\n{note_md}\n")
     plot_latency_cdf(out / "latency_cdf.png", asked, sector_names)
-    plot_profile(out / "profile.png", {e.label: valid[e.label] for e in asked}, reps=args.reps)
+    if args.normalise:
+        (out / "scores.md").write_text(f"# Normalised scores: {head}\n\n{scores_md}\n{note_md}\n")
+        plot_profile(out / "profile.png", {e.label: valid[e.label] for e in asked}, reps=args.reps)
     write_run_record(
         out,
         {
@@ -656,6 +665,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workers", type=int, default=1, help="episodes run in parallel processes (default 1)"
     )
+    p.add_argument(
+        "--no-normalise", dest="normalise", action="store_false",
+        help="skip the normalised scores (and the random / oracle runs they need)",
+    )  # fmt: skip
     p.add_argument("--out", default="out/evaluate", help="output directory")
     return p
 

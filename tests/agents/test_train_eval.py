@@ -353,6 +353,18 @@ def test_parallel_workers_give_the_same_outputs(tmp_path, capsys):
     assert "--workers=0 must be >= 1" in capsys.readouterr().err
 
 
+def test_no_normalise_runs_only_the_asked_policies(tmp_path, capsys):
+    out = tmp_path / "nn"
+    argv = ["--policies", "raster", "--env", ENV, "--episodes", "1", "--max-steps", "10",
+            "--no-normalise", "--out", str(out)]  # fmt: skip
+    assert ev.main(argv) == 0
+    assert "[1/1] raster" in capsys.readouterr().err
+    with (out / "episodes.csv").open() as f:
+        assert [r["policy"] for r in csv.DictReader(f)] == ["raster"]
+    assert (out / "sectors.md").is_file() and not (out / "scores.md").exists()
+    assert not (out / "profile.png").exists()
+
+
 @pytest.mark.parametrize(
     ("algo", "params"),
     [
