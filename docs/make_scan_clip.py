@@ -2,8 +2,8 @@
 
     OMP_NUM_THREADS=1 .venv/bin/python docs/make_scan_clip.py [--steps 90] [--out FILE.mp4]
 
-The ``EventRadar/Scan-v0`` env (seed 0, its ``discrete_grid`` actions) is driven through the
-FOV tiles of its field of regard in boustrophedon order, ``--dwell`` windows per tile; each
+The ``EventRadar/Scan-v0`` env (seed 0, its ``discrete_grid`` actions) is driven by the
+``raster`` baseline (a boustrophedon over the FOV tiles, ``--dwell`` windows per tile); each
 frame is the env's ``rgb_array`` panel (polar memory with sectors, gimbal path, field of
 view and true targets; the event frame with candidate boxes; per-sector latencies). Written
 with OpenCV (mp4v) at the env's ``render_fps``.
@@ -20,18 +20,12 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 # the checkout's packages first (a stale editable install can shadow er_env)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import cv2
 import gymnasium as gym
 import torch
 
 import er_env  # noqa: F401
-
-
-def raster_order(rows: int, cols: int) -> list[int]:
-    """Tile indices of a boustrophedon over a rows x cols grid (row-major ids)."""
-    return [
-        r * cols + (c if r % 2 == 0 else cols - 1 - c) for r in range(rows) for c in range(cols)
-    ]
+from agents.baselines import BASELINES
+from er_env.render import record_clip
 
 
 def main() -> None:
@@ -44,23 +38,11 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     env = gym.make(args.env, render_mode="rgb_array")
-    env.reset(seed=args.seed)
-    rows, cols = env.unwrapped.action.shape
-    order = raster_order(rows, cols)
-    frame = env.render()
-    h, w = frame.shape[:2]
-    fps = env.metadata["render_fps"]
-    out = cv2.VideoWriter(args.out, cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-    out.write(frame[..., ::-1])
-    for k in range(args.steps):
-        _, _, terminated, truncated, _ = env.step(order[(k // args.dwell) % len(order)])
-        out.write(env.render()[..., ::-1])
-        if terminated or truncated:
-            break
-    out.release()
+    raster = BASELINES["raster"](env, dwell_steps=args.dwell)
+    n = record_clip(env, raster, args.out, steps=args.steps, seed=args.seed)
     env.close()
     size_mb = Path(args.out).stat().st_size / 1e6
-    print(f"{args.out}: {k + 1} steps, {w}x{h} at {fps} fps, {size_mb:.2f} MB")
+    print(f"{args.out}: {n} frames at {env.metadata['render_fps']} fps, {size_mb:.2f} MB")
 
 
 if __name__ == "__main__":

@@ -22,27 +22,11 @@ def command(name: str, help: str) -> Callable[[Callable[[list[str]], int]], Call
     return register
 
 
-@command("demo", "run the main job on the embedded default scenario")
+@command("demo", "compare raster, greedy and the shipped policy on the default task")
 def _demo(argv: list[str]) -> int:
-    argparse.ArgumentParser(prog="eventradar demo").parse_args(argv)
-    print(f"EventRadar {er_core.__version__}")
-    print("The demo (scan policies compared on the default scenario) lands with the agents")
-    print("issue; until then `make test` exercises what exists.")
-    return 0
+    from agents.demo import main as demo_main
 
-
-@command("train", "train an SB3 agent on a scan-scheduling env (agents.train)")
-def _train(argv: list[str]) -> int:
-    from agents.train import main as train_main
-
-    return train_main(argv)
-
-
-@command("evaluate", "compare scan policies on held-out scenario seeds (agents.evaluate)")
-def _evaluate(argv: list[str]) -> int:
-    from agents.evaluate import main as evaluate_main
-
-    return evaluate_main(argv)
+    return demo_main(argv)
 
 
 @command("bench", "run the performance suite in bench/ (source checkout) and print tables")

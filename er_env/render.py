@@ -120,3 +120,31 @@ def render_panel(env) -> np.ndarray:
     width = max(mem.shape[1], bottom.shape[1])
     pad = lambda a: np.pad(a, ((0, 0), (0, width - a.shape[1]), (0, 0)))  # noqa: E731
     return np.ascontiguousarray(np.concatenate([pad(mem), pad(bottom)], axis=0))
+
+
+def record_clip(env, policy, path, *, steps: int, seed: int) -> int:
+    """Play ``policy`` (SB3 ``predict``) on ``env`` (made with ``render_mode="rgb_array"``)
+    from ``reset(seed=seed)`` for up to ``steps`` windows and write the panels as an MP4
+    (OpenCV, mp4v, the env's ``render_fps``); returns the frames written."""
+    obs, _ = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    frame = env.render()
+    h, w = frame.shape[:2]
+    fps = env.metadata.get("render_fps", 10)
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    if not out.isOpened():
+        raise OSError(f"{path}: OpenCV cannot open an mp4v writer here")
+    try:
+        out.write(frame[..., ::-1])
+        n = 1
+        for _ in range(steps):
+            action, _ = policy.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, _ = env.step(action)
+            out.write(env.render()[..., ::-1])
+            n += 1
+            if terminated or truncated:
+                break
+    finally:
+        out.release()
+    return n

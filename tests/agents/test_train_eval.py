@@ -465,3 +465,20 @@ def test_short_ppo_beats_random(tmp_path):
     env.close()
     assert ppo > rnd, (ppo, rnd)
     assert ppo > before, (ppo, before)
+
+
+def test_demo_prints_the_sector_table_and_writes_a_clip(tmp_path):
+    out = tmp_path / "demo"
+    res = _run(
+        "demo", "--env", ENV, "--policies", "raster,greedy", "--episodes", "1",
+        "--workers", "1", "--max-steps", "12", "--clip-steps", "4", "--reps", "50",
+        "--out", str(out),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "| policy | sector |" in res.stdout and "lat_median_lo" in res.stdout
+    assert (out / "sectors.md").is_file() and (out / "latency_cdf.png").is_file()
+    import cv2
+
+    cap = cv2.VideoCapture(str(out / "clip.mp4"))
+    assert cap.isOpened() and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 5  # reset + 4 steps
+    cap.release()
