@@ -29,6 +29,13 @@ def _demo(argv: list[str]) -> int:
     return demo_main(argv)
 
 
+@command("benchmark", "the RL benchmark: train, evaluate, leaderboard (docs/benchmark.md)")
+def _benchmark(argv: list[str]) -> int:
+    from agents.benchmark import main as benchmark_main
+
+    return benchmark_main(argv)
+
+
 @command("bench", "run the performance suite in bench/ (source checkout) and print tables")
 def _bench(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="eventradar bench")

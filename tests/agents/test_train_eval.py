@@ -482,3 +482,24 @@ def test_demo_prints_the_sector_table_and_writes_a_clip(tmp_path):
     cap = cv2.VideoCapture(str(out / "clip.mp4"))
     assert cap.isOpened() and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 5  # reset + 4 steps
     cap.release()
+
+
+def test_benchmark_trains_evaluates_and_writes_the_leaderboard(tmp_path):
+    out = tmp_path / "bench"
+    argv = [
+        "benchmark", "--tasks", "ScanEasy-Fast", "--train-seeds", "0", "--steps", "64",
+        "--n-envs", "1", "--episodes", "1", "--workers", "1", "--max-steps", "12",
+        "--reps", "50", "--out", str(out),
+    ]  # fmt: skip
+    res = _run(*argv)
+    assert res.returncode == 0, res.stderr
+    assert (out / "runs" / "ScanEasy-Fast" / "ppo_s0" / "model.zip").is_file()
+    with (out / "leaderboard.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [r["policy"] for r in rows] == [
+        "random", "raster", "sector_raster", "greedy", "oracle", "ppo:ppo_s0",
+    ]  # fmt: skip
+    assert rows[0]["iqm"] == "0.0" and rows[4]["iqm"] == "1.0"
+    assert "| ScanEasy-Fast | raster |" in (out / "leaderboard.md").read_text()
+    again = _run(*argv)  # resumes: the trained run is kept
+    assert again.returncode == 0 and "[benchmark] keep" in again.stdout
