@@ -29,6 +29,20 @@ def _demo(argv: list[str]) -> int:
     return demo_main(argv)
 
 
+@command("train", "train an SB3 agent on a scan-scheduling env (agents.train)")
+def _train(argv: list[str]) -> int:
+    from agents.train import main as train_main
+
+    return train_main(argv)
+
+
+@command("evaluate", "compare scan policies on held-out scenario seeds (agents.evaluate)")
+def _evaluate(argv: list[str]) -> int:
+    from agents.evaluate import main as evaluate_main
+
+    return evaluate_main(argv)
+
+
 @command("benchmark", "the RL benchmark: train, evaluate, leaderboard (docs/benchmark.md)")
 def _benchmark(argv: list[str]) -> int:
     from agents.benchmark import main as benchmark_main
