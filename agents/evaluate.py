@@ -480,7 +480,7 @@ def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
     def report(n: int, job: tuple, res: tuple) -> None:
         (i, _, seed), (ep, _, wall_s) = job, res
         print(
-            f"[{n}/{total}] {specs[i][0]} seed={seed}: return={ep['return']:.3f} "
+            f"[{n}/{len(todo)}] {specs[i][0]} seed={seed}: return={ep['return']:.3f} "
             f"steps={ep['steps']} detected={ep['detected']}/{ep['drones']} "
             f"breaches={ep['breaches']} false={ep['false_tracks']} ({wall_s:.1f} s)",
             file=sys.stderr,
@@ -488,24 +488,83 @@ def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
         )
 
     calls = [(args.env, args.max_steps, *specs[i], seed) for i, _, seed in jobs]
+    cache = _Cache(args.cache) if args.cache else None
+    out: list = [None] * total
+    todo = []
+    for n, call in enumerate(calls):
+        hit = cache.get(call) if cache is not None else None
+        if hit is not None:
+            out[n] = hit
+        else:
+            todo.append(n)
+    if cache is not None:
+        print(f"cache {args.cache}: {total - len(todo)} of {total} episodes reused",
+              file=sys.stderr, flush=True)  # fmt: skip
+
+    def keep(n: int, res: tuple, done: int) -> None:
+        out[n] = res
+        if cache is not None:
+            cache.put(calls[n], res)
+        report(done, jobs[n], res)
+
     if args.workers <= 1:
-        out = []
-        for n, (job, call) in enumerate(zip(jobs, calls, strict=True), 1):
-            out.append(_job(*call))
-            report(n, job, out[-1])
+        for done, n in enumerate(todo, 1):
+            keep(n, _job(*calls[n]), done)
         return out
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-    out: list = [None] * total
     with ProcessPoolExecutor(args.workers, mp_context=ctx) as pool:
-        futures = {pool.submit(_job, *call): n for n, call in enumerate(calls)}
+        futures = {pool.submit(_job, *calls[n]): n for n in todo}
         for done, fut in enumerate(as_completed(futures), 1):
-            n = futures[fut]
-            out[n] = fut.result()
-            report(done, jobs[n], out[n])
+            keep(futures[fut], fut.result(), done)
     return out
+
+
+class _Cache:
+    """Finished episodes on disk (``--cache DIR``), so an interrupted or extended evaluation
+    reruns only what is new. The key holds the package version, env id and kwargs, the
+    episode cap, the policy spec, the model file's bytes (learned policies) and the seed; a
+    cache is meant for one checkout (a code change without a version bump is not seen)."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+
+    def _path(self, call: tuple) -> Path:
+        import hashlib
+        import json
+
+        import er_core
+        from agents.policies import _model_file, parse_spec
+
+        env_id, max_steps, spec, env_kwargs, seed = call
+        p = parse_spec(spec)
+        model = hashlib.sha256(_model_file(p).read_bytes()).hexdigest() if p.learned else ""
+        key = json.dumps(
+            [er_core.__version__, env_id, env_kwargs, max_steps, spec, model, seed],
+            sort_keys=True, default=str,
+        )  # fmt: skip
+        return self.root / f"{hashlib.sha256(key.encode()).hexdigest()[:32]}.pkl"
+
+    def get(self, call: tuple) -> tuple | None:
+        import pickle
+
+        path = self._path(call)
+        if not path.is_file():
+            return None
+        with path.open("rb") as f:
+            return pickle.load(f)
+
+    def put(self, call: tuple, res: tuple) -> None:
+        import pickle
+
+        path = self._path(call)
+        tmp = path.with_suffix(".tmp")
+        with tmp.open("wb") as f:
+            pickle.dump(res, f)
+        tmp.replace(path)
 
 
 # --------------------------------------------------------------------------- the command
@@ -665,6 +724,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workers", type=int, default=1, help="episodes run in parallel processes (default 1)"
     )
+    p.add_argument("--cache", help="directory of finished episodes to reuse and extend")
     p.add_argument(
         "--no-normalise", dest="normalise", action="store_false",
         help="skip the normalised scores (and the random / oracle runs they need)",

@@ -349,6 +349,14 @@ def test_parallel_workers_give_the_same_outputs(tmp_path, capsys):
     assert ev.main([*base, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
     for name in ("episodes.csv", "targets.csv", "sectors.csv", "scores.csv"):
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+    # a cache reruns nothing it holds, and gives the same outputs
+    cache = ["--cache", str(tmp_path / "cache")]
+    assert ev.main([*base, *cache, "--out", str(tmp_path / "c1")]) == 0
+    capsys.readouterr()
+    assert ev.main([*base, *cache, "--workers", "2", "--out", str(tmp_path / "c2")]) == 0
+    assert "8 of 8 episodes reused" in capsys.readouterr().err  # 2 asked + random, oracle
+    for name in ("episodes.csv", "targets.csv"):
+        assert (tmp_path / "c2" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
     assert ev.main([*base, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2
     assert "--workers=0 must be >= 1" in capsys.readouterr().err
 
