@@ -37,11 +37,13 @@ EventRadar/ScanHard-Fast-v0:
   n_steps: 128
 
 # The leaderboard task: behaviour cloning from the greedy heuristic first (agents.imitation),
-# then PPO with a smaller step size so the first updates do not undo the cloned policy.
+# then a short PPO phase at a small step size. Measured (issue 7 note): with learning_rate
+# 1e-4 (a 40k-step budget, stopped at ~9k), the training episodes' returns fell far below
+# the expert's (mean -2.16 over the 10 PPO episodes vs -0.74 over the expert's 6).
 EventRadar/Scan-v0:
-  n_timesteps: 40000
+  n_timesteps: 4096
   n_steps: 512
   batch_size: 128
-  learning_rate: 1.0e-4
+  learning_rate: 3.0e-5
   ent_coef: 0.001
   pretrain: {expert: greedy, steps: 6000, epochs: 10, batch_size: 128, learning_rate: 1.0e-3}
