@@ -450,8 +450,29 @@ def _close_envs() -> None:
     _POLICIES.clear()
 
 
-def _job(env_id: str, max_steps: int | None, spec: str, env_kwargs: dict[str, Any], seed: int):
-    """One episode of one policy (in this process or a worker): ``(episode, targets, wall)``."""
+def _job(
+    env_id: str,
+    max_steps: int | None,
+    spec: str,
+    env_kwargs: dict[str, Any],
+    seed: int,
+    cache: str | None = None,
+):
+    """One episode of one policy (in this process or a worker): ``(episode, targets, wall)``,
+    from ``cache`` when it holds it (looked up when the job starts, so evaluations sharing
+    a cache directory skip what another one has finished meanwhile)."""
+    store = _Cache(cache) if cache else None
+    call = (env_id, max_steps, spec, env_kwargs, seed)
+    hit = store.get(call) if store is not None else None
+    if hit is not None:
+        return (*hit[:2], 0.0)
+    res = _play(*call)
+    if store is not None:
+        store.put(call, res)
+    return res
+
+
+def _play(env_id: str, max_steps: int | None, spec: str, env_kwargs: dict[str, Any], seed: int):
     import torch
 
     import er_env  # noqa: F401  (registers the ids in a fresh worker)
@@ -487,24 +508,19 @@ def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
             flush=True,
         )
 
-    calls = [(args.env, args.max_steps, *specs[i], seed) for i, _, seed in jobs]
-    cache = _Cache(args.cache) if args.cache else None
+    calls = [(args.env, args.max_steps, *specs[i], seed, args.cache) for i, _, seed in jobs]
     out: list = [None] * total
-    todo = []
-    for n, call in enumerate(calls):
-        hit = cache.get(call) if cache is not None else None
-        if hit is not None:
-            out[n] = hit
-        else:
-            todo.append(n)
-    if cache is not None:
+    todo = list(range(total))
+    if args.cache:
+        store = _Cache(args.cache)
+        todo = [n for n in todo if store.get(calls[n][:5]) is None]
         print(f"cache {args.cache}: {total - len(todo)} of {total} episodes reused",
               file=sys.stderr, flush=True)  # fmt: skip
+        for n in set(range(total)) - set(todo):
+            out[n] = (*store.get(calls[n][:5])[:2], 0.0)
 
     def keep(n: int, res: tuple, done: int) -> None:
         out[n] = res
-        if cache is not None:
-            cache.put(calls[n], res)
         report(done, jobs[n], res)
 
     if args.workers <= 1:
