@@ -224,6 +224,30 @@ def load_policy(spec: str, env: Any, seed: int = 0) -> Any:
     return SB3Policy(model, path)
 
 
+def export_for_inference(algo: str, src: str | Path, dst: str | Path) -> Path:
+    """A copy of a trained SB3 model for shipping: the optimizer's running moments are
+    dropped (a fresh optimizer of the same kind and step size is saved in their place, so
+    ``ALGO.load`` and fine-tuning work; fine-tuning restarts Adam's moments) and the archive
+    is deflate-compressed. The policy's weights are unchanged, so are its actions."""
+    import tempfile
+    import zipfile
+
+    model = ALGOS[algo].load(src, device="cpu")
+    opt = model.policy.optimizer
+    model.policy.optimizer = type(opt)(model.policy.parameters(), **opt.defaults)
+    dst = Path(dst)
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = Path(tmp) / "model.zip"
+        model.save(raw)
+        with (
+            zipfile.ZipFile(raw) as zin,
+            zipfile.ZipFile(dst, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as zout,
+        ):
+            for item in zin.infolist():
+                zout.writestr(item.filename, zin.read(item.filename))
+    return dst
+
+
 # --------------------------------------------------------------------------- CNN
 class GridConv(nn.Module):
     """3x3 conv, stride 2, over a (B, C, n_el, n_az) grid: zero padding in elevation,

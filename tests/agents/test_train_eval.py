@@ -511,3 +511,26 @@ def test_benchmark_trains_evaluates_and_writes_the_leaderboard(tmp_path):
     assert "| ScanEasy-Fast | raster |" in (out / "leaderboard.md").read_text()
     again = _run(*argv)  # resumes: the trained run is kept
     assert again.returncode == 0 and "[benchmark] keep" in again.stdout
+
+
+def test_export_keeps_the_weights_and_the_shipped_policy_loads(tmp_path):
+    from stable_baselines3 import PPO
+
+    from agents.policies import PRETRAINED_PATH, export_for_inference
+
+    env = _make(10)
+    model = PPO("MultiInputPolicy", env, n_steps=8, batch_size=8, seed=0, device="cpu")
+    model.learn(8)  # Adam holds moments now
+    model.save(tmp_path / "full.zip")
+    small = export_for_inference("ppo", tmp_path / "full.zip", tmp_path / "small.zip")
+    assert small.stat().st_size < (tmp_path / "full.zip").stat().st_size
+    a, b = model.policy.state_dict(), PPO.load(small, device="cpu").policy.state_dict()
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    env.close()
+    # the shipped model acts in the default task's spaces
+    scan = gym.make("EventRadar/Scan-v0", max_episode_steps=2)
+    pol = load_policy("pretrained", scan)
+    obs, _ = scan.reset(seed=0)
+    assert scan.action_space.contains(pol.predict(obs)[0])
+    assert PRETRAINED_PATH.stat().st_size < 3_000_000
+    scan.close()
