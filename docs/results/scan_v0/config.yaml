@@ -1,0 +1,44 @@
+env_id: EventRadar/Scan-v0
+max_steps: null
+seeds:
+- 1000000000
+- 1000000001
+- 1000000002
+- 1000000003
+- 1000000004
+- 1000000005
+- 1000000006
+- 1000000007
+- 1000000008
+- 1000000009
+policies:
+- spec: random
+  label: random
+  env_kwargs: {}
+  auxiliary: false
+- spec: raster
+  label: raster
+  env_kwargs: {}
+  auxiliary: false
+- spec: sector_raster
+  label: sector_raster
+  env_kwargs: {}
+  auxiliary: false
+- spec: greedy
+  label: greedy
+  env_kwargs: {}
+  auxiliary: false
+- spec: oracle
+  label: oracle
+  env_kwargs: {}
+  auxiliary: false
+- spec: pretrained
+  label: pretrained
+  env_kwargs: {}
+  auxiliary: false
+score: episode return, per seed (R - R_random) / (R_oracle - R_random)
+bootstrap:
+  reps: 2000
+  seed: 0
+  ci: 0.95
+deterministic: true
