@@ -37,9 +37,8 @@ EventRadar/ScanHard-Fast-v0:
   n_steps: 128
 
 # The leaderboard task: behaviour cloning from the greedy heuristic first (agents.imitation),
-# then a short PPO phase at a small step size. Measured (issue 7 note): with learning_rate
-# 1e-4 (a 40k-step budget, stopped at ~9k), the training episodes' returns fell far below
-# the expert's (mean -2.16 over the 10 PPO episodes vs -0.74 over the expert's 6).
+# then a short PPO phase at a small step size (docs/benchmark.md: the resulting policy stares
+# at one tile; a 1e-4, 40k-step run stopped at ~9k steps looked the same in its returns).
 EventRadar/Scan-v0:
   n_timesteps: 4096
   n_steps: 512
