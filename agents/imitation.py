@@ -5,6 +5,10 @@ EventRadar/Scan-v0:
   pretrain: {expert: greedy, steps: 6000, epochs: 8, batch_size: 256, learning_rate: 1.0e-3}
 ```
 
+With ``dagger_rounds: N`` the cloned policy then plays ``dagger_steps`` more windows per
+round while the expert, fed the same observations, labels them (DAgger: the learner's own
+states get the expert's answer), and the policy is refitted on the aggregate.
+
 The expert (any baseline spec of :mod:`agents.baselines`, e.g. ``greedy``; never the
 oracle, which reads ground truth the learner cannot see) plays the training envs for
 ``steps`` env steps (all workers together), one expert per worker, each built on a local env
@@ -32,6 +36,8 @@ DEFAULTS: dict[str, Any] = {
     "batch_size": 256,
     "learning_rate": 1.0e-3,
     "vf_coef": 0.5,
+    "dagger_rounds": 0,
+    "dagger_steps": 2000,
 }
 """Keys (and defaults) of the ``pretrain`` mapping."""
 
@@ -58,7 +64,10 @@ def check_config(cfg: dict[str, Any], where: str) -> dict[str, Any]:
     spec = parse_spec(str(out["expert"]))
     if spec.learned or spec.name == "oracle":
         raise ValueError(f"{where}.expert: {out['expert']!r} must be a baseline other than oracle")
-    for key in ("steps", "epochs", "batch_size"):
+    for key in ("dagger_rounds",):
+        if not isinstance(out[key], int) or out[key] < 0:
+            raise ValueError(f"{where}.{key}: {out[key]!r} must be an integer >= 0")
+    for key in ("steps", "epochs", "batch_size", "dagger_steps"):
         if not isinstance(out[key], int) or out[key] < 1:
             raise ValueError(f"{where}.{key}: {out[key]!r} must be an integer >= 1")
     for key in ("learning_rate", "vf_coef"):
@@ -74,9 +83,18 @@ def _take(obs: Any, i: int) -> Any:
 
 
 def collect(
-    vec_env: Any, env_id: str, env_kwargs: dict[str, Any], expert: str, steps: int, gamma: float
+    vec_env: Any,
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    expert: str,
+    steps: int,
+    gamma: float,
+    learner: Any = None,
 ) -> Demonstrations:
-    """``steps`` transitions of ``expert`` playing every env of ``vec_env`` (an SB3 VecEnv)."""
+    """``steps`` transitions labelled by ``expert`` on every env of ``vec_env`` (an SB3
+    VecEnv). The expert plays; with ``learner`` (an SB3 model) the learner plays
+    (deterministically) and the expert, fed the same observations, only labels them: a
+    DAgger round."""
     import gymnasium as gym
 
     from agents.policies import load_policy
@@ -93,7 +111,8 @@ def collect(
     for _ in range(rows):
         a = np.stack([np.asarray(e.predict(_take(obs, i))[0]) for i, e in enumerate(experts)])
         keep_obs.append(obs)
-        nxt, r, d, _ = vec_env.step(a)
+        play = a if learner is None else learner.predict(obs, deterministic=True)[0]
+        nxt, r, d, _ = vec_env.step(play)
         acts.append(a)
         rews.append(np.asarray(r, np.float64))
         dones.append(np.asarray(d, bool))
@@ -180,10 +199,25 @@ def pretrain(
     """Collect the expert's demonstrations and clone them into ``model``; the record for
     ``run.yaml``."""
     t0 = time.perf_counter()
-    demo = collect(vec_env, env_id, env_kwargs, str(cfg["expert"]), int(cfg["steps"]),
-                   float(getattr(model, "gamma", 0.99)))  # fmt: skip
+    gamma = float(getattr(model, "gamma", 0.99))
+    expert = str(cfg["expert"])
+    demo = collect(vec_env, env_id, env_kwargs, expert, int(cfg["steps"]), gamma)
     t1 = time.perf_counter()
     fit = clone(model, demo, cfg, seed)
+    rounds = []
+    for k in range(int(cfg["dagger_rounds"])):
+        new = collect(vec_env, env_id, env_kwargs, expert, int(cfg["dagger_steps"]), gamma,
+                      learner=model)  # fmt: skip
+        demo = _concat(demo, new)
+        step = clone(model, demo, cfg, seed + 1 + k)
+        rounds.append(
+            {
+                "learner_episodes": new.episodes,
+                "learner_mean_return": None if np.isnan(new.reward) else round(new.reward, 4),
+                "transitions": int(demo.actions.shape[0]),
+                "action_agreement": step["action_agreement"],
+            }
+        )
     return {
         **cfg,
         "transitions": int(demo.actions.shape[0]),
@@ -192,4 +226,20 @@ def pretrain(
         "collect_s": round(t1 - t0, 2),
         "fit_s": round(time.perf_counter() - t1, 2),
         **fit,
+        "dagger": rounds,
     }
+
+
+def _concat(a: Demonstrations, b: Demonstrations) -> Demonstrations:
+    """The aggregate data set of a DAgger round (the first set's episode statistics kept)."""
+    if isinstance(a.obs, dict):
+        obs: Any = {k: np.concatenate([a.obs[k], b.obs[k]]) for k in a.obs}
+    else:
+        obs = np.concatenate([a.obs, b.obs])
+    return Demonstrations(
+        obs,
+        np.concatenate([a.actions, b.actions]),
+        np.concatenate([a.returns, b.returns]),
+        a.episodes,
+        a.reward,
+    )

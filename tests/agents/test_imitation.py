@@ -67,3 +67,24 @@ def test_cloning_fits_the_expert():
     assert np.mean(after == demo.actions) == fit["action_agreement"]
     assert fit["action_agreement"] >= 0.9 > np.mean(before == demo.actions)
     assert fit["nll_per_epoch"][-1] < fit["nll_per_epoch"][0]
+
+
+def test_dagger_round_labels_the_learners_states_with_the_expert():
+    class Stay:  # a learner that always asks for tile 0
+        def predict(self, obs, deterministic=True):
+            return np.zeros(len(obs["gimbal"]), np.int64), None
+
+    vec = _vec(25)
+    demo = collect(vec, ENV, {"max_episode_steps": 25}, "raster", 20, gamma=0.9, learner=Stay())
+    vec.close()
+    # labels: the raster's own sequence (it does not depend on the observations) ...
+    assert demo.actions.tolist() == [0] * 6 + [1] * 6 + [2] * 6 + [3] * 2
+    # ... while the camera went where the learner sent it and stayed there
+    yaw = demo.obs["gimbal"][:, 0]
+    assert np.ptp(yaw[6:]) < 0.01
+
+
+def test_dagger_config_is_validated():
+    assert check_config({"dagger_rounds": 2}, "X")["dagger_steps"] == DEFAULTS["dagger_steps"]
+    with pytest.raises(ValueError, match=r"X\.dagger_rounds: -1 must be an integer >= 0"):
+        check_config({"dagger_rounds": -1}, "X")
