@@ -107,19 +107,16 @@ class Track:
         return self.confirmed_us is not None
 
 
-def angular_distance_rad(az1: float, el1: float, az2: float, el2: float) -> float:
-    """Great-circle distance between two bearings [rad] (haversine, stable at small angles)."""
-    s = (
-        math.sin((el2 - el1) / 2) ** 2
-        + math.cos(el1) * math.cos(el2) * math.sin((az2 - az1) / 2) ** 2
-    )
-    return 2 * math.asin(min(1.0, math.sqrt(s)))
-
-
-def angular_distances_rad(az1: np.ndarray, el1: np.ndarray, az2: float, el2: float) -> np.ndarray:
-    """:func:`angular_distance_rad` from many bearings to one (vectorised)."""
-    s = np.sin((el2 - el1) / 2) ** 2 + np.cos(el1) * math.cos(el2) * np.sin((az2 - az1) / 2) ** 2
+def angular_distances_rad(az1, el1, az2, el2) -> np.ndarray:
+    """Great-circle distances between bearings [rad] (haversine, stable at small angles);
+    arrays broadcast."""
+    s = np.sin((el2 - el1) / 2) ** 2 + np.cos(el1) * np.cos(el2) * np.sin((az2 - az1) / 2) ** 2
     return 2 * np.arcsin(np.minimum(1.0, np.sqrt(s)))
+
+
+def angular_distance_rad(az1: float, el1: float, az2: float, el2: float) -> float:
+    """:func:`angular_distances_rad` of two bearings, as a float."""
+    return float(angular_distances_rad(az1, el1, az2, el2))
 
 
 class Tracker:
