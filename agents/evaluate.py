@@ -513,11 +513,13 @@ def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
     todo = list(range(total))
     if args.cache:
         store = _Cache(args.cache)
-        todo = [n for n in todo if store.get(calls[n][:5]) is None]
+        for n in range(total):
+            hit = store.get(calls[n][:5])
+            if hit is not None:
+                out[n] = (*hit[:2], 0.0)
+        todo = [n for n in todo if out[n] is None]
         print(f"cache {args.cache}: {total - len(todo)} of {total} episodes reused",
               file=sys.stderr, flush=True)  # fmt: skip
-        for n in set(range(total)) - set(todo):
-            out[n] = (*store.get(calls[n][:5])[:2], 0.0)
 
     def keep(n: int, res: tuple, done: int) -> None:
         out[n] = res
