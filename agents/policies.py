@@ -151,40 +151,63 @@ def _model_file(p: PolicySpec) -> Path:
     return path
 
 
+def _run_config(p: PolicySpec) -> dict[str, Any]:
+    """The resolved training config of a learned spec: ``config.yaml`` beside a model file,
+    the ``config`` of ``ppo_scan.yaml`` for the shipped one; ``{}`` without either."""
+    path = _model_file(p)
+    if p.kind == "pretrained":
+        side = path.with_suffix(".yaml")
+        data = yaml.safe_load(side.read_text()) if side.is_file() else None
+        data, where = (data or {}).get("config") or {}, f"{side}: config"
+    else:
+        cfg = path.parent / "config.yaml"
+        data, where = (yaml.safe_load(cfg.read_text()) if cfg.is_file() else None) or {}, str(cfg)
+    if not isinstance(data, dict):
+        raise ValueError(f"{where} must be a mapping, got {data!r}")
+    return data
+
+
 def policy_env_kwargs(spec: str) -> dict[str, Any]:
-    """Env keyword arguments a spec's model was trained with (``env_kwargs`` of the
-    ``config.yaml`` beside the model file), ``{}`` for baselines or without that file."""
+    """Env keyword arguments a spec's model was trained with (``env_kwargs`` of its run
+    config, see :func:`_run_config`), ``{}`` for baselines or without that file."""
     p = parse_spec(spec)
     if not p.learned:
         return {}
-    cfg = _model_file(p).parent / "config.yaml"
-    if not cfg.is_file():
-        return {}
-    data = yaml.safe_load(cfg.read_text()) or {}
-    kwargs = data.get("env_kwargs") or {}
+    kwargs = _run_config(p).get("env_kwargs") or {}
     if not isinstance(kwargs, dict):
-        raise ValueError(f"{cfg}: env_kwargs must be a mapping, got {kwargs!r}")
+        raise ValueError(f"policy {spec!r}: env_kwargs must be a mapping, got {kwargs!r}")
     return dict(kwargs)
 
 
 # --------------------------------------------------------------------------- loading
 class SB3Policy:
-    """An SB3 model behind the policy interface (``reset`` does nothing: the models here
-    are feed-forward)."""
+    """An SB3 model behind the policy interface, called once per window.
 
-    def __init__(self, model: BaseAlgorithm, path: Path) -> None:
-        self.model, self.path = model, path
+    A model trained behind :class:`er_env.wrappers.ActionRepeat` (``action_repeat`` k in its
+    run config) decides every k-th call and holds that action in between, so on the plain
+    env it sees exactly the observations it was trained on; :meth:`reset` (episode start)
+    makes the next call a decision.
+    """
+
+    def __init__(self, model: BaseAlgorithm, path: Path, repeat: int = 1) -> None:
+        self.model, self.path, self.repeat = model, path, repeat
+        self.reset()
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        return self.model.predict(
-            observation, state=state, episode_start=episode_start, deterministic=deterministic
-        )
+        if self._held is None or self._left == 0:
+            self._held = self.model.predict(
+                observation, state=state, episode_start=episode_start, deterministic=deterministic
+            )
+            self._left = self.repeat
+        self._left -= 1
+        return self._held
 
     def reset(self) -> None:
-        pass
+        self._held: tuple[Any, Any] | None = None
+        self._left = 0
 
     def __repr__(self) -> str:
-        return f"SB3Policy({type(self.model).__name__}, {str(self.path)!r})"
+        return f"SB3Policy({type(self.model).__name__}, {str(self.path)!r}, repeat={self.repeat})"
 
 
 def _check_spaces(model: BaseAlgorithm, env: Any, spec: str) -> None:
@@ -221,7 +244,10 @@ def load_policy(spec: str, env: Any, seed: int = 0) -> Any:
     path = _model_file(p)
     model = ALGOS[p.name].load(path, device="cpu")
     _check_spaces(model, env, spec)
-    return SB3Policy(model, path)
+    repeat = _run_config(p).get("action_repeat", 1)
+    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
+        raise ValueError(f"policy {spec!r}: action_repeat {repeat!r} must be an integer >= 1")
+    return SB3Policy(model, path, repeat)
 
 
 def export_for_inference(algo: str, src: str | Path, dst: str | Path) -> Path:

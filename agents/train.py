@@ -61,7 +61,10 @@ import yaml
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "agents"
 """``<algo>.yaml`` hyper-parameter files."""
 
-ZOO_KEYS = ("policy", "features", "features_kwargs", "env_kwargs", "n_timesteps", "pretrain")
+ZOO_KEYS = (
+    "policy", "features", "features_kwargs", "env_kwargs", "n_timesteps", "pretrain",
+    "action_repeat",
+)  # fmt: skip
 """YAML keys that are not algorithm keyword arguments."""
 
 CLI_KEYS = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
@@ -165,6 +168,9 @@ def load_hyperparams(
     for key in ("policy_kwargs", "features_kwargs", "env_kwargs"):
         if not isinstance(hp.setdefault(key, {}), dict):
             raise ValueError(f"{where}.{key}: must be a mapping, got {hp[key]!r}")
+    repeat = hp.setdefault("action_repeat", 1)
+    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
+        raise ValueError(f"{where}.action_repeat: {repeat!r} must be an integer >= 1")
     if hp.get("pretrain") is not None:
         from agents.imitation import check_config
 
@@ -206,10 +212,11 @@ def make_env(
     repeat: bool,
     max_episode_steps: int | None = None,
     monitor_file: str | None = None,
+    action_repeat: int = 1,
 ):
     """One env of a run (module level, so SubprocVecEnv workers can unpickle it): torch
-    threads 1, ``gym.make`` (registering ``er_env`` in this process), scenario seeds,
-    Monitor."""
+    threads 1, ``gym.make`` (registering ``er_env`` in this process), ``ActionRepeat``
+    outside its ``TimeLimit`` when ``action_repeat`` > 1, scenario seeds, Monitor."""
     import gymnasium as gym
     import torch
     from stable_baselines3.common.monitor import Monitor
@@ -221,8 +228,12 @@ def make_env(
     kwargs = dict(env_kwargs)
     if max_episode_steps is not None:
         kwargs["max_episode_steps"] = max_episode_steps
-    env = ScenarioSeeds(gym.make(env_id, **kwargs), seeds, repeat=repeat)
-    return Monitor(env, filename=monitor_file)
+    env = gym.make(env_id, **kwargs)
+    if action_repeat > 1:
+        from er_env.wrappers import ActionRepeat
+
+        env = ActionRepeat(env, action_repeat)
+    return Monitor(ScenarioSeeds(env, seeds, repeat=repeat), filename=monitor_file)
 
 
 def _eval_callback_class():
@@ -334,7 +345,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         return functools.partial(
             make_env, args.env, env_kwargs, seeds, repeat=repeat,
             max_episode_steps=args.max_episode_steps,
-            monitor_file=str(out / "monitor" / name),
+            monitor_file=str(out / "monitor" / name), action_repeat=hp["action_repeat"],
         )  # fmt: skip
 
     def calls(n_steps: int) -> int:  # env steps over all workers -> callback calls

@@ -113,6 +113,11 @@ def _detect(argv: list[str]) -> int:
     parser.add_argument("--config", help="YAML with pipeline: and sage: sections")
     parser.add_argument("--scorer", default="chg", choices=("chg", "comb", "cs", "fft", "count"))
     parser.add_argument("--proposal", default="adaptive", choices=("adaptive", "frame", "tile"))
+    parser.add_argument(
+        "--threshold",
+        type=float,
+        help="per-window acceptance (default: the pipeline's, else the scorer's)",
+    )
     parser.add_argument("--out", default="out/detect", help="output directory")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
@@ -132,6 +137,8 @@ def _detect(argv: list[str]) -> int:
             pipe = PipelineConfig.from_yaml(args.config)
             sage = SageConfig.from_yaml(args.config)
         pipe = dataclasses.replace(pipe, proposal=args.proposal)
+        if args.threshold is not None:
+            pipe = dataclasses.replace(pipe, threshold=args.threshold)
         radar = EventRadar(
             rec.camera, pipe, sage=sage, verifier=HarmonicVerifier.pretrained(scorer=args.scorer)
         )
@@ -139,11 +146,12 @@ def _detect(argv: list[str]) -> int:
             radar, recording_windows(rec, pipe.window_us), progress=not args.no_progress
         )
         report = run.report(strata=("state", "model"))
+        confirmed = run.report(select="confirmed")
     except (RecordingError, ConfigError, ValueError) as exc:
         print(f"eventradar detect: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    write_outputs(run, report, out)
+    write_outputs(run, report, out, confirmed)
     _write_run_record(
         out,
         argv,
@@ -154,7 +162,7 @@ def _detect(argv: list[str]) -> int:
             "recording": str(args.recording),
         },
     )
-    print(paper_table(report))
+    print(paper_table(report, confirmed=confirmed))
     n_conf = sum(t.confirmed for t in run.tracks)
     print(f"\n{len(run.t_us)} windows, {n_conf} confirmed tracks; outputs in {out}/")
     return 0

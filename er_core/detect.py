@@ -33,6 +33,14 @@ PAPER_ROW = {
 TABLE_COLUMNS = ("P.3", "R.3", "F1.3", "mAP.3", "R.5", "CHR", "FN.3", "FP/win.3", "CErr", "NCE")
 
 
+SELECTIONS = {
+    "all": lambda d: True,
+    "accepted": lambda d: d.accepted,
+    "confirmed": lambda d: d.accepted and d.confirmed,
+}
+"""Which detections of a window count as the detector's output (``DetectionRun.report``)."""
+
+
 @dataclass
 class Window:
     """One decision window of input."""
@@ -89,10 +97,16 @@ class DetectionRun:
     seconds: list[float] = field(default_factory=list)  # wall time per window
     threshold: float = 0.0
 
-    def predictions(self, accepted_only: bool) -> list[WindowDetections]:
+    def predictions(self, select: str = "accepted") -> list[WindowDetections]:
+        """Per window: ``all`` verified candidates, the ``accepted`` ones (confidence at
+        the threshold), or those on a track ``confirmed`` by then (online: a track's first
+        M - 1 hits are not counted)."""
+        if select not in SELECTIONS:
+            raise ValueError(f"unknown selection {select!r} (valid: {', '.join(SELECTIONS)})")
+        keep = SELECTIONS[select]
         out = []
         for t, dets in zip(self.t_us, self.detections, strict=True):
-            sel = [d for d in dets if d.accepted or not accepted_only]
+            sel = [d for d in dets if keep(d)]
             boxes = np.array([d.bbox for d in sel], float).reshape(-1, 4)
             scores = np.array([d.confidence for d in sel], float)
             out.append(WindowDetections(t, boxes, scores))
@@ -107,15 +121,18 @@ class DetectionRun:
         *,
         strata: Sequence[str] = (),
         range_bins_m: Sequence[float] = (700, 900, 1100, 1300, 1500),
+        select: str = "accepted",
     ) -> DetectionReport:
+        """The paper's metrics of the ``select``-ed detections (see :meth:`predictions`);
+        AP always ranks every verified candidate."""
         labels = self.all_labels()
         if labels is None:
             raise ValueError("no ground-truth labels in this run: metrics need labels.csv")
         if "visible" in (labels.dtype.names or ()):
             labels = labels[labels["visible"] == 1]
         strata = [s for s in strata if s in (labels.dtype.names or ())]
-        acc = evaluate(self.predictions(True), labels, range_bins_m=range_bins_m, strata=strata)
-        allp = evaluate(self.predictions(False), labels, range_bins_m=range_bins_m, strata=strata)
+        acc = evaluate(self.predictions(select), labels, range_bins_m=range_bins_m, strata=strata)
+        allp = evaluate(self.predictions("all"), labels, range_bins_m=range_bins_m, strata=strata)
         # AP ranks every verified candidate; the rest use the accepted detections
         for key in ("mAP.3", "mAP.5"):
             acc.overall[key] = allp.overall[key]
@@ -142,7 +159,7 @@ class DetectionRun:
         if scores.size == 0:
             return []
         out = []
-        allp = self.predictions(False)
+        allp = self.predictions("all")
         for thr in np.unique(np.quantile(scores, np.linspace(0, 1, n))):
             wins = [
                 WindowDetections(w.t_us, w.boxes[w.scores >= thr], w.scores[w.scores >= thr])
@@ -174,8 +191,14 @@ def detect_windows(
     return run
 
 
-def paper_table(report: DetectionReport, *, with_paper: bool = True) -> str:
-    """Markdown table in the paper's columns: overall (+ the paper's row) and per range bin."""
+def paper_table(
+    report: DetectionReport,
+    *,
+    with_paper: bool = True,
+    confirmed: DetectionReport | None = None,
+) -> str:
+    """Markdown table in the paper's columns: overall (+ the paper's row, + the detections
+    on confirmed tracks when given) and per range bin."""
     cols = TABLE_COLUMNS
     lines = ["| | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 1)]
 
@@ -186,6 +209,8 @@ def paper_table(report: DetectionReport, *, with_paper: bool = True) -> str:
         lines.append(f"| {name} | " + " | ".join(fmt(m.get(c)) for c in cols) + " |")
 
     row("EventRadar (ours, overall)", report.overall)
+    if confirmed is not None:
+        row("EventRadar (ours, confirmed tracks)", confirmed.overall)
     if with_paper:
         row("EventRadar (paper, field data)", PAPER_ROW)
     for name, m in report.by_range.items():
@@ -193,21 +218,29 @@ def paper_table(report: DetectionReport, *, with_paper: bool = True) -> str:
     for key, groups in report.by_stratum.items():
         for g, m in groups.items():
             row(f"ours, {key}={g}", m)
+    if confirmed is not None:
+        for name, m in confirmed.by_range.items():
+            row(f"ours, confirmed tracks, {name}", m)
     return "\n".join(lines)
 
 
-def write_outputs(run: DetectionRun, report: DetectionReport, out: Path) -> None:
+def write_outputs(
+    run: DetectionRun,
+    report: DetectionReport,
+    out: Path,
+    confirmed: DetectionReport | None = None,
+) -> None:
     """detections.csv, table.md, table.csv, tracks.csv and detect.png under ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "detections.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t_us", "x0", "y0", "x1", "y1", "az_rad", "el_rad", "freq_hz",
-                    "confidence", "support", "accepted", "track_id"])  # fmt: skip
+                    "confidence", "support", "accepted", "track_id", "confirmed"])  # fmt: skip
         for dets in run.detections:
             for d in dets:
                 w.writerow([d.t_us, *d.bbox, f"{d.az_rad:.7f}", f"{d.el_rad:.7f}",
                             f"{d.freq_hz:.3f}", f"{d.confidence:.4f}", d.support,
-                            int(d.accepted), d.track_id])  # fmt: skip
+                            int(d.accepted), d.track_id, int(d.confirmed)])  # fmt: skip
     with open(out / "tracks.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["track_id", "first_seen_us", "confirmed_us", "last_seen_us", "az_rad",
@@ -216,13 +249,17 @@ def write_outputs(run: DetectionRun, report: DetectionReport, out: Path) -> None
             w.writerow([t.track_id, t.first_seen_us, -1 if t.confirmed_us is None else
                         t.confirmed_us, t.last_seen_us, f"{t.az_rad:.7f}", f"{t.el_rad:.7f}",
                         f"{t.freq_hz:.3f}", t.n_hits])  # fmt: skip
-    (out / "table.md").write_text(paper_table(report) + "\n")
+    (out / "table.md").write_text(paper_table(report, confirmed=confirmed) + "\n")
     with open(out / "table.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["slice", *TABLE_COLUMNS])
         w.writerow(["overall", *[report.overall.get(c, "") for c in TABLE_COLUMNS]])
         for name, m in report.by_range.items():
             w.writerow([name, *[m.get(c, "") for c in TABLE_COLUMNS]])
+        if confirmed is not None:
+            w.writerow(["confirmed", *[confirmed.overall.get(c, "") for c in TABLE_COLUMNS]])
+            for name, m in confirmed.by_range.items():
+                w.writerow([f"confirmed {name}", *[m.get(c, "") for c in TABLE_COLUMNS]])
     plot_report(run, report, out / "detect.png")
 
 

@@ -9,8 +9,18 @@ of a detection come from SAGE's support, the frequency and confidence from CHG-L
 the frequency evidence never moves the box. Every candidate becomes a ``Detection`` with its
 confidence (so AP can rank them); those at or above the verifier's threshold are *accepted*
 and feed the tracker. A track is confirmed when it was accepted in at least M of its last N
-windows with consistent bearings (a gate in degrees on the sphere); its cells are then
-protected in the scene memory so that a hovering drone is never absorbed into the background.
+windows with consistent bearings (a gate in degrees on the sphere) *and* consistent
+frequencies (M of those hits within ``freq_tol`` of one another's fundamental); its cells are
+then protected in the scene memory so that a hovering drone is never absorbed into the
+background.
+
+Why frequency consistency: at 1-1.5 km a drone's single-window confidence barely clears
+clutter's (Scan-v0 validation logs: drone median 1.0-1.1, the best clutter candidates p99
+1.6), so a per-window threshold that keeps bearing-only M-of-N tracks clean (2.0) confirms
+drones only inside ~1 km. A rotor's blade-pass frequency is stable over a second (rotor
+speed wanders ~1 %), while the peak a clutter ROI happens to show falls anywhere in the
+40-800 Hz band: requiring M agreeing fundamentals is a far stronger test than M hits, and
+lets the per-window threshold drop (see ``docs/env.md`` for the measured trade-off).
 A frequency gate at proposal time exists only for the ablation (``frequency_gate_hz``).
 """
 
@@ -48,6 +58,7 @@ class TrackerConfig:
     confirm_m: int = 3  # accepted windows needed ...
     confirm_n: int = 5  # ... among the last N windows of a track
     gate_deg: float = 0.15  # bearing consistency gate between consecutive hits [deg]
+    freq_tol: float = 0.03  # M hits' fundamentals within this fraction of one another; 0: off
     timeout_us: int = 1_000_000  # a track not hit for this long is dropped [us]
     protect_radius_px: float = 12.0  # protected memory disc around a confirmed track [px]
     protect_hold_us: int = 2_000_000  # protection lasts this long past the last hit [us]
@@ -57,6 +68,8 @@ class TrackerConfig:
             raise ValueError(
                 f"need 1 <= confirm_m <= confirm_n, got {self.confirm_m}, {self.confirm_n}"
             )
+        if not 0.0 <= self.freq_tol < 1.0:
+            raise ValueError(f"freq_tol={self.freq_tol} must be in [0, 1)")
 
 
 @dataclass(frozen=True)
@@ -86,6 +99,7 @@ class Detection:
     support: int  # ROI events
     accepted: bool = False  # confidence >= threshold
     track_id: int = -1  # the track it updated (accepted detections only)
+    confirmed: bool = False  # that track is confirmed as of this window
 
 
 @dataclass
@@ -98,7 +112,7 @@ class Track:
     az_rad: float
     el_rad: float
     freq_hz: float
-    hits: deque = field(default_factory=deque)  # recent windows: True = accepted hit
+    hits: deque = field(default_factory=deque)  # recent windows: hit's freq [Hz], None = miss
     n_hits: int = 0
     confirmed_us: int | None = None  # time of the window that confirmed it
 
@@ -119,8 +133,18 @@ def angular_distance_rad(az1: float, el1: float, az2: float, el2: float) -> floa
     return float(angular_distances_rad(az1, el1, az2, el2))
 
 
+def agreeing_hits(freqs: np.ndarray, tol: float) -> np.ndarray:
+    """The largest set of fundamentals within ``tol`` (relative) of one of them (a bool
+    mask over ``freqs``); ``tol`` 0 counts every hit."""
+    if tol == 0.0 or freqs.size == 0:
+        return np.ones(freqs.size, bool)
+    near = np.abs(freqs[None, :] - freqs[:, None]) <= tol * freqs[:, None]
+    return near[int(np.argmax(near.sum(axis=1)))]
+
+
 class Tracker:
-    """M-of-N confirmation with bearing gating (nearest track within the gate)."""
+    """M-of-N confirmation with bearing gating (nearest track within the gate) and, with
+    ``freq_tol`` > 0, frequency consistency of the M hits."""
 
     def __init__(self, config: TrackerConfig | None = None) -> None:
         self.cfg = config or TrackerConfig()
@@ -136,6 +160,7 @@ class Tracker:
         cfg = self.cfg
         gate = math.radians(cfg.gate_deg)
         hit_ids: set[int] = set()
+        hit_freq: dict[int, float] = {}
         live = list(self.tracks.values())
         n = len(live)
         az = np.empty(n + len(accepted))  # track bearings, grown by the tracks born here
@@ -160,7 +185,11 @@ class Tracker:
                 self.tracks[best.track_id] = best
                 live.append(best)
                 k, n = n, n + 1
-            best.az_rad, best.el_rad, best.freq_hz = det.az_rad, det.el_rad, det.freq_hz
+            best.az_rad, best.el_rad = det.az_rad, det.el_rad
+            hit_freq[best.track_id] = det.freq_hz
+            drift = abs(det.freq_hz - best.freq_hz)
+            if not best.confirmed or cfg.freq_tol == 0 or drift <= cfg.freq_tol * best.freq_hz:
+                best.freq_hz = det.freq_hz  # a confirmed track follows its own rotor line
             az[k], el[k] = det.az_rad, det.el_rad
             best.last_seen_us = t_us
             det.track_id = best.track_id
@@ -169,13 +198,17 @@ class Tracker:
         for tid in list(self.tracks):
             tr = self.tracks[tid]
             hit = tid in hit_ids
-            tr.hits.append(hit)
+            tr.hits.append(hit_freq.get(tid))
             tr.n_hits += int(hit)
             while len(tr.hits) > cfg.confirm_n:
                 tr.hits.popleft()
-            if not tr.confirmed and sum(tr.hits) >= cfg.confirm_m:
-                tr.confirmed_us = t_us
-                newly.append(tr)
+            if not tr.confirmed:
+                freqs = np.array([f for f in tr.hits if f is not None])
+                agree = agreeing_hits(freqs, cfg.freq_tol)
+                if agree.sum() >= cfg.confirm_m:
+                    tr.confirmed_us = t_us
+                    tr.freq_hz = float(np.median(freqs[agree]))
+                    newly.append(tr)
             if t_us - tr.last_seen_us > cfg.timeout_us:
                 self.ended.append(self.tracks.pop(tid))
         return newly
@@ -276,6 +309,9 @@ class EventRadar:
                 )
             )
         self._track(t_ref, [d for d in dets if d.accepted])
+        live = self.tracker.tracks
+        for d in dets:
+            d.confirmed = d.track_id in live and live[d.track_id].confirmed
         return dets
 
     def _track(self, t_us: int | None, accepted: list[Detection]) -> None:

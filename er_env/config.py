@@ -100,7 +100,8 @@ class BackendConfig:
 class DetectorConfig:
     pipeline: str = "default"  # configs/pipeline/<name>.yaml (its sage section)
     cell_deg: float = 0.03  # SAGE fine cell at binning 1; scaled with the binning [deg]
-    threshold: float | None = 2.0  # per-window acceptance; None: the verifier's own [-]
+    threshold: float | None = 1.2  # per-window acceptance; None: the verifier's own [-]
+    freq_tol: float = 0.03  # confirmation: M hits' fundamentals agree to this fraction [-]
 
 
 @dataclass(frozen=True)

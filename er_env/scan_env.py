@@ -156,7 +156,8 @@ class ScanEnv(gym.Env):
 
     * v0: initial version (issue 6); provisional until that issue closes (before any
       result was published: the detector's per-window threshold became 2.0, the latency
-      decay 30 s and the slew cost 1e-4 per degree).
+      decay 30 s and the slew cost 1e-4 per degree; then tracks confirm only on agreeing
+      fundamentals, ``detector.freq_tol`` 0.03, with the per-window threshold at 1.2).
 
     Version rule: any change that can alter an episode for a given seed and action
     sequence (scenario, task, reward weights, observation content or scaling, detector
@@ -257,8 +258,12 @@ class ScanEnv(gym.Env):
             field_el_deg=cfg.field.el_deg,
             coarse_deg=cfg.field.cell_deg,
         )
+        base = PipelineConfig()
         pipe = dataclasses.replace(
-            PipelineConfig(), window_us=cfg.window_us, threshold=cfg.detector.threshold
+            base,
+            window_us=cfg.window_us,
+            threshold=cfg.detector.threshold,
+            tracker=dataclasses.replace(base.tracker, freq_tol=cfg.detector.freq_tol),
         )
         return EventRadar(
             camera,

@@ -35,9 +35,11 @@ backend:
 detector:
   pipeline: default            # configs/pipeline/<name>.yaml (sage section)
   cell_deg: 0.03               # SAGE fine cell at 1280x720, scaled with binning [deg]
-  threshold: 2.0               # per-window acceptance (the verifier's single-window 1 % FPR
-                               # point is 3.62; 3-of-5 confirmation in a 0.15 deg gate keeps
-                               # false tracks rare at 2.0, see docs/env.md) [-]
+  threshold: 1.2               # per-window acceptance (the verifier's single-window 1 % FPR
+                               # point is 3.62); a track is confirmed by 3 of 5 windows inside
+                               # a 0.15 deg gate whose fundamentals agree to freq_tol, which
+                               # keeps false tracks rare at 1.2 (see docs/env.md) [-]
+  freq_tol: 0.03               # relative agreement of the confirming hits' frequencies [-]
 
 action:
   type: discrete_grid          # discrete_grid | continuous | sector

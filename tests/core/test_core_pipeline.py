@@ -5,9 +5,9 @@ import pytest
 from er_core.pipeline import Detection, Tracker, TrackerConfig, angular_distance_rad
 
 
-def det(az_deg, el_deg=2.0, conf=10.0):
+def det(az_deg, el_deg=2.0, conf=10.0, freq=120.0):
     return Detection(
-        (0, 0, 4, 4), math.radians(az_deg), math.radians(el_deg), 0, 120.0, conf, 50, accepted=True
+        (0, 0, 4, 4), math.radians(az_deg), math.radians(el_deg), 0, freq, conf, 50, accepted=True
     )
 
 
@@ -51,6 +51,40 @@ def test_two_targets_one_window_and_timeout():
 def test_tracker_config_is_checked():
     with pytest.raises(ValueError, match="need 1 <= confirm_m <= confirm_n"):
         TrackerConfig(confirm_m=4, confirm_n=3)
+    with pytest.raises(ValueError, match=r"freq_tol=1\.5 must be in"):
+        TrackerConfig(freq_tol=1.5)
+
+
+def confirm_window(freqs, tol):
+    """Window index at which one bearing-consistent hit sequence confirms (None: never)."""
+    tr = Tracker(TrackerConfig(confirm_m=3, confirm_n=5, gate_deg=0.15, freq_tol=tol))
+    for k, f in enumerate(freqs):
+        if tr.update(k * 100_000, [det(1.0, freq=f)]):
+            return k
+    return None
+
+
+def test_frequency_consistency_confirms_on_agreeing_fundamentals_only():
+    # a rotor line wandering by < 1 %: confirmed at the third hit, at the median frequency
+    assert confirm_window([190.0, 191.5, 189.0], 0.03) == 2
+    # clutter: a peak anywhere in the band each window never confirms ...
+    assert confirm_window([190.0, 420.0, 77.0, 610.0, 250.0, 333.0], 0.03) is None
+    # ... nor does an octave jump (380 is not 190) until three agreeing hits are in the window
+    assert confirm_window([190.0, 380.0, 191.0, 380.0, 189.0], 0.03) == 4
+    # tol 0 is the bearing-only M-of-N rule
+    assert confirm_window([190.0, 420.0, 77.0], 0.0) == 2
+
+
+def test_confirmed_track_reports_the_agreeing_frequency_and_follows_its_line():
+    tr = Tracker(TrackerConfig(confirm_m=3, confirm_n=5, gate_deg=0.15, freq_tol=0.03))
+    for k, f in enumerate([190.0, 560.0, 192.0, 188.0]):
+        tr.update(k * 100_000, [det(1.0, freq=f)])
+    (track,) = tr.all_tracks()
+    assert track.confirmed_us == 300_000 and track.freq_hz == 190.0  # median of 190, 192, 188
+    tr.update(400_000, [det(1.0, freq=95.0)])  # a sub-harmonic read-out does not move it
+    assert track.freq_hz == 190.0
+    tr.update(500_000, [det(1.0, freq=193.0)])
+    assert track.freq_hz == 193.0
 
 
 def test_regression_split_support_in_one_window_does_not_start_a_duplicate_track():
@@ -59,3 +93,19 @@ def test_regression_split_support_in_one_window_does_not_start_a_duplicate_track
     tr.update(100_000, [det(1.01, conf=9.0), det(1.04, conf=5.0)])
     (track,) = tr.all_tracks()
     assert track.confirmed and track.n_hits == 2
+
+
+def test_detection_run_selects_all_accepted_or_confirmed_detections():
+    from er_core.detect import DetectionRun
+
+    a = det(1.0, conf=5.0)
+    b = det(1.0, conf=5.0)
+    b.confirmed = True
+    c = Detection((0, 0, 4, 4), 0.0, 0.0, 0, 120.0, 0.5, 50)  # verified, not accepted
+    run = DetectionRun(detections=[[a, c], [b, c]], labels=[None, None], t_us=[0, 100_000])
+    counts = {
+        s: [len(w.scores) for w in run.predictions(s)] for s in ("all", "accepted", "confirmed")
+    }
+    assert counts == {"all": [2, 2], "accepted": [1, 1], "confirmed": [0, 1]}
+    with pytest.raises(ValueError, match="unknown selection 'tracked'"):
+        run.predictions("tracked")

@@ -46,6 +46,10 @@ def test_one_hovering_drone_gives_one_confirmed_track_at_its_bearing_and_blade_p
     assert math.degrees(math.hypot((track.az_rad - az) * math.cos(el), track.el_rad - el)) < 0.05
     assert track.freq_hz == pytest.approx(blade_hz, rel=0.03)
     assert len(run.tracks) == 1  # no duplicate or spurious tentative tracks
+    # its detections carry `confirmed` from the confirming window on
+    flags = [(t, d.confirmed) for t, ds in zip(run.t_us, run.detections, strict=True) for d in ds
+             if d.track_id == track.track_id]  # fmt: skip
+    assert len(flags) >= 3 and all(c == (t >= track.confirmed_us) for t, c in flags)
 
 
 def test_no_confirmed_track_without_a_drone_among_birds_kites_and_aircraft(verifier):
