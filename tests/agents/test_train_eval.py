@@ -534,3 +534,44 @@ def test_export_keeps_the_weights_and_the_shipped_policy_loads(tmp_path):
     assert scan.action_space.contains(pol.predict(obs)[0])
     assert PRETRAINED_PATH.stat().st_size < 3_000_000
     scan.close()
+
+
+class _Counter:
+    """A stand-in model: its n-th predict returns action n."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        self.calls += 1
+        return np.int64(self.calls), None
+
+
+def test_a_repeat_policy_decides_every_kth_window_and_reset_starts_a_decision():
+    pol = SB3Policy(_Counter(), Path("m.zip"), repeat=3)
+    assert [int(pol.predict(None)[0]) for _ in range(7)] == [1, 1, 1, 2, 2, 2, 3]
+    pol.reset()
+    assert int(pol.predict(None)[0]) == 4
+    once = SB3Policy(_Counter(), Path("m.zip"))
+    assert [int(once.predict(None)[0]) for _ in range(3)] == [1, 2, 3]
+
+
+def test_action_repeat_is_read_from_the_run_config_and_checked(tmp_path):
+    from stable_baselines3 import PPO
+
+    env = _make(10)
+    PPO("MultiInputPolicy", env, n_steps=8, batch_size=8, seed=0, device="cpu").save(
+        tmp_path / "model.zip"
+    )
+    spec = f"ppo:{tmp_path / 'model.zip'}"
+    assert load_policy(spec, env).repeat == 1  # no config.yaml beside it
+    (tmp_path / "config.yaml").write_text("action_repeat: 4\nenv_kwargs: {}\n")
+    assert load_policy(spec, env).repeat == 4
+    (tmp_path / "config.yaml").write_text("action_repeat: 0\n")
+    with pytest.raises(ValueError, match="action_repeat 0 must be an integer >= 1"):
+        load_policy(spec, env)
+    conf = tmp_path / "ppo.yaml"
+    conf.write_text("default: {policy: MultiInputPolicy, action_repeat: 2.5}\n")
+    with pytest.raises(ValueError, match=r"\.action_repeat: 2\.5 must be an integer >= 1"):
+        train.load_hyperparams("ppo", ENV, conf=conf)
+    env.close()
