@@ -181,21 +181,40 @@ def policy_env_kwargs(spec: str) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- loading
 class SB3Policy:
-    """An SB3 model behind the policy interface, called once per window.
+    """An SB3 model behind the policy interface (``reset`` does nothing: the models here
+    are feed-forward)."""
 
-    A model trained behind :class:`er_env.wrappers.ActionRepeat` (``action_repeat`` k in its
-    run config) decides every k-th call and holds that action in between, so on the plain
-    env it sees exactly the observations it was trained on; :meth:`reset` (episode start)
-    makes the next call a decision.
+    def __init__(self, model: BaseAlgorithm, path: Path) -> None:
+        self.model, self.path = model, path
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return self.model.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+
+    def reset(self) -> None:
+        pass
+
+    def __repr__(self) -> str:
+        return f"SB3Policy({type(self.model).__name__}, {str(self.path)!r})"
+
+
+class HeldPolicy:
+    """Any policy deciding every ``repeat``-th window and holding that action in between:
+    the per-window form of :class:`er_env.wrappers.ActionRepeat`. A model trained behind
+    that wrapper (``action_repeat`` in its run config), or a baseline spec with
+    ``repeat=k``, plays the plain env this way and sees exactly the observations it would
+    see behind the wrapper. :meth:`reset` (episode start) makes the next call a decision.
     """
 
-    def __init__(self, model: BaseAlgorithm, path: Path, repeat: int = 1) -> None:
-        self.model, self.path, self.repeat = model, path, repeat
-        self.reset()
+    def __init__(self, policy: Any, repeat: int) -> None:
+        self.policy, self.repeat = policy, _repeat(repeat, f"{policy!r}")
+        self._held: tuple[Any, Any] | None = None
+        self._left = 0
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         if self._held is None or self._left == 0:
-            self._held = self.model.predict(
+            self._held = self.policy.predict(
                 observation, state=state, episode_start=episode_start, deterministic=deterministic
             )
             self._left = self.repeat
@@ -203,11 +222,23 @@ class SB3Policy:
         return self._held
 
     def reset(self) -> None:
-        self._held: tuple[Any, Any] | None = None
-        self._left = 0
+        self._held, self._left = None, 0
+        if hasattr(self.policy, "reset"):
+            self.policy.reset()
+
+    def __getattr__(self, name: str) -> Any:  # the inner policy's attributes (model, path)
+        if name == "policy":
+            raise AttributeError(name)
+        return getattr(self.policy, name)
 
     def __repr__(self) -> str:
-        return f"SB3Policy({type(self.model).__name__}, {str(self.path)!r}, repeat={self.repeat})"
+        return f"HeldPolicy({self.policy!r}, repeat={self.repeat})"
+
+
+def _repeat(value: Any, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{where}: action_repeat {value!r} must be an integer >= 1")
+    return value
 
 
 def _check_spaces(model: BaseAlgorithm, env: Any, spec: str) -> None:
@@ -237,17 +268,19 @@ def load_policy(spec: str, env: Any, seed: int = 0) -> Any:
     p = parse_spec(spec)
     if p.kind == "baseline":
         cls = _baselines()[p.name]
+        kwargs = dict(p.kwargs)
+        repeat = _repeat(kwargs.pop("repeat", 1), f"policy {spec!r}")
         try:
-            return cls(env, seed=seed, **dict(p.kwargs))
+            policy = cls(env, seed=seed, **kwargs)
         except TypeError as exc:
             raise ValueError(f"policy {spec!r}: {exc}") from exc
-    path = _model_file(p)
-    model = ALGOS[p.name].load(path, device="cpu")
-    _check_spaces(model, env, spec)
-    repeat = _run_config(p).get("action_repeat", 1)
-    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
-        raise ValueError(f"policy {spec!r}: action_repeat {repeat!r} must be an integer >= 1")
-    return SB3Policy(model, path, repeat)
+    else:
+        path = _model_file(p)
+        model = ALGOS[p.name].load(path, device="cpu")
+        _check_spaces(model, env, spec)
+        policy = SB3Policy(model, path)
+        repeat = _repeat(_run_config(p).get("action_repeat", 1), f"policy {spec!r}")
+    return HeldPolicy(policy, repeat) if repeat > 1 else policy
 
 
 def export_for_inference(algo: str, src: str | Path, dst: str | Path) -> Path:

@@ -24,7 +24,7 @@ import yaml
 import er_env
 from agents import evaluate as ev
 from agents import policies, seeding, train
-from agents.policies import PolarGridExtractor, SB3Policy, load_policy, parse_spec
+from agents.policies import HeldPolicy, PolarGridExtractor, SB3Policy, load_policy, parse_spec
 
 ENV = "EventRadar/ScanEasy-Fast-v0"
 EVENTRADAR = str(Path(sys.executable).with_name("eventradar"))
@@ -547,13 +547,21 @@ class _Counter:
         return np.int64(self.calls), None
 
 
-def test_a_repeat_policy_decides_every_kth_window_and_reset_starts_a_decision():
-    pol = SB3Policy(_Counter(), Path("m.zip"), repeat=3)
+def test_a_held_policy_decides_every_kth_window_and_reset_starts_a_decision():
+    pol = HeldPolicy(_Counter(), 3)
     assert [int(pol.predict(None)[0]) for _ in range(7)] == [1, 1, 1, 2, 2, 2, 3]
     pol.reset()
-    assert int(pol.predict(None)[0]) == 4
-    once = SB3Policy(_Counter(), Path("m.zip"))
-    assert [int(once.predict(None)[0]) for _ in range(3)] == [1, 2, 3]
+    assert int(pol.predict(None)[0]) == 4 and pol.calls == 4  # attributes of the inner one
+    with pytest.raises(ValueError, match="action_repeat 0 must be an integer >= 1"):
+        HeldPolicy(_Counter(), 0)
+
+
+def test_baseline_specs_take_repeat():
+    env = _make(10)
+    pol = load_policy("raster:dwell_steps=1,repeat=6", env)
+    assert isinstance(pol, HeldPolicy) and pol.repeat == 6 and pol.dwell_steps == 1
+    assert not isinstance(load_policy("raster", env), HeldPolicy)
+    env.close()
 
 
 def test_action_repeat_is_read_from_the_run_config_and_checked(tmp_path):
@@ -564,9 +572,10 @@ def test_action_repeat_is_read_from_the_run_config_and_checked(tmp_path):
         tmp_path / "model.zip"
     )
     spec = f"ppo:{tmp_path / 'model.zip'}"
-    assert load_policy(spec, env).repeat == 1  # no config.yaml beside it
+    assert isinstance(load_policy(spec, env), SB3Policy)  # no config.yaml beside it
     (tmp_path / "config.yaml").write_text("action_repeat: 4\nenv_kwargs: {}\n")
-    assert load_policy(spec, env).repeat == 4
+    held = load_policy(spec, env)
+    assert isinstance(held, HeldPolicy) and held.repeat == 4 and isinstance(held.policy, SB3Policy)
     (tmp_path / "config.yaml").write_text("action_repeat: 0\n")
     with pytest.raises(ValueError, match="action_repeat 0 must be an integer >= 1"):
         load_policy(spec, env)
