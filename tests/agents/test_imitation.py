@@ -60,7 +60,7 @@ def test_cloning_fits_the_expert():
     policy, kwargs = model_kwargs({**hp, "n_steps": 16, "batch_size": 16})
     model = PPO(policy, vec, seed=0, device="cpu", **kwargs)
     before = model.policy.predict(demo.obs, deterministic=True)[0]
-    cfg = {**DEFAULTS, "epochs": 60, "batch_size": 8, "learning_rate": 3.0e-3}
+    cfg = {**DEFAULTS, "epochs": 100, "batch_size": 8, "learning_rate": 3.0e-3}
     fit = clone(model, demo, cfg, seed=0)
     vec.close()
     after = model.policy.predict(demo.obs, deterministic=True)[0]
