@@ -507,6 +507,11 @@ class GreedyPolicy(ScanPolicy):
         cooldown_steps: windows a rejected bearing stays ignored.
         still_deg: largest gimbal motion between two observations whose window may
             start a new candidate [deg].
+        still_rate_deg_s: > 0: a window after more motion still counts as still when the
+            gimbal's end-of-window rate is below this [deg/s]. For a policy that observes
+            every k-th window (``repeat=k``, or behind ``er_env.wrappers.ActionRepeat``),
+            whose observations are k windows apart: the motion between them says nothing
+            about the last window, which a slew of less than k - 1 windows leaves still.
     """
 
     name = "greedy"
@@ -523,6 +528,7 @@ class GreedyPolicy(ScanPolicy):
         match_deg: float = 1.5,
         cooldown_steps: int = 50,
         still_deg: float = 0.5,
+        still_rate_deg_s: float = 0.0,
     ) -> None:
         self.dwell_steps = _positive_int("dwell_steps", dwell_steps)
         self.patience = _positive_int("patience", patience)
@@ -532,10 +538,11 @@ class GreedyPolicy(ScanPolicy):
             raise ValueError(f"{min_confidence=} must be in [0, 1)")
         if match_deg <= 0:
             raise ValueError(f"{match_deg=} must be > 0")
-        if still_deg < 0:
-            raise ValueError(f"{still_deg=} must be >= 0")
+        if still_deg < 0 or still_rate_deg_s < 0:
+            raise ValueError(f"{still_deg=} and {still_rate_deg_s=} must be >= 0")
         self.min_confidence, self.match_rad = float(min_confidence), math.radians(match_deg)
         self.still_rad = math.radians(still_deg)
+        self.still_rate = math.radians(still_rate_deg_s)
         super().__init__(env, seed=seed)
 
     def _build(self) -> None:
@@ -663,9 +670,13 @@ class GreedyPolicy(ScanPolicy):
 
     def _still(self, obs: dict[str, np.ndarray]) -> bool:
         """Whether the gimbal moved less than ``still_deg`` over the observed window."""
-        now = self.bearing(*obs["gimbal"][:2])
+        g = obs["gimbal"]
+        now = self.bearing(*g[:2])
         prev, self._gimbal = self._gimbal, now
-        return prev is None or self._distance(now, prev) <= self.still_rad
+        if prev is None or self._distance(now, prev) <= self.still_rad:
+            return True
+        rate = math.hypot(float(g[2]), float(g[3])) * self.env.observation.max_rate
+        return self.still_rate > 0 and rate <= self.still_rate
 
     @staticmethod
     def _distance(a: tuple[float, float], b: tuple[float, float]) -> float:

@@ -10,7 +10,9 @@
 #                   (SB3's CombinedExtractor: every key flattened into the MLP)
 #   features_kwargs keyword arguments of PolarGridExtractor (channels, grid_dim)
 #   env_kwargs      keyword arguments of gym.make(env_id, ...), e.g. {action: continuous}
-#   n_timesteps     default of --steps [env steps]
+#   n_timesteps     default of --steps [agent steps: decisions]
+#   action_repeat   windows per decision (er_env.wrappers.ActionRepeat; evaluation holds
+#                   the model's action as long, agents.policies.HeldPolicy); default 1
 default:
   policy: MultiInputPolicy
   features: cnn
@@ -36,13 +38,23 @@ EventRadar/Scan-Fast-v0:
 EventRadar/ScanHard-Fast-v0:
   n_steps: 128
 
-# The leaderboard task: behaviour cloning from the greedy heuristic first (agents.imitation),
-# then a short PPO phase at a small step size (docs/benchmark.md: the resulting policy stares
-# at one tile; a 1e-4, 40k-step run stopped at ~9k steps looked the same in its returns).
+# The leaderboard task: one decision per 600 ms (action_repeat 6, what the raster dwells per
+# tile), behaviour cloning from the greedy heuristic at those decision points (its counters
+# in decisions: one decision per tile, a candidate rejected when missing at one decision,
+# at most 4 decisions on one, a rejected bearing ignored for 9), then PPO. Per-window
+# cloning (previous version) learnt "stay on the current tile": 5 of 6 of greedy's
+# per-window actions repeat the last one (docs/benchmark.md).
 EventRadar/Scan-v0:
-  n_timesteps: 4096
-  n_steps: 512
+  action_repeat: 6
+  n_timesteps: 3072         # [decisions] = 18,432 windows
+  n_steps: 256              # per env [decisions]: 2 x 256 a rollout
   batch_size: 128
-  learning_rate: 3.0e-5
+  gamma: 0.95               # per 600 ms decision: a horizon of ~12 s
+  learning_rate: 1.0e-4
   ent_coef: 0.001
-  pretrain: {expert: greedy, steps: 6000, epochs: 10, batch_size: 128, learning_rate: 1.0e-3}
+  pretrain:
+    expert: "greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9"
+    steps: 2000             # [decisions] over both workers
+    epochs: 20
+    batch_size: 128
+    learning_rate: 1.0e-3

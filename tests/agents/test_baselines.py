@@ -409,6 +409,21 @@ def test_greedy_takes_no_new_candidate_from_a_slewing_window(env):
     assert int(policy.predict(moved)[0]) == 13  # still: it is
 
 
+def test_greedy_with_a_still_rate_trusts_a_window_that_ended_at_rest(env):
+    """Observations k windows apart (repeat=k): moved since the last one, but the gimbal
+    came to rest inside the held windows -> the table is trusted; still slewing -> not."""
+    u = env.unwrapped
+    max_rate = u.observation.max_rate
+    for rate_deg_s, want in ((0.3, 13), (20.0, 3)):
+        obs = zero_obs(env)
+        obs["memory"][SINCE] = 1.0
+        policy = GreedyPolicy(env, seed=0, still_rate_deg_s=2.0)
+        policy.predict(with_gimbal({k: v.copy() for k, v in obs.items()}, env, *u.action.centre(0)))
+        moved = with_gimbal(with_candidate(obs, env, 20.0, 5.0), env, *u.action.centre(13))
+        moved["gimbal"][2] = math.radians(rate_deg_s) / max_rate
+        assert int(policy.predict(moved)[0]) == want, rate_deg_s
+
+
 # ----------------------------------------------------------------------------- oracle
 @pytest.mark.parametrize("kind", ["discrete_grid", "continuous"])
 def test_oracle_points_at_the_drone(env, cont_env, kind):
