@@ -109,6 +109,8 @@ def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[
     obs, info = env.reset(seed=seed)
     if hasattr(policy, "reset"):
         policy.reset()
+    if hasattr(policy, "seed_episode"):  # a sampling policy: reproducible per scenario seed
+        policy.seed_episode(seed)
     seen: set[int] = set()
     breach_us: dict[int, int] = {}
     false_sectors: Counter[str] = Counter()

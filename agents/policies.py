@@ -9,7 +9,13 @@ A *policy spec* is one of
   YAML scalars: ints, floats, booleans; never evaluated as Python);
 * ``pretrained``: the PPO model shipped in ``agents/pretrained/ppo_scan.zip``;
 * ``ALGO:PATH`` with ALGO in :data:`ALGOS`: an SB3 model file, e.g.
-  ``ppo:runs/x/model.zip`` (what ``eventradar train`` writes).
+  ``ppo:runs/x/model.zip`` (what ``eventradar train`` writes);
+* either learned form with ``stochastic=true`` after a comma (``pretrained:stochastic=true``,
+  ``ppo:runs/x/model.zip,stochastic=true``): actions sampled from the policy's
+  distribution instead of its mode, torch's generator seeded by the scenario seed at every
+  episode start (reproducible; RL Zoo's ``--stochastic``). A cloned policy whose
+  distribution over tiles is flat-ish can have a degenerate mode (always the current tile)
+  while its samples play like the expert.
 
 Every loaded policy has SB3's ``predict(obs, state=None, episode_start=None,
 deterministic=True)`` and a ``reset()`` called at the start of each episode. A model's env
@@ -58,7 +64,7 @@ class PolicySpec:
     kind: str
     name: str  # baseline name, or the algorithm
     path: Path | None = None  # sb3 / pretrained: the model file
-    kwargs: tuple[tuple[str, Any], ...] = ()  # baseline keyword arguments
+    kwargs: tuple[tuple[str, Any], ...] = ()  # baseline / learned keyword arguments
 
     @property
     def learned(self) -> bool:
@@ -94,22 +100,35 @@ def parse_spec(spec: str) -> PolicySpec:
     head = head.strip()
     if head.lower() in ALGOS:
         head = head.lower()
-    if text == "pretrained":
-        return PolicySpec(text, "pretrained", "ppo", PRETRAINED_PATH)
+    if head == "pretrained":
+        kwargs = _learned_kwargs(spec, _kwargs(spec, rest) if sep else ())
+        return PolicySpec(text, "pretrained", "ppo", PRETRAINED_PATH, kwargs)
     if head in ALGOS:
-        if not rest.strip():
+        path, _, extra = rest.partition(",")
+        if not path.strip():
             raise ValueError(f"policy {spec!r}: {head}:PATH needs a model file path")
-        return PolicySpec(text, "sb3", head, Path(rest.strip()).expanduser())
+        kwargs = _learned_kwargs(spec, _kwargs(spec, extra) if extra else ())
+        return PolicySpec(text, "sb3", head, Path(path.strip()).expanduser(), kwargs)
     if head in BASELINE_NAMES:
-        kwargs = []
-        if sep:
-            for item in rest.split(","):
-                key, eq, value = item.partition("=")
-                if not eq or not key.strip().isidentifier():
-                    raise ValueError(f"policy {spec!r}: {item!r} is not key=value")
-                kwargs.append((key.strip(), _scalar(value.strip())))
-        return PolicySpec(text, "baseline", head, None, tuple(kwargs))
+        return PolicySpec(text, "baseline", head, None, _kwargs(spec, rest) if sep else ())
     raise ValueError(f"unknown policy {spec!r} (valid: {_valid_specs()})")
+
+
+def _kwargs(spec: str, text: str) -> tuple[tuple[str, Any], ...]:
+    out = []
+    for item in text.split(","):
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip().isidentifier():
+            raise ValueError(f"policy {spec!r}: {item!r} is not key=value")
+        out.append((key.strip(), _scalar(value.strip())))
+    return tuple(out)
+
+
+def _learned_kwargs(spec: str, kwargs: tuple[tuple[str, Any], ...]) -> tuple:
+    for key, value in kwargs:
+        if key != "stochastic" or not isinstance(value, bool):
+            raise ValueError(f"policy {spec!r}: learned policies take only stochastic=true|false")
+    return kwargs
 
 
 def split_policies(text: str) -> list[str]:
@@ -137,7 +156,8 @@ def policy_label(spec: str) -> str:
         return p.text
     assert p.path is not None
     run = p.path.parent.name or "."
-    return f"{p.name}:{run}" if p.path.stem == "model" else f"{p.name}:{run}/{p.path.stem}"
+    label = f"{p.name}:{run}" if p.path.stem == "model" else f"{p.name}:{run}/{p.path.stem}"
+    return label + ",stochastic" if dict(p.kwargs).get("stochastic") else label
 
 
 def _model_file(p: PolicySpec) -> Path:
@@ -181,22 +201,31 @@ def policy_env_kwargs(spec: str) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- loading
 class SB3Policy:
-    """An SB3 model behind the policy interface (``reset`` does nothing: the models here
-    are feed-forward)."""
+    """An SB3 model behind the policy interface (the models here are feed-forward).
+    ``stochastic``: sample actions whatever ``deterministic`` asks, from torch's generator
+    seeded by :meth:`seed_episode`."""
 
-    def __init__(self, model: BaseAlgorithm, path: Path) -> None:
-        self.model, self.path = model, path
+    def __init__(self, model: BaseAlgorithm, path: Path, stochastic: bool = False) -> None:
+        self.model, self.path, self.stochastic = model, path, stochastic
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         return self.model.predict(
-            observation, state=state, episode_start=episode_start, deterministic=deterministic
+            observation,
+            state=state,
+            episode_start=episode_start,
+            deterministic=deterministic and not self.stochastic,
         )
 
     def reset(self) -> None:
         pass
 
+    def seed_episode(self, seed: int) -> None:
+        if self.stochastic:
+            torch.manual_seed(seed)
+
     def __repr__(self) -> str:
-        return f"SB3Policy({type(self.model).__name__}, {str(self.path)!r})"
+        how = ", stochastic" if self.stochastic else ""
+        return f"SB3Policy({type(self.model).__name__}, {str(self.path)!r}{how})"
 
 
 class HeldPolicy:
@@ -225,6 +254,10 @@ class HeldPolicy:
         self._held, self._left = None, 0
         if hasattr(self.policy, "reset"):
             self.policy.reset()
+
+    def seed_episode(self, seed: int) -> None:
+        if hasattr(self.policy, "seed_episode"):
+            self.policy.seed_episode(seed)
 
     def __getattr__(self, name: str) -> Any:  # the inner policy's attributes (model, path)
         if name == "policy":
@@ -278,7 +311,7 @@ def load_policy(spec: str, env: Any, seed: int = 0) -> Any:
         path = _model_file(p)
         model = ALGOS[p.name].load(path, device="cpu")
         _check_spaces(model, env, spec)
-        policy = SB3Policy(model, path)
+        policy = SB3Policy(model, path, stochastic=dict(p.kwargs).get("stochastic", False))
         repeat = _repeat(_run_config(p).get("action_repeat", 1), f"policy {spec!r}")
     return HeldPolicy(policy, repeat) if repeat > 1 else policy
 

@@ -39,11 +39,12 @@ EventRadar/ScanHard-Fast-v0:
   n_steps: 128
 
 # The leaderboard task: one decision per 600 ms (action_repeat 6, what the raster dwells per
-# tile), behaviour cloning from the greedy heuristic at those decision points (its counters
-# in decisions: one decision per tile, a candidate rejected when missing at one decision,
-# at most 4 decisions on one, a rejected bearing ignored for 9), then PPO. Per-window
-# cloning (previous version) learnt "stay on the current tile": 5 of 6 of greedy's
-# per-window actions repeat the last one (docs/benchmark.md).
+# tile), behaviour cloning from the greedy heuristic at those decision points, then PPO.
+# The expert counts in decisions: one per tile, a candidate rejected when missing at one
+# decision, at most 4 decisions on one, a rejected bearing ignored for 9, and a window that
+# ended at rest is trusted (still_rate_deg_s). Per-window cloning (the previous version)
+# learnt "stay on the current tile": 5 of 6 of greedy's per-window actions repeat the last
+# one (docs/benchmark.md).
 EventRadar/Scan-v0:
   action_repeat: 6
   n_timesteps: 3072         # [decisions] = 18,432 windows
@@ -53,7 +54,7 @@ EventRadar/Scan-v0:
   learning_rate: 1.0e-4
   ent_coef: 0.001
   pretrain:
-    expert: "greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9"
+    expert: "greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9,still_rate_deg_s=2.0"
     steps: 2000             # [decisions] over both workers
     epochs: 20
     batch_size: 128

@@ -556,6 +556,35 @@ def test_a_held_policy_decides_every_kth_window_and_reset_starts_a_decision():
         HeldPolicy(_Counter(), 0)
 
 
+def test_learned_specs_take_stochastic_only():
+    p = parse_spec("ppo:runs/x/model.zip,stochastic=true")
+    assert p.path == Path("runs/x/model.zip") and dict(p.kwargs) == {"stochastic": True}
+    assert policies.policy_label(p.text) == "ppo:x,stochastic"
+    assert dict(parse_spec("pretrained:stochastic=true").kwargs) == {"stochastic": True}
+    for bad in ("pretrained:repeat=2", "ppo:m.zip,stochastic=2"):
+        with pytest.raises(ValueError, match="learned policies take only stochastic"):
+            parse_spec(bad)
+
+
+def test_stochastic_play_is_seeded_by_the_episode(tmp_path):
+    from stable_baselines3 import PPO
+
+    env = _make(12)
+    PPO("MultiInputPolicy", env, n_steps=8, batch_size=8, seed=0, device="cpu").save(
+        tmp_path / "model.zip"
+    )
+    pol = load_policy(f"ppo:{tmp_path / 'model.zip'},stochastic=true", env)
+    runs = [ev.run_episode(env, pol, s)[0]["return"] for s in (7, 7, 8)]
+    assert runs[0] == runs[1]  # same scenario seed: the same samples
+    actions = []
+    for s in (7, 8):
+        obs, _ = env.reset(seed=s)
+        pol.seed_episode(s)
+        actions.append([int(pol.predict(obs)[0]) for _ in range(12)])
+    assert actions[0] != actions[1] and len(set(actions[0])) > 1  # samples, not the mode
+    env.close()
+
+
 def test_baseline_specs_take_repeat():
     env = _make(10)
     pol = load_policy("raster:dwell_steps=1,repeat=6", env)
