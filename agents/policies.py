@@ -172,15 +172,17 @@ def _model_file(p: PolicySpec) -> Path:
 
 
 def _run_config(p: PolicySpec) -> dict[str, Any]:
-    """The resolved training config of a learned spec: ``config.yaml`` beside a model file,
-    the ``config`` of ``ppo_scan.yaml`` for the shipped one; ``{}`` without either."""
+    """The resolved training config of a learned spec: ``config.yaml`` of the run holding the
+    model file (beside it, or above a ``checkpoints/`` file), the ``config`` of
+    ``ppo_scan.yaml`` for the shipped one; ``{}`` without either."""
     path = _model_file(p)
     if p.kind == "pretrained":
         side = path.with_suffix(".yaml")
         data = yaml.safe_load(side.read_text()) if side.is_file() else None
         data, where = (data or {}).get("config") or {}, f"{side}: config"
-    else:
-        cfg = path.parent / "config.yaml"
+    else:  # a run's model / best_model, or one of its checkpoints/
+        run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
+        cfg = run / "config.yaml"
         data, where = (yaml.safe_load(cfg.read_text()) if cfg.is_file() else None) or {}, str(cfg)
     if not isinstance(data, dict):
         raise ValueError(f"{where} must be a mapping, got {data!r}")

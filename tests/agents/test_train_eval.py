@@ -605,6 +605,10 @@ def test_action_repeat_is_read_from_the_run_config_and_checked(tmp_path):
     (tmp_path / "config.yaml").write_text("action_repeat: 4\nenv_kwargs: {}\n")
     held = load_policy(spec, env)
     assert isinstance(held, HeldPolicy) and held.repeat == 4 and isinstance(held.policy, SB3Policy)
+    (tmp_path / "checkpoints").mkdir()  # a checkpoint reads its run's config
+    (tmp_path / "model.zip").rename(tmp_path / "checkpoints" / "ppo_8_steps.zip")
+    assert load_policy(f"ppo:{tmp_path / 'checkpoints' / 'ppo_8_steps.zip'}", env).repeat == 4
+    (tmp_path / "checkpoints" / "ppo_8_steps.zip").rename(tmp_path / "model.zip")
     (tmp_path / "config.yaml").write_text("action_repeat: 0\n")
     with pytest.raises(ValueError, match="action_repeat 0 must be an integer >= 1"):
         load_policy(spec, env)
