@@ -202,7 +202,7 @@ class Tracker:
             tr.n_hits += int(hit)
             while len(tr.hits) > cfg.confirm_n:
                 tr.hits.popleft()
-            if not tr.confirmed:
+            if hit and not tr.confirmed:  # only a new hit can complete M agreeing ones
                 freqs = np.array([f for f in tr.hits if f is not None])
                 agree = agreeing_hits(freqs, cfg.freq_tol)
                 if agree.sum() >= cfg.confirm_m:
