@@ -12,8 +12,8 @@ A *policy spec* is one of
   ``ppo:runs/x/model.zip`` (what ``eventradar train`` writes);
 * either learned form with ``stochastic=true`` after a comma (``pretrained:stochastic=true``,
   ``ppo:runs/x/model.zip,stochastic=true``): actions sampled from the policy's
-  distribution instead of its mode, torch's generator seeded by the scenario seed at every
-  episode start (reproducible; RL Zoo's ``--stochastic``). A cloned policy whose
+  distribution instead of its mode, from the policy's own generator seeded by the scenario
+  seed at every episode start (reproducible; RL Zoo's ``--stochastic``). A cloned policy whose
   distribution over tiles is flat-ish can have a degenerate mode (always the current tile)
   while its samples play like the expert.
 
@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 import yaml
 from gymnasium import spaces
@@ -204,26 +205,31 @@ def policy_env_kwargs(spec: str) -> dict[str, Any]:
 # --------------------------------------------------------------------------- loading
 class SB3Policy:
     """An SB3 model behind the policy interface (the models here are feed-forward).
-    ``stochastic``: sample actions whatever ``deterministic`` asks, from torch's generator
-    seeded by :meth:`seed_episode`."""
+    ``stochastic``: sample actions whatever ``deterministic`` asks, from the policy's own
+    generator (seeded by :meth:`seed_episode`): SB3 samples from torch's global one, so each
+    call runs inside ``torch.random.fork_rng`` seeded from it, and the caller's torch state
+    is left as it was."""
 
     def __init__(self, model: BaseAlgorithm, path: Path, stochastic: bool = False) -> None:
         self.model, self.path, self.stochastic = model, path, stochastic
+        self._rng = np.random.default_rng(0)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        return self.model.predict(
-            observation,
-            state=state,
-            episode_start=episode_start,
-            deterministic=deterministic and not self.stochastic,
-        )
+        if not self.stochastic:
+            return self.model.predict(
+                observation, state=state, episode_start=episode_start, deterministic=deterministic
+            )
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(int(self._rng.integers(2**63)))
+            return self.model.predict(
+                observation, state=state, episode_start=episode_start, deterministic=False
+            )
 
     def reset(self) -> None:
         pass
 
     def seed_episode(self, seed: int) -> None:
-        if self.stochastic:
-            torch.manual_seed(seed)
+        self._rng = np.random.default_rng(seed)
 
     def __repr__(self) -> str:
         how = ", stochastic" if self.stochastic else ""
@@ -239,7 +245,7 @@ class HeldPolicy:
     """
 
     def __init__(self, policy: Any, repeat: int) -> None:
-        self.policy, self.repeat = policy, _repeat(repeat, f"{policy!r}")
+        self.policy, self.repeat = policy, check_repeat(repeat, f"{policy!r}: action_repeat")
         self._held: tuple[Any, Any] | None = None
         self._left = 0
 
@@ -270,9 +276,11 @@ class HeldPolicy:
         return f"HeldPolicy({self.policy!r}, repeat={self.repeat})"
 
 
-def _repeat(value: Any, where: str) -> int:
+def check_repeat(value: Any, where: str) -> int:
+    """``value`` as an action repeat (an integer >= 1), else a ValueError whose message
+    starts with ``where``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{where}: action_repeat {value!r} must be an integer >= 1")
+        raise ValueError(f"{where} {value!r} must be an integer >= 1")
     return value
 
 
@@ -304,7 +312,7 @@ def load_policy(spec: str, env: Any, seed: int = 0) -> Any:
     if p.kind == "baseline":
         cls = _baselines()[p.name]
         kwargs = dict(p.kwargs)
-        repeat = _repeat(kwargs.pop("repeat", 1), f"policy {spec!r}")
+        repeat = check_repeat(kwargs.pop("repeat", 1), f"policy {spec!r}: action_repeat")
         try:
             policy = cls(env, seed=seed, **kwargs)
         except TypeError as exc:
@@ -314,7 +322,9 @@ def load_policy(spec: str, env: Any, seed: int = 0) -> Any:
         model = ALGOS[p.name].load(path, device="cpu")
         _check_spaces(model, env, spec)
         policy = SB3Policy(model, path, stochastic=dict(p.kwargs).get("stochastic", False))
-        repeat = _repeat(_run_config(p).get("action_repeat", 1), f"policy {spec!r}")
+        repeat = check_repeat(
+            _run_config(p).get("action_repeat", 1), f"policy {spec!r}: action_repeat"
+        )
     return HeldPolicy(policy, repeat) if repeat > 1 else policy
 
 

@@ -132,7 +132,7 @@ def load_hyperparams(
             its dotted path), a key the command line owns, or a malformed value.
         FileNotFoundError: the YAML file is absent.
     """
-    from agents.policies import ACTIVATIONS, ALGOS
+    from agents.policies import ACTIVATIONS, ALGOS, check_repeat
 
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r} (valid: {', '.join(ALGOS)})")
@@ -168,9 +168,7 @@ def load_hyperparams(
     for key in ("policy_kwargs", "features_kwargs", "env_kwargs"):
         if not isinstance(hp.setdefault(key, {}), dict):
             raise ValueError(f"{where}.{key}: must be a mapping, got {hp[key]!r}")
-    repeat = hp.setdefault("action_repeat", 1)
-    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
-        raise ValueError(f"{where}.action_repeat: {repeat!r} must be an integer >= 1")
+    check_repeat(hp.setdefault("action_repeat", 1), f"{where}.action_repeat:")
     if hp.get("pretrain") is not None:
         from agents.imitation import check_config
 
