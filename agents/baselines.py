@@ -84,6 +84,21 @@ def _angle_diff(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- base class
+def tile_cells(grid: Any, tiles: Any, hfov_rad: float, vfov_rad: float) -> np.ndarray:
+    """``(n_tiles, n_el, n_az)`` bool: the memory cells (of ``grid``, SAGE's coarse polar
+    grid) whose centre lies inside each tile's field of view; a grid coarser than the FOV
+    gets the cell of the tile's centre."""
+    out = np.zeros((len(tiles), grid.el_rad.size, grid.az_rad.size), bool)
+    for k, (a, e) in enumerate(tiles):
+        col = np.abs(_angle_diff(grid.az_rad, a)) <= 0.5 * hfov_rad + 1e-9  # (n_az,)
+        row = np.abs(grid.el_rad - e) <= 0.5 * vfov_rad + 1e-9  # (n_el,)
+        out[k] = np.outer(row, col)
+        if not out[k].any():
+            r = np.argmin(np.abs(grid.el_rad - e))
+            out[k, r, np.argmin(np.abs(_angle_diff(grid.az_rad, a)))] = True
+    return out
+
+
 def _action_type(action: Any) -> str:
     for name, cls in ACTIONS.items():
         if type(action) is cls:
@@ -557,17 +572,8 @@ class GreedyPolicy(ScanPolicy):
         self.tile_priority = np.array(  # (n_tiles,)
             [by_name.get(u.task.sector_of(*t), unsectored) for t in self.tiles]
         )
-        # (n_tiles, n_cells) 0/1: memory cells whose centre lies inside each tile's FOV
-        g = u.observation.grid
-        masks = []
-        for a, e in self.tiles:
-            col = np.abs(_angle_diff(g.az_rad, a)) <= 0.5 * self.hfov_rad + 1e-9  # (n_az,)
-            row = np.abs(g.el_rad - e) <= 0.5 * self.vfov_rad + 1e-9  # (n_el,)
-            m = np.outer(row, col)
-            if not m.any():  # a grid coarser than the FOV: the cell of the centre
-                m[np.argmin(np.abs(g.el_rad - e)), np.argmin(np.abs(_angle_diff(g.az_rad, a)))] = 1
-            masks.append(m.ravel())
-        self._masks = np.array(masks, np.float64)
+        masks = tile_cells(u.observation.grid, self.tiles, self.hfov_rad, self.vfov_rad)
+        self._masks = masks.reshape(len(self.tiles), -1).astype(np.float64)  # (n_tiles, n_cells)
         self._cells = self._masks.sum(axis=1)  # (n_tiles,)
 
     def _reset(self) -> None:

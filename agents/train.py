@@ -17,6 +17,8 @@ a ``default`` entry; see the comments in ``ppo.yaml``), then ``--params`` overri
 ``evaluations.npz``          ``timesteps``, ``results`` (returns), ``ep_lengths`` of each
                              evaluation
 ``checkpoints/``             ``<algo>_<steps>_steps.zip`` every ``--checkpoint-freq`` steps
+``cloned.zip``               with a ``pretrain`` entry: the model after behaviour cloning,
+                             before RL
 ``tb/``                      TensorBoard logs (``tensorboard --logdir DIR/tb``)
 ``monitor/``                 SB3 Monitor CSVs (per-episode return and length) of every env
 ``config.yaml``              the resolved hyper-parameters, env id and env kwargs
@@ -70,7 +72,7 @@ ZOO_KEYS = (
 CLI_KEYS = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
 """Algorithm arguments set by the command line, not by the YAML."""
 
-FEATURES = ("cnn", "flatten")
+FEATURES = ("cnn", "flatten", "tiles")
 
 
 # --------------------------------------------------------------------------- hyper-parameters
@@ -181,9 +183,13 @@ def load_hyperparams(
     return hp
 
 
-def model_kwargs(hp: dict[str, Any], *, circular_az: bool = False) -> tuple[str, dict[str, Any]]:
+def model_kwargs(
+    hp: dict[str, Any], *, circular_az: bool = False, env: Any = None
+) -> tuple[Any, dict[str, Any]]:
     """``(policy, kwargs)`` for the algorithm's constructor from resolved hyper-parameters:
-    the activation name becomes its class, ``features: cnn`` the custom extractor."""
+    the activation name becomes its class, ``features: cnn`` the custom extractor,
+    ``features: tiles`` the tile-scoring policy (:mod:`agents.tile_policy`, whose layout is
+    read from ``env``)."""
     from agents.policies import ACTIVATIONS, PolarGridExtractor
 
     kwargs = {k: copy.deepcopy(v) for k, v in hp.items() if k not in ZOO_KEYS}
@@ -196,9 +202,17 @@ def model_kwargs(hp: dict[str, Any], *, circular_az: bool = False) -> tuple[str,
         if "channels" in fk:
             fk["channels"] = tuple(fk["channels"])
         pk["features_extractor_kwargs"] = {"circular_az": circular_az, **fk}
+    policy: Any = hp["policy"]
+    if hp["features"] == "tiles":
+        from agents.tile_policy import TilePolicy, tile_layout
+
+        if env is None:
+            raise ValueError("features: tiles needs the env to read the tile layout from")
+        policy = TilePolicy
+        pk["features_extractor_kwargs"] = {**tile_layout(env), **hp.get("features_kwargs", {})}
     if pk:
         kwargs["policy_kwargs"] = pk
-    return hp["policy"], kwargs
+    return policy, kwargs
 
 
 # --------------------------------------------------------------------------- envs
@@ -361,7 +375,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     fns = [env_fn([s], False, f"train_{i}") for i, s in enumerate(worker_seeds)]
     vec_env = SubprocVecEnv(fns) if args.n_envs > 1 else DummyVecEnv(fns)
     try:
-        policy, kwargs = model_kwargs(hp, circular_az=circular_az)
+        policy, kwargs = model_kwargs(hp, circular_az=circular_az, env=eval_env.envs[0])
         model = ALGOS[args.algo](
             policy, vec_env, seed=args.seed, device=args.device,
             tensorboard_log=str(out / "tb"), verbose=args.verbose, **kwargs,
@@ -390,6 +404,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                 f"agreement {bc['action_agreement']:.3f}",
                 flush=True,
             )
+            model.save(out / "cloned.zip")
         t_learn = time.perf_counter()
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "Training and eval env are not of the same type")

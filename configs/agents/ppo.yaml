@@ -7,8 +7,11 @@
 # Keys: the keyword arguments of stable_baselines3.PPO, plus
 #   policy          MultiInputPolicy (Dict observation) | MlpPolicy (observation: flat)
 #   features        cnn (agents.policies.PolarGridExtractor on the memory grid) | flatten
-#                   (SB3's CombinedExtractor: every key flattened into the MLP)
-#   features_kwargs keyword arguments of PolarGridExtractor (channels, grid_dim)
+#                   (SB3's CombinedExtractor: every key flattened into the MLP) | tiles
+#                   (agents.tile_policy.TilePolicy: one shared scorer per action tile,
+#                   discrete_grid only; policy_kwargs.net_arch is then the critic's)
+#   features_kwargs keyword arguments of PolarGridExtractor (channels, grid_dim) or of
+#                   TileScoreExtractor (hidden)
 #   env_kwargs      keyword arguments of gym.make(env_id, ...), e.g. {action: continuous}
 #   n_timesteps     default of --steps [agent steps: decisions]
 #   action_repeat   windows per decision (er_env.wrappers.ActionRepeat; evaluation holds
@@ -39,15 +42,17 @@ EventRadar/ScanHard-Fast-v0:
   n_steps: 128
 
 # The leaderboard task: one decision per 600 ms (action_repeat 6, what the raster dwells per
-# tile), behaviour cloning from the greedy heuristic at those decision points, then PPO.
+# tile), the tile-scoring policy, behaviour cloning from the greedy heuristic at those
+# decision points with one DAgger round, then PPO.
 # The expert counts in decisions: one per tile, a candidate rejected when missing at one
 # decision, at most 4 decisions on one, a rejected bearing ignored for 9, and a window that
 # ended at rest is trusted (still_rate_deg_s). Per-window cloning (the previous version)
 # learnt "stay on the current tile": 5 of 6 of greedy's per-window actions repeat the last
 # one (docs/benchmark.md).
 EventRadar/Scan-v0:
+  features: tiles
   action_repeat: 6
-  n_timesteps: 3072         # [decisions] = 18,432 windows
+  n_timesteps: 1024         # [decisions] = 6,144 windows
   n_steps: 256              # per env [decisions]: 2 x 256 a rollout
   batch_size: 128
   gamma: 0.95               # per 600 ms decision: a horizon of ~12 s
@@ -56,6 +61,8 @@ EventRadar/Scan-v0:
   pretrain:
     expert: "greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9,still_rate_deg_s=2.0"
     steps: 2000             # [decisions] over both workers
+    dagger_rounds: 1
+    dagger_steps: 1500      # [decisions]
     epochs: 20
     batch_size: 128
     learning_rate: 1.0e-3
