@@ -527,6 +527,11 @@ class GreedyPolicy(ScanPolicy):
             every k-th window (``repeat=k``, or behind ``er_env.wrappers.ActionRepeat``),
             whose observations are k windows apart: the motion between them says nothing
             about the last window, which a slew of less than k - 1 windows leaves still.
+        max_stay: > 0: after this many actions in a row on the same tile / attitude, the
+            followed candidate is rejected and the policy goes to the best other tile
+            (no new candidate that call). A still camera sees a steady trickle of clutter
+            candidates above the floor, each at a new bearing: without a cap greedy can
+            chase them on one tile until the episode ends. 0: no cap.
     """
 
     name = "greedy"
@@ -544,8 +549,12 @@ class GreedyPolicy(ScanPolicy):
         cooldown_steps: int = 50,
         still_deg: float = 0.5,
         still_rate_deg_s: float = 0.0,
+        max_stay: int = 0,
     ) -> None:
         self.dwell_steps = _positive_int("dwell_steps", dwell_steps)
+        if isinstance(max_stay, bool) or not isinstance(max_stay, int) or max_stay < 0:
+            raise ValueError(f"max_stay={max_stay!r} must be an integer >= 0")
+        self.max_stay = max_stay
         self.patience = _positive_int("patience", patience)
         self.max_dwell = _positive_int("max_dwell", max_dwell)
         self.cooldown_steps = _positive_int("cooldown_steps", cooldown_steps)
@@ -587,6 +596,8 @@ class GreedyPolicy(ScanPolicy):
         self._tile_left = 0
         self._gimbal: tuple[float, float] | None = None  # of the previous observation [rad]
         self._aimed: np.ndarray | None = None  # action while following
+        self._last: np.ndarray | None = None  # the previous action
+        self._stay = 0  # actions in a row equal to it
 
     # -- observation reading
     def tile_scores(self, memory: np.ndarray) -> np.ndarray:
@@ -701,6 +712,24 @@ class GreedyPolicy(ScanPolicy):
         return self._aimed.copy()
 
     def _act(self, obs: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
+        a = self._decide(obs)
+        if self.max_stay and self._last is not None and np.array_equal(a, self._last):
+            self._stay += 1
+            if self._stay > self.max_stay:  # leave: the best other tile
+                if self._cand is not None:
+                    self._rejected.append((*self._cand, self.steps + self.cooldown_steps))
+                    self._cand, self._aimed = None, None
+                scores = self.tile_scores(obs["memory"])
+                same = [np.array_equal(t, a) for t in self._tile_actions]
+                self._tile = int(np.argmax(np.where(same, -np.inf, scores)))
+                self._tile_left = self.dwell_steps - 1
+                a = self._tile_actions[self._tile].copy()
+        if self._last is None or not np.array_equal(a, self._last):
+            self._stay = 1
+        self._last = a.copy()
+        return a
+
+    def _decide(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         still = self._still(obs)
         if self._cand is not None:
             self._follow(obs)

@@ -34,9 +34,11 @@ from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from er_env.observations import MEMORY_CHANNELS
+
 TILE_FEATURES = (
-    *(f"mean_{c}" for c in ("act", "pers", "trans", "since", "conf", "confirmed")),
-    *(f"max_{c}" for c in ("act", "pers", "trans", "since", "conf", "confirmed")),
+    *(f"mean_{c}" for c in MEMORY_CHANNELS),
+    *(f"max_{c}" for c in MEMORY_CHANNELS),
     "cand_best",
     "cand_count",
     "cand_confirmed",
@@ -45,8 +47,7 @@ TILE_FEATURES = (
     "slew",
     "priority",
 )
-"""Names of a tile's input features, in order (memory channels as in
-``er_env.observations.MEMORY_CHANNELS``)."""
+"""Names of a tile's input features, in order."""
 
 
 def tile_layout(env: Any) -> dict[str, list]:

@@ -120,7 +120,7 @@ class ObservationConfig:
     rate_scale: float = 2000.0  # events/s/cell mapped to 0.5 by x / (x + scale) [1/s]
     confidence_tau_s: float = 2.0  # decay of the candidate-confidence channel [s]
     max_freq_hz: float = 800.0  # frequency normalisation [Hz]
-    max_age_s: float = 10.0  # track age normalisation [s]
+    max_age_s: float = 10.0  # track age and dwell-channel normalisation [s]
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,11 @@ field of regard (row 0 = highest elevation, column 0 = lowest azimuth):
 ``confidence``        best CHG-LISTA confidence c of a candidate in the cell, as
                       c / (c + threshold) (0.5 = the verifier's threshold), decayed
 ``confirmed``         1 where a live confirmed track points
+``dwell``             how long the cell has been in view without a break (in view at the
+                      end of every window since) / max_age_s, saturating at 1; 0 out of
+                      view. What a memoryless policy needs to leave a tile after a
+                      while (the other channels look the same in the 1st and the 20th
+                      window of a stare)
 ====================  =================================================================
 
 Candidate table (``top_k`` rows by confidence, ``CANDIDATE_COLUMNS``): valid (0/1), az and
@@ -43,6 +48,7 @@ MEMORY_CHANNELS = (
     "since_observed",
     "confidence",
     "confirmed",
+    "dwell",
 )
 CANDIDATE_COLUMNS = ("valid", "az", "el", "confidence", "freq", "support", "age", "confirmed")
 _CAND_LOW = np.array([0, -1, -1, 0, 0, 0, 0, 0], np.float32)
@@ -73,6 +79,7 @@ class DictObservation:
         self._memory = np.zeros((c, h, w), np.float32)  # persistent, updated in place
         self._cand = np.zeros((k, 8), np.float32)
         self._conf = np.zeros(h * w, np.float32)  # decayed confidence channel
+        self._dwell_s = np.zeros((h, w), np.float32)  # time in view without a break [s]
         self._az_mid = 0.5 * (self.grid.az0 + self.grid.az1)
         self._az_half = 0.5 * self.grid.span_az
         self._el_mid = 0.5 * (self.grid.el0 + self.grid.el1)
@@ -80,6 +87,7 @@ class DictObservation:
 
     def reset(self) -> None:
         self._conf[:] = 0.0
+        self._dwell_s[:] = 0.0
 
     def _unit_az(self, az: float) -> float:
         d = math.remainder(az - self._az_mid, 2 * math.pi)
@@ -107,6 +115,9 @@ class DictObservation:
         m[1] = rd[1]
         np.divide(rd[2], rd[2] + s, out=m[2])
         np.multiply(rd[3], np.float32(1.0 / cfg.since_cap_s), out=m[3])
+        in_view = rd[3] <= 0.1 * window_s  # in view at the window's end (its last tenth)
+        self._dwell_s = np.where(in_view, self._dwell_s + np.float32(window_s), np.float32(0))
+        np.multiply(self._dwell_s, np.float32(1.0 / cfg.max_age_s), out=m[6])
         self._conf *= np.float32(math.exp(-window_s / cfg.confidence_tau_s))
         if detections:
             az = np.array([d.az_rad for d in detections])

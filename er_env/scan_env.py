@@ -102,9 +102,10 @@ class ScanEnv(gym.Env):
 
     | key | shape | bounds | content |
     |---|---|---|---|
-    | ``memory`` | (6, 20, 94) | [0, 1] | polar memory over the field of regard, 1 deg |
+    | ``memory`` | (7, 20, 94) | [0, 1] | polar memory over the field of regard, 1 deg |
     | | | | cells: activity, persistence, transient support, time since observed, |
-    | | | | best candidate confidence, confirmed tracks (``MEMORY_CHANNELS``) |
+    | | | | best candidate confidence, confirmed tracks, time in view without a |
+    | | | | break (``MEMORY_CHANNELS``) |
     | ``candidates`` | (8, 8) | [0 / -1, 1] | top-K verified candidates of the window: |
     | | | | valid, az, el, confidence, frequency, support, track age, confirmed |
     | ``gimbal`` | (4,) | [-1, 1] | yaw, pitch over the field; rates / max slew rate |
@@ -157,7 +158,8 @@ class ScanEnv(gym.Env):
     * v0: initial version (issue 6); provisional until that issue closes (before any
       result was published: the detector's per-window threshold became 2.0, the latency
       decay 30 s and the slew cost 1e-4 per degree; then tracks confirm only on agreeing
-      fundamentals, ``detector.freq_tol`` 0.03, with the per-window threshold at 1.2).
+      fundamentals, ``detector.freq_tol`` 0.03, with the per-window threshold at 1.2;
+      then the memory gained its 7th channel, ``dwell``).
 
     Version rule: any change that can alter an episode for a given seed and action
     sequence (scenario, task, reward weights, observation content or scaling, detector

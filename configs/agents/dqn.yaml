@@ -1,7 +1,7 @@
 # DQN hyper-parameters for `eventradar train --algo dqn` (the default discrete_grid action
 # is Discrete(24), which DQN needs); layout and extra keys as in ppo.yaml.
 #
-# Memory: one Dict observation is ~45 kB (the (6, 20, 94) float32 grid), and the replay
+# Memory: one Dict observation is ~45 kB (the (7, 20, 94) float32 grid), and the replay
 # buffer keeps obs and next_obs, so buffer_size 10000 takes ~0.9 GB.
 default:
   policy: MultiInputPolicy

@@ -43,7 +43,8 @@ EventRadar/ScanHard-Fast-v0:
 
 # The leaderboard task: one decision per 600 ms (action_repeat 6, what the raster dwells per
 # tile), the tile-scoring policy, behaviour cloning from the greedy heuristic at those
-# decision points with one DAgger round, then PPO.
+# decision points, then a gentle PPO (small step, few epochs, tight clip: PPO at 1e-4 and
+# 10 epochs undid the clone in the previous recipe, docs/benchmark.md).
 # The expert counts in decisions: one per tile, a candidate rejected when missing at one
 # decision, at most 4 decisions on one, a rejected bearing ignored for 9, and a window that
 # ended at rest is trusted (still_rate_deg_s). Per-window cloning (the previous version)
@@ -56,13 +57,15 @@ EventRadar/Scan-v0:
   n_steps: 256              # per env [decisions]: 2 x 256 a rollout
   batch_size: 128
   gamma: 0.95               # per 600 ms decision: a horizon of ~12 s
-  learning_rate: 1.0e-4
+  learning_rate: 3.0e-5
+  n_epochs: 5
+  clip_range: 0.1
   ent_coef: 0.001
   pretrain:
     expert: "greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9,still_rate_deg_s=2.0"
-    steps: 2000             # [decisions] over both workers
-    dagger_rounds: 1
-    dagger_steps: 1500      # [decisions]
+    steps: 3000             # [decisions] over both workers (no DAgger: in states of
+                            # the learner's the expert can chase clutter on one tile for
+                            # good, and DAgger taught the clone to do that)
     epochs: 20
     batch_size: 128
     learning_rate: 1.0e-3

@@ -54,7 +54,7 @@ observation:
   rate_scale: 2000.0           # event rates r -> r / (r + scale) [events/s/cell]
   confidence_tau_s: 2.0        # decay of the candidate-confidence channel [s]
   max_freq_hz: 800.0           # frequency normalisation [Hz]
-  max_age_s: 10.0              # track age normalisation [s]
+  max_age_s: 10.0              # track age and dwell-channel normalisation [s]
 
 reward:
   type: weighted

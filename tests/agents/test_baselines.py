@@ -435,3 +435,19 @@ def test_oracle_points_at_the_drone(env, cont_env, kind):
     frac = 1.0 if kind == "discrete_grid" else 0.1  # a grid tile holds it; an aim centres it
     assert abs(yaw - truth["az_rad"][0]) <= frac * p.hfov_rad
     assert abs(pitch - truth["el_rad"][0]) <= frac * p.vfov_rad
+
+
+def test_greedy_max_stay_leaves_a_tile_that_keeps_showing_new_candidates(env):
+    def chain(policy, n):  # a new candidate inside tile 13 at every call
+        out = []
+        for k in range(n):
+            obs = with_candidate(zero_obs(env), env, 14.0 + 1.6 * k, 5.0)
+            obs["memory"][SINCE] = 1.0
+            out.append(int(policy.predict(obs)[0]))
+        return out
+
+    assert chain(GreedyPolicy(env, seed=0, patience=1), 6) == [13] * 6
+    capped = GreedyPolicy(env, seed=0, patience=1, max_stay=3)
+    assert chain(capped, 4) == [13, 13, 13, 3]  # the 4th in a row goes to the best other tile
+    with pytest.raises(ValueError, match="max_stay=-1 must be an integer >= 0"):
+        GreedyPolicy(env, seed=0, max_stay=-1)

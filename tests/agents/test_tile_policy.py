@@ -69,7 +69,7 @@ def test_since_times_priority_is_greedys_tile_score(env, ext):
     for a in (3, 3, 10, 10, 17):
         obs, *_ = env.step(np.int64(a))
     f = _feat(ext, obs).numpy().astype(np.float64)
-    score = f[:, F["mean_since"]] * f[:, F["priority"]]
+    score = f[:, F["mean_since_observed"]] * f[:, F["priority"]]
     np.testing.assert_allclose(score, greedy.tile_scores(obs["memory"]), atol=1e-6)
 
 
@@ -90,8 +90,8 @@ def test_a_tile_sees_only_its_own_cells(env, ext):
     f = _feat(ext, obs)
     changed = torch.nonzero((f != base).any(1)).flatten().tolist()
     assert changed == [0]
-    assert f[0, F["max_conf"]] == pytest.approx(0.8)
-    assert f[0, F["mean_conf"]] == pytest.approx(0.8 / ((r1 - r0) * (c1 - c0)))
+    assert f[0, F["max_confidence"]] == pytest.approx(0.8)
+    assert f[0, F["mean_confidence"]] == pytest.approx(0.8 / ((r1 - r0) * (c1 - c0)))
     with torch.no_grad():
         x = {k: torch.as_tensor(v)[None] for k, v in obs.items()}
         y = {k: torch.as_tensor(v)[None] for k, v in _blank(env).items()}

@@ -114,7 +114,7 @@ def test_observations_are_fresh_arrays():
 def test_make_vec_runs(mode):
     envs = gym.make_vec(FAST, num_envs=2, vectorization_mode=mode)
     obs, _ = envs.reset(seed=0)
-    assert obs["memory"].shape == (2, 6, 20, 94)
+    assert obs["memory"].shape == (2, 7, 20, 94)
     for _ in range(3):
         obs, reward, _, _, info = envs.step(envs.action_space.sample())
     assert reward.shape == (2,) and "rewards" in info

@@ -172,3 +172,30 @@ def test_continuous_relative_steps_from_the_last_command_and_clips():
     for _ in range(20):
         yaw, pitch = act.target(np.array([1.0, -1.0], np.float32), None)
     assert (yaw, pitch) == (act.p.az[1], act.p.el[0])  # held at the pointing range's corner
+
+
+def test_dwell_channel_counts_the_windows_a_cell_stays_in_view():
+    import gymnasium as gym
+
+    from er_env.observations import MEMORY_CHANNELS
+
+    dwell = MEMORY_CHANNELS.index("dwell")
+    env = gym.make("EventRadar/ScanEasy-Fast-v0")
+    u = env.unwrapped
+    env.reset(seed=4)
+    grid = u.observation.grid
+    here = int(grid.index(*(np.array([v]) for v in u.action.centre(9)))[0])
+    far = int(grid.index(*(np.array([v]) for v in u.action.centre(16)))[0])
+    step = u.cfg.window_us * 1e-6 / u.cfg.observation.max_age_s
+    seen = []
+    for _ in range(8):
+        obs, *_ = env.step(np.int64(9))
+        seen.append(float(obs["memory"][dwell].ravel()[here]))
+        assert obs["memory"][dwell].ravel()[far] == 0.0  # never in view
+    # once the slew is over, one window more per step, exactly
+    assert np.diff(seen[-5:]) == pytest.approx([step] * 4, abs=1e-6)
+    for _ in range(3):
+        obs, *_ = env.step(np.int64(16))
+    assert obs["memory"][dwell].ravel()[here] == 0.0  # out of view again
+    assert 0.0 < obs["memory"][dwell].ravel()[far] <= 3 * step + 1e-6
+    env.close()
