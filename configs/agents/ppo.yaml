@@ -46,14 +46,16 @@ EventRadar/ScanHard-Fast-v0:
 # decision points, then a gentle PPO (small step, few epochs, tight clip: PPO at 1e-4 and
 # 10 epochs undid the clone in the previous recipe, docs/benchmark.md).
 # The expert counts in decisions: one per tile, a candidate rejected when missing at one
-# decision, at most 4 decisions on one, a rejected bearing ignored for 9, and a window that
-# ended at rest is trusted (still_rate_deg_s). Per-window cloning (the previous version)
-# learnt "stay on the current tile": 5 of 6 of greedy's per-window actions repeat the last
-# one (docs/benchmark.md).
+# decision, at most 4 decisions on one, a rejected bearing ignored for 9, a window that
+# ended at rest is trusted (still_rate_deg_s), and at most 3 decisions in a row on one tile
+# (max_stay: without it the expert can chase a still camera's clutter candidates for good;
+# the memory's dwell channel makes that cap observable to the learner). Per-window cloning
+# (an earlier version) learnt "stay on the current tile": 5 of 6 of greedy's per-window
+# actions repeat the last one (docs/benchmark.md).
 EventRadar/Scan-v0:
   features: tiles
   action_repeat: 6
-  n_timesteps: 1024         # [decisions] = 6,144 windows
+  n_timesteps: 512          # [decisions] = 3,072 windows: one rollout
   n_steps: 256              # per env [decisions]: 2 x 256 a rollout
   batch_size: 128
   gamma: 0.95               # per 600 ms decision: a horizon of ~12 s
@@ -62,7 +64,7 @@ EventRadar/Scan-v0:
   clip_range: 0.1
   ent_coef: 0.001
   pretrain:
-    expert: "greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9,still_rate_deg_s=2.0"
+    expert: "greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9,still_rate_deg_s=2.0,max_stay=3"
     steps: 3000             # [decisions] over both workers (no DAgger: in states of
                             # the learner's the expert can chase clutter on one tile for
                             # good, and DAgger taught the clone to do that)

@@ -32,6 +32,10 @@ policies:
   label: greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9,still_rate_deg_s=2.0,repeat=6
   env_kwargs: {}
   auxiliary: false
+- spec: greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9,still_rate_deg_s=2.0,max_stay=3,repeat=6
+  label: greedy:dwell_steps=1,patience=1,max_dwell=4,cooldown_steps=9,still_rate_deg_s=2.0,max_stay=3,repeat=6
+  env_kwargs: {}
+  auxiliary: false
 - spec: oracle
   label: oracle
   env_kwargs: {}
