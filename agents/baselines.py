@@ -83,7 +83,6 @@ def _angle_diff(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray:
     return np.remainder(np.asarray(a) - b + math.pi, 2 * math.pi) - math.pi
 
 
-# --------------------------------------------------------------------------- base class
 def tile_cells(grid: Any, tiles: Any, hfov_rad: float, vfov_rad: float) -> np.ndarray:
     """``(n_tiles, n_el, n_az)`` bool: the memory cells (of ``grid``, SAGE's coarse polar
     grid) whose centre lies inside each tile's field of view; a grid coarser than the FOV
@@ -99,6 +98,7 @@ def tile_cells(grid: Any, tiles: Any, hfov_rad: float, vfov_rad: float) -> np.nd
     return out
 
 
+# --------------------------------------------------------------------------- base class
 def _action_type(action: Any) -> str:
     for name, cls in ACTIONS.items():
         if type(action) is cls:
