@@ -82,8 +82,11 @@ def tile_layout(env: Any) -> dict[str, list]:
     unsectored = u.task.cfg.unsectored_priority
     return {
         "rects": rects,
-        "centres": [[obs._unit_az(a), obs._unit_el(e)] for a, e in tiles],
-        "half_fov": [0.5 * act.p.hfov_rad / obs._az_half, 0.5 * act.p.vfov_rad / obs._el_half],
+        "centres": [[obs.unit_az(a), obs.unit_el(e)] for a, e in tiles],
+        "half_fov": [
+            0.5 * act.p.hfov_rad / obs.az_half_rad,
+            0.5 * act.p.vfov_rad / obs.el_half_rad,
+        ],
         "priority": [float(by_name.get(u.task.sector_of(a, e), unsectored)) for a, e in tiles],
     }
 

@@ -81,20 +81,22 @@ class DictObservation:
         self._conf = np.zeros(h * w, np.float32)  # decayed confidence channel
         self._dwell_s = np.zeros((h, w), np.float32)  # time in view without a break [s]
         self._az_mid = 0.5 * (self.grid.az0 + self.grid.az1)
-        self._az_half = 0.5 * self.grid.span_az
+        self.az_half_rad = 0.5 * self.grid.span_az  # half-spans of the field of regard
         self._el_mid = 0.5 * (self.grid.el0 + self.grid.el1)
-        self._el_half = 0.5 * (self.grid.el1 - self.grid.el0)
+        self.el_half_rad = 0.5 * (self.grid.el1 - self.grid.el0)
 
     def reset(self) -> None:
         self._conf[:] = 0.0
         self._dwell_s[:] = 0.0
 
-    def _unit_az(self, az: float) -> float:
+    def unit_az(self, az: float) -> float:
+        """Azimuth [rad] in the observation's [-1, 1] over the field of regard (as ``az``
+        of the candidate table and the gimbal vector); ``unit_el`` likewise."""
         d = math.remainder(az - self._az_mid, 2 * math.pi)
-        return d / self._az_half
+        return d / self.az_half_rad
 
-    def _unit_el(self, el: float) -> float:
-        return (el - self._el_mid) / self._el_half
+    def unit_el(self, el: float) -> float:
+        return (el - self._el_mid) / self.el_half_rad
 
     def _conf_norm(self, c: float) -> float:
         return c / (c + self.threshold) if c > 0 else 0.0
@@ -146,8 +148,8 @@ class DictObservation:
             f = d.freq_hz if math.isfinite(d.freq_hz) else 0.0
             cand[r] = (
                 1.0,
-                self._unit_az(d.az_rad),
-                self._unit_el(d.el_rad),
+                self.unit_az(d.az_rad),
+                self.unit_el(d.el_rad),
                 self._conf_norm(d.confidence),
                 f / cfg.max_freq_hz,
                 math.log1p(d.support) / _LOG_SUPPORT,
@@ -158,8 +160,8 @@ class DictObservation:
         np.clip(cand, _CAND_LOW, 1.0, out=cand)
         g = np.array(
             [
-                self._unit_az(gimbal.yaw_rad),
-                self._unit_el(gimbal.pitch_rad),
+                self.unit_az(gimbal.yaw_rad),
+                self.unit_el(gimbal.pitch_rad),
                 gimbal.yaw_rate_rad_s / self.max_rate,
                 gimbal.pitch_rate_rad_s / self.max_rate,
             ],

@@ -57,7 +57,7 @@ def test_layout_is_the_action_grid_and_greedys_cells(env):
     # centres in the observation's coordinates: the gimbal pointed at a tile reads them back
     by_name = {s.name: s.priority for s in u.task.sectors}
     for k, (a, e) in enumerate(tiles):
-        unit = [u.observation._unit_az(a), u.observation._unit_el(e)]
+        unit = [u.observation.unit_az(a), u.observation.unit_el(e)]
         assert lay["centres"][k] == pytest.approx(unit)
         want = by_name.get(u.task.sector_of(a, e), u.task.cfg.unsectored_priority)
         assert lay["priority"][k] == want
