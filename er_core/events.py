@@ -3,16 +3,60 @@
 An event packet is a 1-D numpy structured array of :data:`EVENTS_DTYPE`, sorted by ``t``
 (non-decreasing; equal timestamps are allowed, as a sensor emits them). Slicing and window
 iteration use binary search on ``t`` and return views, never copies.
+
+Design notes: ``events["t"]`` of a packet is a strided view (17-byte records), and numpy
+makes a contiguous copy of a strided array before ``searchsorted`` or a comparison
+reduction: ~1 ms per million events, paid on every slice of a long recording. The binary
+search and the validity scan are therefore small compiled loops that read the view in
+place; the error messages still come from the numpy path, which runs only on failure.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 
+import numba
 import numpy as np
 
 EVENTS_DTYPE = np.dtype([("t", "<i8"), ("x", "<u2"), ("y", "<u2"), ("p", "u1")])
 """t [us] int64, x column [px] uint16, y row [px] uint16, p polarity uint8 (1 = ON, 0 = OFF)."""
+
+
+@numba.njit(cache=True, nogil=True)
+def _searchsorted_left(a, values, out):  # pragma: no cover - compiled
+    n = a.shape[0]
+    for j in range(values.shape[0]):
+        lo, hi = 0, n
+        v = values[j]
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if a[mid] < v:
+                lo = mid + 1
+            else:
+                hi = mid
+        out[j] = lo
+
+
+def searchsorted_left(a: np.ndarray, values) -> np.ndarray:
+    """``np.searchsorted(a, values, side="left")`` as (k,) int64, for a sorted 1-D int64
+    array that may be a strided view (``events["t"]``), without copying it."""
+    v = np.atleast_1d(np.asarray(values, np.int64))
+    out = np.empty(v.size, np.int64)
+    if a.dtype != np.int64 or a.ndim != 1:
+        out[:] = np.searchsorted(a, v, side="left")
+        return out
+    _searchsorted_left(a, v.ravel(), out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _packet_ok(t, x, y, p, width, height):  # pragma: no cover - compiled
+    bad = False
+    for i in range(1, t.shape[0]):
+        bad |= t[i] < t[i - 1]
+    for i in range(t.shape[0]):
+        bad |= (x[i] >= width) | (y[i] >= height) | (p[i] > 1)
+    return not bad
 
 
 def make_events(t_us, x, y, p) -> np.ndarray:
@@ -61,8 +105,13 @@ def validate_events(
         raise ValueError(f"{name}: expected a 1-D packet, got shape {events.shape}")
     if events.size == 0:
         return events
-    # cheap reductions first; the index of the first bad event only on failure
+    # one compiled scan of the view; the numpy checks below only name the first bad event
     t = events["t"]
+    big = np.iinfo(np.int64).max
+    w = big if width is None else int(width)
+    h = big if height is None else int(height)
+    if _packet_ok(t, events["x"], events["y"], events["p"], w, h):
+        return events
     if (t[1:] < t[:-1]).any():
         i = int(np.flatnonzero(t[1:] < t[:-1])[0]) + 1
         raise ValueError(
@@ -84,15 +133,14 @@ def slice_time(events: np.ndarray, t0_us: int, t1_us: int) -> np.ndarray:
     """Events with ``t0_us <= t < t1_us``, as a view (binary search on sorted ``t``)."""
     if t1_us < t0_us:
         raise ValueError(f"{t1_us=} must be >= {t0_us=}")
-    t = events["t"]
-    i0, i1 = np.searchsorted(t, [t0_us, t1_us], side="left")
+    i0, i1 = searchsorted_left(events["t"], [t0_us, t1_us])
     return events[i0:i1]
 
 
 def window_bounds(events: np.ndarray, t0_us: int, window_us: int, n: int) -> np.ndarray:
     """Index bounds of ``n`` consecutive windows starting at ``t0_us``: (n + 1,) int64."""
     edges = t0_us + window_us * np.arange(n + 1, dtype=np.int64)
-    return np.searchsorted(events["t"], edges, side="left")
+    return searchsorted_left(events["t"], edges)
 
 
 def iter_windows(

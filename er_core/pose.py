@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from er_core.events import searchsorted_left
+
 
 def rot_x(angle_rad: np.ndarray) -> np.ndarray:
     """(n, 3, 3) rotations about x (positive angle lifts the optical axis: -y is up)."""
@@ -324,7 +326,7 @@ class PoseTrack:
             sub_us = sub_window_us(self.max_rate_rad_s(t0, t1), max_err_rad, t1 - t0)
         edges, R = self.sub_window_rotations(t0, t1, sub_us)
         R = R.astype(rays_C.dtype)
-        bounds = np.searchsorted(t, edges, side="left")
+        bounds = searchsorted_left(t, edges)
         out = np.empty_like(rays_C)
         for k in np.flatnonzero(bounds[1:] > bounds[:-1]):
             s, e = bounds[k], bounds[k + 1]

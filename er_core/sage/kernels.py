@@ -566,3 +566,111 @@ def project_selected(dirs_W: np.ndarray, idx: np.ndarray, R_WC: np.ndarray, K: n
     _project_jit(dirs_W, idx.astype(np.int64), R_WC.astype(np.float32), f(K[0, 0]),
                  f(K[0, 1]), f(K[0, 2]), f(K[1, 1]), f(K[1, 2]), out)  # fmt: skip
     return out
+
+
+def canvas_cells_numpy(uv: np.ndarray, width: int, height: int, cell_px: int, max_canvas_px: int):
+    """Reference: integer pixels of reference-image coordinates and their raster cells.
+
+    Args:
+        uv: (2, n) float32 coordinates (NaN where a direction is behind the camera).
+        width, height: sensor size; cell_px: raster cell; max_canvas_px: canvas cap.
+
+    Returns:
+        ``None`` when no event lands on the canvas, else ``(ui, vi, inside, lin_in,
+        (x_lo, y_lo, cw, ch))``: (n,) int64 rounded pixels (-10^9 where not finite),
+        (n,) bool on the canvas, (m,) int64 raster cell of each event on it, and the
+        canvas origin [px] and size [cells]. The canvas is the sensor extended to the
+        events' extent, capped at ``max_canvas_px`` around the sensor centre.
+    """
+    ok = np.isfinite(uv).all(axis=0)
+    ui = np.floor(np.where(ok, uv[0], -1e9) + 0.5).astype(np.int64)
+    vi = np.floor(np.where(ok, uv[1], -1e9) + 0.5).astype(np.int64)
+    if not ok.any():
+        return None
+    c, half = cell_px, max_canvas_px // 2
+    x_lo = max(int(ui[ok].min()), width // 2 - half)
+    x_hi = min(int(ui[ok].max()) + 1, width // 2 + half)
+    y_lo = max(int(vi[ok].min()), height // 2 - half)
+    y_hi = min(int(vi[ok].max()) + 1, height // 2 + half)
+    if x_hi <= x_lo or y_hi <= y_lo:
+        return None
+    cw, ch = -(-(x_hi - x_lo) // c), -(-(y_hi - y_lo) // c)
+    inside = ok & (ui >= x_lo) & (ui < x_hi) & (vi >= y_lo) & (vi < y_hi)
+    lin = ((vi - y_lo) // c) * cw + (ui - x_lo) // c
+    return ui, vi, inside, lin[inside], (x_lo, y_lo, cw, ch)
+
+
+_NOT_FINITE = -1_000_000_000  # floor(float32(-1e9) + 0.5), the reference's fill
+_BIG = 2.0**62  # beyond this a float32 pixel does not fit int64: treated as not finite
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _round_pixels_jit(uv, ui, vi):  # pragma: no cover
+        half = np.float32(0.5)
+        big = np.float32(_BIG)
+        n_ok = 0
+        x_min, x_max = np.int64(0), np.int64(0)
+        y_min, y_max = np.int64(0), np.int64(0)
+        for i in range(uv.shape[1]):
+            fu = np.floor(uv[0, i] + half)
+            fv = np.floor(uv[1, i] + half)
+            if not (abs(fu) < big and abs(fv) < big):  # NaN and inf fail too
+                ui[i] = _NOT_FINITE
+                vi[i] = _NOT_FINITE
+                continue
+            a, b = np.int64(fu), np.int64(fv)
+            ui[i], vi[i] = a, b
+            if n_ok == 0:
+                x_min = x_max = a
+                y_min = y_max = b
+            else:
+                x_min, x_max = min(x_min, a), max(x_max, a)
+                y_min, y_max = min(y_min, b), max(y_max, b)
+            n_ok += 1
+        return n_ok, x_min, x_max, y_min, y_max
+
+    @numba.njit(cache=True, nogil=True)
+    def _canvas_lin_jit(ui, vi, x_lo, x_hi, y_lo, y_hi, c, cw, inside):  # pragma: no cover
+        lin = np.empty(ui.shape[0], np.int64)
+        # offsets on the canvas are >= 0: a shift when the cell is a power of two (an
+        # integer division per coordinate would be most of this loop's time)
+        shift = -1
+        for k in range(31):
+            if c == 1 << k:
+                shift = k
+        m = 0
+        for i in range(ui.shape[0]):
+            a, b = ui[i], vi[i]
+            ok = a >= x_lo and a < x_hi and b >= y_lo and b < y_hi
+            inside[i] = ok
+            if ok:
+                if shift >= 0:
+                    lin[m] = ((b - y_lo) >> shift) * cw + ((a - x_lo) >> shift)
+                else:
+                    lin[m] = ((b - y_lo) // c) * cw + (a - x_lo) // c
+                m += 1
+        return lin[:m]
+
+    def canvas_cells(uv, width, height, cell_px, max_canvas_px):
+        """Compiled :func:`canvas_cells_numpy` (two passes over the events, equal output;
+        pixels beyond +-2^62 count as not finite)."""
+        uv = np.ascontiguousarray(uv, np.float32)
+        n = uv.shape[1]
+        ui = np.empty(n, np.int64)
+        vi = np.empty(n, np.int64)
+        n_ok, x_min, x_max, y_min, y_max = _round_pixels_jit(uv, ui, vi)
+        if n_ok == 0:
+            return None
+        c, half = int(cell_px), int(max_canvas_px) // 2
+        x_lo, x_hi = max(int(x_min), width // 2 - half), min(int(x_max) + 1, width // 2 + half)
+        y_lo, y_hi = max(int(y_min), height // 2 - half), min(int(y_max) + 1, height // 2 + half)
+        if x_hi <= x_lo or y_hi <= y_lo:
+            return None
+        cw, ch = -(-(x_hi - x_lo) // c), -(-(y_hi - y_lo) // c)
+        inside = np.empty(n, np.bool_)
+        lin_in = _canvas_lin_jit(ui, vi, x_lo, x_hi, y_lo, y_hi, c, cw, inside)
+        return ui, vi, inside, lin_in, (x_lo, y_lo, cw, ch)
+
+else:  # pragma: no cover
+    canvas_cells = canvas_cells_numpy

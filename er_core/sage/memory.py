@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from er_core.camera import CameraModel
-from er_core.events import validate_events
+from er_core.events import searchsorted_left, validate_events
 from er_core.pose import PoseTrack, bearing_of, ray_of_bearing, sub_window_us
 from er_core.sage.config import SageConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
@@ -337,7 +337,7 @@ class SceneMemory:
         el = np.arctan2(-y, np.sqrt(x * x + z * z))
         cells, coarse = bearing_cells(self.grid, self.coarse, az, el)
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
-        bounds = np.searchsorted(t, edges, side="left")
+        bounds = searchsorted_left(t, edges)
         return _Anchored(
             t=t,
             pix=pix,

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from er_core.sage.config import ProposalConfig
-from er_core.sage.kernels import Scratch, cluster_cells
+from er_core.sage.kernels import Scratch, canvas_cells, cluster_cells
 
 
 @dataclass(frozen=True)
@@ -76,23 +76,11 @@ def find_components(
     n = uv.shape[1]
     if n == 0:
         return []
-    ok = np.isfinite(uv).all(axis=0)
-    ui = np.floor(np.where(ok, uv[0], -1e9) + 0.5).astype(np.int64)
-    vi = np.floor(np.where(ok, uv[1], -1e9) + 0.5).astype(np.int64)
-    if not ok.any():
+    canvas = canvas_cells(uv, width, height, cfg.cell_px, cfg.max_canvas_px)
+    if canvas is None:
         return []
+    ui, vi, inside, lin_in, (_, _, cw, ch) = canvas
     c = cfg.cell_px
-    half = cfg.max_canvas_px // 2
-    x_lo = max(int(ui[ok].min()), width // 2 - half)
-    x_hi = min(int(ui[ok].max()) + 1, width // 2 + half)
-    y_lo = max(int(vi[ok].min()), height // 2 - half)
-    y_hi = min(int(vi[ok].max()) + 1, height // 2 + half)
-    if x_hi <= x_lo or y_hi <= y_lo:
-        return []
-    cw, ch = -(-(x_hi - x_lo) // c), -(-(y_hi - y_lo) // c)
-    inside = ok & (ui >= x_lo) & (ui < x_hi) & (vi >= y_lo) & (vi < y_hi)
-    lin = ((vi - y_lo) // c) * cw + (ui - x_lo) // c
-    lin_in = lin[inside]
     b = max(1, -(-cfg.box_px // c))
     mu = float(lin_in.size) * b * b / float(cw * ch)
     thr = max(float(cfg.min_box_events), mu + cfg.noise_sigma * math.sqrt(mu))

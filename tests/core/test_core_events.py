@@ -94,3 +94,35 @@ def test_merge_sorted_is_sorted_and_stable():
     assert merge_sorted([]).size == 0
     with pytest.raises(ValueError, match=r"packets\[1\]: timestamps not sorted"):
         merge_sorted([a, packet([3, 1])])
+
+
+def test_compiled_scan_finds_a_flaw_in_the_last_event_of_a_large_packet():
+    n = 200_000
+    base = packet(np.arange(n), x=np.arange(n) % 1280, y=np.arange(n) % 720, p=np.arange(n) % 2)
+    assert validate_events(base, 1280, 720) is base
+    for field, value, message in (
+        ("t", -1, rf"t\[{n - 1}\]=-1 < t\[{n - 2}\]={n - 2}"),
+        ("x", 1280, rf"x\[{n - 1}\]=1280 outside"),
+        ("y", 720, rf"y\[{n - 1}\]=720 outside"),
+        ("p", 2, rf"p\[{n - 1}\]=2 is not a polarity"),
+    ):
+        ev = base.copy()
+        ev[field][-1] = value
+        with pytest.raises(ValueError, match=message):
+            validate_events(ev, 1280, 720)
+    # without a sensor size only order and polarity are checked
+    wide = base.copy()
+    wide["x"][-1] = 60_000
+    assert validate_events(wide) is wide
+
+
+def test_searchsorted_left_reads_the_strided_time_field_like_numpy():
+    from er_core.events import searchsorted_left
+
+    rng = np.random.default_rng(3)
+    ev = packet(np.sort(rng.integers(0, 1000, 5000)))
+    t = ev["t"]
+    assert not t.flags.c_contiguous
+    q = np.array([-5, 0, 1, 17, 17, 500, 999, 1000, 5000])
+    assert np.array_equal(searchsorted_left(t, q), np.searchsorted(t, q, side="left"))
+    assert searchsorted_left(t[:0], [3]).tolist() == [0]

@@ -271,3 +271,40 @@ def test_trimmed_span_is_the_inverted_cdf_quantile_pair():
                 lo, hi = np.quantile(v, [trim, 1 - trim], method="inverted_cdf")
                 want = (int(lo), int(hi) + 1)
             assert _trimmed_span(v, trim) == want, (n, trim)
+
+
+@pytest.mark.parametrize("cell_px", [2, 3])
+def test_compiled_canvas_cells_equal_numpy_reference(cell_px):
+    from er_core.sage.kernels import canvas_cells, canvas_cells_numpy
+
+    rng = np.random.default_rng(21)
+    n = 20_000
+    uv = np.stack([rng.uniform(-900, 2200, n), rng.uniform(-300, 1100, n)]).astype(np.float32)
+    uv[:, 7::97] = np.nan  # behind the camera
+    uv[0, 11::301] = np.inf
+    uv[:, 5] = (-0.5, 719.49997)  # rounding at a half pixel, in float32 as the reference
+    for cap in (4096, 1500):  # uncapped, and a canvas cap inside the events' extent
+        a = canvas_cells(uv, 1280, 720, cell_px, cap)
+        b = canvas_cells_numpy(uv, 1280, 720, cell_px, cap)
+        for x, y in zip(a[:4], b[:4], strict=True):
+            assert np.array_equal(x, y)
+        assert a[4] == b[4]
+    assert canvas_cells(np.full((2, 4), np.nan, np.float32), 1280, 720, 2, 4096) is None
+    far = np.full((2, 4), 9000.0, np.float32)  # every event beyond the canvas cap
+    assert canvas_cells(far, 1280, 720, 2, 4096) is None
+    assert canvas_cells_numpy(far, 1280, 720, 2, 4096) is None
+
+
+def test_compiled_spike_pixels_equal_numpy_reference_and_restore_the_scratch():
+    from er_core.sage.hotpixels import _spike_pixels_jit, spike_pixels_numpy
+
+    w, h = 64, 48
+    rng = np.random.default_rng(5)
+    pix = rng.integers(0, w * h, 30_000)  # ~10 events per pixel: background
+    spikes = np.array([0, w - 1, w * h - 1, 10 * w + 20])  # corners have 3 neighbours
+    pix = np.concatenate([pix, np.repeat(spikes, 200), np.repeat(11 * w + 20, 15)])
+    counts = np.zeros(w * h, np.int32)
+    got = _spike_pixels_jit(pix, w, h, 8, 6.0, counts)
+    assert np.array_equal(got, spike_pixels_numpy(pix, w, h, 8, 6.0))
+    assert set(spikes) <= set(got.tolist())
+    assert not counts.any()
