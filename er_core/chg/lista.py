@@ -33,7 +33,11 @@ Design notes:
       therefore fused into the sketch: y = (Phi P_perp) z and A = (Phi P_perp) D, one dense
       (M, N) GEMM, blind to the polynomial subspace.
     * Inference never runs autograd: :meth:`ChgLista.fast_path` precomputes A and A^T as
-      contiguous float32 and runs the K layers under ``torch.inference_mode``. The Gram
+      contiguous float32 and runs the K layers under ``torch.inference_mode``. Between the
+      two products of a layer, one compiled pass (:func:`_step_shrink_pool`) gathers the
+      line correlations to the atoms, takes the step, group-shrinks and pools the result
+      back onto the lines: at a 32-candidate batch the five small torch ops it replaces
+      cost more than the products themselves. The Gram
       form (A^T A, (A, A)) would cost 2 A^2 per layer against 4 M A for the two thin
       products (A = 6 F > 2 M here), so it is not used.
 """
@@ -45,6 +49,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba
 import numpy as np
 import torch
 import torch.nn.functional as tf
@@ -94,6 +99,41 @@ def group_shrink(u: torch.Tensor, theta: torch.Tensor | float, group: int, eps: 
     norm = (ug.square().sum(dim=2) + eps * eps).sqrt()
     gain = (1.0 - theta / (norm + eps)).clamp(min=0.0)
     return (ug * gain.unsqueeze(2)).reshape(b, -1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _step_shrink_pool(x, g, atom_line, alpha, theta, eps, pairs, lam):  # pragma: no cover
+    """One layer between the products, in place: U = X + alpha S^T g (g: line
+    correlations (B, 2 L)), X = group_shrink(U) over groups of ``pairs`` atom pairs, and
+    lam = S X (B, 2 L), the pooled line coefficients of the new X."""
+    n_groups = x.shape[1] // (2 * pairs)
+    u = np.empty(2 * pairs, np.float32)
+    eps2 = eps * eps
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    for b in range(x.shape[0]):
+        for i in range(lam.shape[1]):
+            lam[b, i] = zero
+        for j in range(n_groups):
+            s = zero
+            for q in range(pairs):
+                a = j * pairs + q
+                line = atom_line[a]
+                u0 = x[b, 2 * a] + alpha * g[b, 2 * line]
+                u1 = x[b, 2 * a + 1] + alpha * g[b, 2 * line + 1]
+                u[2 * q] = u0
+                u[2 * q + 1] = u1
+                s += u0 * u0 + u1 * u1
+            gain = max(one - theta / (np.sqrt(s + eps2) + eps), zero)
+            for q in range(pairs):
+                a = j * pairs + q
+                line = atom_line[a]
+                v0 = u[2 * q] * gain
+                v1 = u[2 * q + 1] * gain
+                x[b, 2 * a] = v0
+                x[b, 2 * a + 1] = v1
+                lam[b, 2 * line] += v0
+                lam[b, 2 * line + 1] += v1
 
 
 @dataclass(frozen=True)
@@ -318,6 +358,11 @@ class FastChg:
     def __post_init__(self) -> None:
         self.a_t = self.a.T.contiguous()
         self.basis_np = self.basis.numpy().astype(np.float32)
+        self._atom_line_np = self.atom_line.numpy().astype(np.int64)
+        # lattice slot of each distinct line in the read-out's padded line energies
+        slot = np.zeros(self.n_lines, np.int64)
+        slot[self._atom_line_np] = self.readout.tab.line_idx + 1
+        self._line_slot = torch.from_numpy(slot)
 
     def spectra(self, counts: torch.Tensor):
         """counts (B, N) float32 -> (score r (B, F), reference d (B, F), line energies)."""
@@ -328,20 +373,20 @@ class FastChg:
             y = z @ self.phi_t  # (B, M)
             d = self.readout.reference_spectrum(z)
             b = y.shape[0]
-            idx = self.atom_line
-            lam = torch.empty(b, self.n_lines, 2)
-
-            def spread(g: torch.Tensor) -> torch.Tensor:  # index_select: 5x faster than [:, idx]
-                return g.view(b, -1, 2).index_select(1, idx).view(b, -1)
-
-            u = spread(torch.mm(y, self.a)).mul_(self.alphas[0])
-            x = group_shrink(u, self.thetas[0], self.group, cfg.group_eps)
-            for k in range(1, cfg.n_layers):
-                lam.zero_().index_add_(1, idx, x.view(b, -1, 2))
-                res = torch.addmm(y, lam.view(b, -1), self.a_t, alpha=-1.0)  # y - A x, (B, M)
-                u = x.add_(spread(torch.mm(res, self.a)), alpha=self.alphas[k])
-                x = group_shrink(u, self.thetas[k], self.group, cfg.group_eps)
-            lines = self.readout.line_energies(x)
+            x = torch.zeros(b, self._atom_line_np.size * 2)  # (B, A) atom coefficients
+            lam = torch.empty(b, 2 * self.n_lines)  # (B, 2 L) the same, pooled on lines
+            x_np, lam_np = x.numpy(), lam.numpy()
+            f32 = np.float32
+            pairs, eps = self.group // 2, f32(cfg.group_eps)
+            g = torch.mm(y, self.a)  # A_L^T y: the first layer starts from X = 0
+            for k in range(cfg.n_layers):
+                if k:
+                    res = torch.addmm(y, lam, self.a_t, alpha=-1.0)  # y - A x, (B, M)
+                    g = torch.mm(res, self.a)
+                _step_shrink_pool(x_np, g.numpy(), self._atom_line_np, f32(self.alphas[k]),
+                                  f32(self.thetas[k]), eps, pairs, lam_np)  # fmt: skip
+            lines = torch.zeros(b, self.readout.tab.n_lines + 2)
+            lines[:, self._line_slot] = lam.view(b, -1, 2).square().sum(dim=2)
             return self.readout.line_group_scores(lines), d, lines
 
     def spectrum(self, counts: torch.Tensor) -> torch.Tensor:

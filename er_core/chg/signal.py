@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 
 MAD_TO_SIGMA = 1.4826
@@ -170,7 +171,7 @@ def _bin_distinct(
     arrays: list[np.ndarray], t0: np.ndarray, window_us: int, n_bins: int
 ) -> np.ndarray:
     """:func:`bin_events` for B distinct 1-D integer arrays (the detector's case: one ROI
-    per candidate) in whole-batch numpy passes instead of a Python loop over ROIs; windows
+    per candidate) in one compiled pass instead of a Python loop over ROIs; windows
     over one shared recording take the per-ROI path with its slicing."""
     n_rois = len(arrays)
     sizes = np.array([t.size for t in arrays], dtype=np.int64)
@@ -178,18 +179,36 @@ def _bin_distinct(
     if sizes.sum() == 0:
         return counts.reshape(n_rois, n_bins)
     t = np.concatenate(arrays).astype(np.int64, copy=False)
-    roi = np.repeat(np.arange(n_rois), sizes)
-    dec = np.flatnonzero((t[1:] < t[:-1]) & (roi[1:] == roi[:-1]))
-    if dec.size:
-        j = int(dec[0]) + 1
-        b = int(roi[j])
-        i = j - int(sizes[:b].sum())
+    offsets = np.zeros(n_rois + 1, np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    out = counts.reshape(n_rois, n_bins)
+    j = _bin_rois_jit(t, offsets, t0.astype(np.int64), window_us, n_bins, out)
+    if j >= 0:
+        b = int(np.searchsorted(offsets, j, side="right")) - 1
+        i = j - int(offsets[b])
         raise ValueError(
             f"timestamps_us[{b}] is not monotonic: t[{i}]={int(t[j])} < t[{i - 1}]={int(t[j - 1])}"
         )
-    rel = t - t0[roi]
-    keep = (rel >= 0) & (rel < window_us)
-    # integer arithmetic: bin = floor(rel * N / window) exactly, no float rounding
-    idx = roi[keep] * n_bins + (rel[keep] * n_bins) // window_us
-    counts += np.bincount(idx, minlength=n_rois * n_bins).astype(np.float32)
-    return counts.reshape(n_rois, n_bins)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _bin_rois_jit(t, offsets, t0, window_us, n_bins, counts):  # pragma: no cover
+    """Add ROI b's events t[offsets[b]:offsets[b+1]] to counts[b]; returns the index of
+    the first timestamp smaller than its predecessor in the same ROI, or -1."""
+    scale = n_bins / window_us
+    for b in range(offsets.shape[0] - 1):
+        for i in range(offsets[b], offsets[b + 1]):
+            if i > offsets[b] and t[i] < t[i - 1]:
+                return i
+            rel = t[i] - t0[b]
+            if rel < 0 or rel >= window_us:
+                continue
+            # bin = floor(rel N / window) exactly: a float guess, corrected in integers
+            k = np.int64(rel * scale)
+            if k * window_us > rel * n_bins:
+                k -= 1
+            elif (k + 1) * window_us <= rel * n_bins:
+                k += 1
+            counts[b, k] += 1
+    return -1

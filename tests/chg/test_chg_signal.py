@@ -34,6 +34,26 @@ def test_non_monotonic_timestamps_raise():
         bin_events([np.array([1], dtype=np.int64), t], 0, 100, 10)
 
 
+@pytest.mark.parametrize(("window_us", "n_bins"), [(100_000, 640), (99_999, 640), (30_000, 97)])
+def test_batched_binning_is_floor_of_rel_n_over_window(window_us, n_bins):
+    """The compiled pass over distinct ROIs bins exactly as the integer formula, per-ROI
+    t0 included, and equals the per-ROI path (taken when ROIs share one array)."""
+    rng = np.random.default_rng(1)
+    arrays = [
+        np.sort(rng.integers(-5000, window_us + 5000, rng.integers(0, 3000))) for _ in range(9)
+    ]
+    t0 = rng.integers(-100, 100, 9)
+    got = bin_events(arrays, t0, window_us, n_bins)
+    ref = np.zeros((9, n_bins), np.float32)
+    for b, t in enumerate(arrays):
+        rel = t - t0[b]
+        rel = rel[(rel >= 0) & (rel < window_us)]
+        np.add.at(ref[b], (rel * n_bins) // window_us, 1)
+    assert np.array_equal(got, ref)
+    shared = bin_events([arrays[3]] * 2, t0[3], window_us, n_bins)
+    assert np.array_equal(shared, np.stack([ref[3], ref[3]]))
+
+
 @pytest.mark.parametrize("window_us", [0, -5])
 def test_window_not_positive_raises(window_us):
     v = HarmonicVerifier("fft")
