@@ -138,6 +138,130 @@ def edge_events_reference(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off)
     return pack(t, xi[keep], yi[keep], pol[j][keep]), kept
 
 
+_TRIANGLE = math.sqrt(6.0)  # half-width of a triangular kernel per Gaussian sigma
+
+
+def edge_jobs_reference(P, front, dL, bright_img, blur_px, t_rel, width, height, c_lo_on,
+                        c_lo_off, psf_sigma_px, margin_px=4.0):  # fmt: skip
+    """Numpy reference of :func:`edge_jobs`: the swept parallelogram of every segment in
+    every sub-step that can emit events, with its expected event count.
+
+    Args:
+        P: (K+1, S, 2, 2) segment end points [px] at the K+1 sub-step boundaries.
+        front: (K+1, S, 2) end point in front of the camera.
+        dL: (S,) log-contrast across each edge; bright_img: (S,) sign of the bright side.
+        blur_px: (S,) or scalar extra blur; t_rel: (K+1,) boundary times [us].
+
+    Returns:
+        seg (J, 8), t_a (J,), dt (J,), lam (J,), pol (J,) uint8, blur (J,): jobs in
+        (sub-step, segment) order, for :func:`edge_events_kernel`.
+    """
+    P0a, P1a, P0b, P1b = P[:-1, :, 0], P[:-1, :, 1], P[1:, :, 0], P[1:, :, 1]
+    e = P1a - P0a
+    length = np.sqrt((e * e).sum(-1))  # (K, S)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nx, ny = -e[..., 1] / length, e[..., 0] / length
+    d = 0.5 * (P0b + P1b - P0a - P1a)
+    dn = d[..., 0] * nx + d[..., 1] * ny
+    pol = (dn * bright_img < 0).astype(np.uint8)  # ON when the edge moves toward the dark side
+    c_lo = np.where(pol == 1, c_lo_on, c_lo_off)
+    lam = length * np.abs(dn) * dL / c_lo
+    K = P.shape[0] - 1
+    pts = P.reshape(K + 1, -1, 4)  # both end points, x y x y
+    xs = np.concatenate([pts[:-1, :, 0::2], pts[1:, :, 0::2]], -1)
+    ys = np.concatenate([pts[:-1, :, 1::2], pts[1:, :, 1::2]], -1)
+    ok = (
+        front[:-1].all(-1)
+        & front[1:].all(-1)
+        & (xs.max(-1) > -margin_px)
+        & (xs.min(-1) < width - 1 + margin_px)
+        & (ys.max(-1) > -margin_px)
+        & (ys.min(-1) < height - 1 + margin_px)
+        & (lam > 0)
+    )
+    kk, ss = np.nonzero(ok)
+    seg = np.concatenate([P0a[kk, ss], P1a[kk, ss], P0b[kk, ss], P1b[kk, ss]], -1)
+    t_a = t_rel[kk].astype(np.float64)
+    dt = (t_rel[kk + 1] - t_rel[kk]).astype(np.float64)
+    blur_s = np.broadcast_to(np.asarray(blur_px, float), (P.shape[1],))[ss]
+    blur = _TRIANGLE * np.sqrt(psf_sigma_px * psf_sigma_px + blur_s**2)
+    return seg, t_a, dt, lam[kk, ss], pol[kk, ss], blur
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _edge_job(P, front, dL, bright, k, s, width, height, c_lo_on, c_lo_off, margin):
+    """(lam, pol) of segment s in sub-step k, lam = 0 when it cannot emit."""
+    if not (front[k, s, 0] and front[k, s, 1] and front[k + 1, s, 0] and front[k + 1, s, 1]):
+        return 0.0, 0
+    x0a, y0a, x1a, y1a = P[k, s, 0, 0], P[k, s, 0, 1], P[k, s, 1, 0], P[k, s, 1, 1]
+    x0b, y0b = P[k + 1, s, 0, 0], P[k + 1, s, 0, 1]
+    x1b, y1b = P[k + 1, s, 1, 0], P[k + 1, s, 1, 1]
+    x_hi = max(max(x0a, x1a), max(x0b, x1b))
+    x_lo = min(min(x0a, x1a), min(x0b, x1b))
+    y_hi = max(max(y0a, y1a), max(y0b, y1b))
+    y_lo = min(min(y0a, y1a), min(y0b, y1b))
+    if not (x_hi > -margin and x_lo < width - 1 + margin):
+        return 0.0, 0
+    if not (y_hi > -margin and y_lo < height - 1 + margin):
+        return 0.0, 0
+    ex, ey = x1a - x0a, y1a - y0a
+    length = np.sqrt(ex * ex + ey * ey)
+    nx, ny = -ey / length, ex / length
+    dx = 0.5 * (x0b + x1b - x0a - x1a)
+    dy = 0.5 * (y0b + y1b - y0a - y1a)
+    dn = dx * nx + dy * ny
+    pol = 1 if dn * bright[s] < 0 else 0
+    lam = length * abs(dn) * dL[s] / (c_lo_on if pol == 1 else c_lo_off)
+    if not lam > 0:  # NaN (a zero-length segment) too
+        return 0.0, 0
+    return lam, pol
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _edge_jobs_jit(P, front, dL, bright, blur_s, t_rel, width, height, c_lo_on, c_lo_off,
+                   psf, margin):  # pragma: no cover  # fmt: skip
+    K, S = P.shape[0] - 1, P.shape[1]
+    n = 0
+    for k in range(K):
+        for s in range(S):
+            if _edge_job(P, front, dL, bright, k, s, width, height, c_lo_on, c_lo_off, margin)[0]:
+                n += 1
+    seg = np.empty((n, 8))
+    t_a, dt, lam, blur = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    pol = np.empty(n, np.uint8)
+    j = 0
+    for k in range(K):
+        for s in range(S):
+            lj, pj = _edge_job(P, front, dL, bright, k, s, width, height, c_lo_on, c_lo_off,
+                               margin)  # fmt: skip
+            if not lj:
+                continue
+            for c in range(2):
+                seg[j, c] = P[k, s, 0, c]
+                seg[j, 2 + c] = P[k, s, 1, c]
+                seg[j, 4 + c] = P[k + 1, s, 0, c]
+                seg[j, 6 + c] = P[k + 1, s, 1, c]
+            t_a[j] = np.float64(t_rel[k])
+            dt[j] = np.float64(t_rel[k + 1] - t_rel[k])
+            lam[j] = lj
+            pol[j] = pj
+            blur[j] = _TRIANGLE * np.sqrt(psf * psf + blur_s[s] ** 2)
+            j += 1
+    return seg, t_a, dt, lam, pol, blur
+
+
+def edge_jobs(P, front, dL, bright_img, blur_px, t_rel, width, height, c_lo_on, c_lo_off,
+              psf_sigma_px, margin_px=4.0):  # fmt: skip
+    """Compiled :func:`edge_jobs_reference` (same jobs, bit for bit, in the same order)."""
+    n_seg = P.shape[1]
+    blur_s = np.ascontiguousarray(np.broadcast_to(np.asarray(blur_px, float), (n_seg,)))
+    return _edge_jobs_jit(
+        np.ascontiguousarray(P, np.float64), np.ascontiguousarray(front), np.asarray(dL, float),
+        np.asarray(bright_img, float), blur_s, np.asarray(t_rel, np.int64), int(width),
+        int(height), float(c_lo_on), float(c_lo_off), float(psf_sigma_px), float(margin_px),
+    )  # fmt: skip
+
+
 @numba.njit(cache=True, nogil=True)
 def silhouette_kernel(
     job: np.ndarray,  # (J, 8) float64: centre x, y at the sub-step start, displacement

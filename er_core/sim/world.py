@@ -61,8 +61,10 @@ from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC, ray_of_bearing
 from er_core.sim.config import CameraSection, ScenarioConfig, load_scenario
 from er_core.sim.gimbal import GimbalModel
 from er_core.sim.kernels import (
+    _TRIANGLE,
     counting_sort,
     edge_events_kernel,
+    edge_jobs,
     pulse_kernel,
     refractory_pack_kernel,
     silhouette_kernel,
@@ -72,7 +74,6 @@ from er_core.sim.scene import Scene, Segments
 from er_core.sim.sensor import SensorModel, lighting, rate_limit
 
 _MAX_SUBSTEP_RAD = math.radians(1.0)  # largest rotation per linear sub-step
-_TRIANGLE = math.sqrt(6.0)  # half-width of a triangular kernel per Gaussian sigma
 
 
 def camera_for(cfg: CameraSection) -> CameraModel:
@@ -232,40 +233,12 @@ class SyntheticWorld:
         px = np.stack([self._fx * xn + self._s * yn + self._cx, self._fy * yn + self._cy], -1)
         return px, front
 
-    def _edge_jobs(self, P, front, dL, bright_img, blur_px, t_rel, margin_px=4.0):
+    def _edge_jobs(self, P, front, dL, bright_img, blur_px, t_rel):
         """Jobs for segments whose end points are P (K+1, S, 2, 2) at the boundaries."""
-        K = P.shape[0] - 1
-        P0a, P1a, P0b, P1b = P[:-1, :, 0], P[:-1, :, 1], P[1:, :, 0], P[1:, :, 1]
-        e = P1a - P0a
-        length = np.sqrt((e * e).sum(-1))  # (K, S)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            nx, ny = -e[..., 1] / length, e[..., 0] / length
-        d = 0.5 * (P0b + P1b - P0a - P1a)
-        dn = d[..., 0] * nx + d[..., 1] * ny
-        pol = (dn * bright_img < 0).astype(np.uint8)  # ON when the edge moves toward the dark side
-        c_lo = np.where(pol == 1, self.sensor.c_lo_on, self.sensor.c_lo_off)
-        lam = length * np.abs(dn) * dL / c_lo
-        pts = P.reshape(K + 1, -1, 4)  # both end points, x y x y
-        xs = np.concatenate([pts[:-1, :, 0::2], pts[1:, :, 0::2]], -1)
-        ys = np.concatenate([pts[:-1, :, 1::2], pts[1:, :, 1::2]], -1)
-        w, h = self.camera.width, self.camera.height
-        ok = (
-            front[:-1].all(-1)
-            & front[1:].all(-1)
-            & (xs.max(-1) > -margin_px)
-            & (xs.min(-1) < w - 1 + margin_px)
-            & (ys.max(-1) > -margin_px)
-            & (ys.min(-1) < h - 1 + margin_px)
-            & (lam > 0)
-        )
-        kk, ss = np.nonzero(ok)
-        seg = np.concatenate([P0a[kk, ss], P1a[kk, ss], P0b[kk, ss], P1b[kk, ss]], -1)
-        t_a = t_rel[kk].astype(np.float64)
-        dt = (t_rel[kk + 1] - t_rel[kk]).astype(np.float64)
-        psf = self.cfg.sensor.psf_sigma_px
-        blur_s = np.broadcast_to(np.asarray(blur_px, float), (P.shape[1],))[ss]
-        blur = _TRIANGLE * np.sqrt(psf * psf + blur_s**2)
-        return seg, t_a, dt, lam[kk, ss], pol[kk, ss], blur
+        return edge_jobs(
+            P, front, dL, bright_img, blur_px, t_rel, self.camera.width, self.camera.height,
+            self.sensor.c_lo_on, self.sensor.c_lo_off, self.cfg.sensor.psf_sigma_px,
+        )  # fmt: skip
 
     def _run_jobs(self, jobs, buf: _Buffer, kept: np.ndarray | None = None) -> int:
         seg, t_a, dt, lam, pol, blur = jobs

@@ -17,6 +17,8 @@ from er_core.sim.kernels import (
     counting_sort,
     edge_events_kernel,
     edge_events_reference,
+    edge_jobs,
+    edge_jobs_reference,
     noise_kernel,
     noise_reference,
     pack,
@@ -52,6 +54,28 @@ def test_edge_kernel_matches_numpy_reference_bit_for_bit():
     ref, ref_kept = edge_events_reference(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off)
     assert 0 < m < counts.sum()  # some fell outside the sensor or were thinned
     assert np.array_equal(out[:m], ref) and np.array_equal(kept, ref_kept)
+
+
+def test_edge_jobs_match_numpy_reference_bit_for_bit():
+    """Swept segments over 7 sub-steps: some leave the image, some are behind the camera,
+    one has zero length (NaN normal) and one does not move (no events)."""
+    rng = np.random.default_rng(4)
+    k, n = 7, 300
+    P = rng.uniform(-200, 1500, (k + 1, n, 2, 2))
+    P[:, :, :, 1] *= 0.6
+    P[:, 5, 1] = P[:, 5, 0]  # zero length
+    P[:, 6] = P[0, 6]  # still
+    front = rng.random((k + 1, n, 2)) > 0.05
+    dL = rng.uniform(0.0, 0.5, n)
+    dL[7] = 0.0
+    bright = rng.choice([-1.0, 1.0], n)
+    t_rel = np.sort(rng.integers(0, 100_000, k + 1))
+    for blur in (rng.uniform(0, 2, n), 0.7):
+        args = (P, front, dL, bright, blur, t_rel, 1280, 720, 0.18, 0.21, 0.6)
+        got, ref = edge_jobs(*args), edge_jobs_reference(*args)
+        assert ref[0].shape[0] > 100  # a real mix of kept and dropped jobs
+        for a, b in zip(got, ref, strict=True):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
 
 
 def test_silhouette_kernel_matches_reference_and_polarity_follows_the_motion():
