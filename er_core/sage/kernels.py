@@ -652,14 +652,44 @@ if numba is not None:
                 m += 1
         return lin[:m]
 
-    def canvas_cells(uv, width, height, cell_px, max_canvas_px):
-        """Compiled :func:`canvas_cells_numpy` (two passes over the events, equal output;
-        pixels beyond +-2^62 count as not finite)."""
-        uv = np.ascontiguousarray(uv, np.float32)
-        n = uv.shape[1]
-        ui = np.empty(n, np.int64)
-        vi = np.empty(n, np.int64)
-        n_ok, x_min, x_max, y_min, y_max = _round_pixels_jit(uv, ui, vi)
+    @numba.njit(cache=True, nogil=True)
+    def _project_round_jit(dirs, idx, R, fx, skew, cx, fy, cy, ui, vi):  # pragma: no cover
+        """:func:`_project_jit` then :func:`_round_pixels_jit` in one pass (same values)."""
+        half = np.float32(0.5)
+        big = np.float32(_BIG)
+        n_ok = 0
+        x_min, x_max = np.int64(0), np.int64(0)
+        y_min, y_max = np.int64(0), np.int64(0)
+        for j in range(idx.shape[0]):
+            i = idx[j]
+            x, y, z = dirs[0, i], dirs[1, i], dirs[2, i]
+            xc = R[0, 0] * x + R[1, 0] * y + R[2, 0] * z
+            yc = R[0, 1] * x + R[1, 1] * y + R[2, 1] * z
+            zc = R[0, 2] * x + R[1, 2] * y + R[2, 2] * z
+            if not zc > 0:
+                ui[j] = _NOT_FINITE
+                vi[j] = _NOT_FINITE
+                continue
+            inv = np.float32(1.0) / zc
+            fu = np.floor(fx * xc * inv + skew * yc * inv + cx + half)
+            fv = np.floor(fy * yc * inv + cy + half)
+            if not (abs(fu) < big and abs(fv) < big):
+                ui[j] = _NOT_FINITE
+                vi[j] = _NOT_FINITE
+                continue
+            a, b = np.int64(fu), np.int64(fv)
+            ui[j], vi[j] = a, b
+            if n_ok == 0:
+                x_min = x_max = a
+                y_min = y_max = b
+            else:
+                x_min, x_max = min(x_min, a), max(x_max, a)
+                y_min, y_max = min(y_min, b), max(y_max, b)
+            n_ok += 1
+        return n_ok, x_min, x_max, y_min, y_max
+
+    def _finish_canvas(ui, vi, extent, width, height, cell_px, max_canvas_px):
+        n_ok, x_min, x_max, y_min, y_max = extent
         if n_ok == 0:
             return None
         c, half = int(cell_px), int(max_canvas_px) // 2
@@ -668,9 +698,35 @@ if numba is not None:
         if x_hi <= x_lo or y_hi <= y_lo:
             return None
         cw, ch = -(-(x_hi - x_lo) // c), -(-(y_hi - y_lo) // c)
-        inside = np.empty(n, np.bool_)
+        inside = np.empty(ui.size, np.bool_)
         lin_in = _canvas_lin_jit(ui, vi, x_lo, x_hi, y_lo, y_hi, c, cw, inside)
         return ui, vi, inside, lin_in, (x_lo, y_lo, cw, ch)
 
+    def canvas_cells(uv, width, height, cell_px, max_canvas_px):
+        """Compiled :func:`canvas_cells_numpy` (two passes over the events, equal output;
+        pixels beyond +-2^62 count as not finite)."""
+        uv = np.ascontiguousarray(uv, np.float32)
+        n = uv.shape[1]
+        ui, vi = np.empty(n, np.int64), np.empty(n, np.int64)
+        extent = _round_pixels_jit(uv, ui, vi)
+        return _finish_canvas(ui, vi, extent, width, height, cell_px, max_canvas_px)
+
+    def canvas_cells_projected(dirs_W, idx, R_WC, K, width, height, cell_px, max_canvas_px):
+        """``canvas_cells(project_selected(dirs_W, idx, R_WC, K), ...)`` without writing
+        the float coordinates (the projection and the rounding share one pass)."""
+        n = idx.size
+        ui, vi = np.empty(n, np.int64), np.empty(n, np.int64)
+        f = np.float32
+        extent = _project_round_jit(
+            dirs_W, idx.astype(np.int64), R_WC.astype(np.float32), f(K[0, 0]), f(K[0, 1]),
+            f(K[0, 2]), f(K[1, 1]), f(K[1, 2]), ui, vi,
+        )  # fmt: skip
+        return _finish_canvas(ui, vi, extent, width, height, cell_px, max_canvas_px)
+
 else:  # pragma: no cover
     canvas_cells = canvas_cells_numpy
+
+    def canvas_cells_projected(dirs_W, idx, R_WC, K, width, height, cell_px, max_canvas_px):
+        return canvas_cells_numpy(
+            project_selected(dirs_W, idx, R_WC, K), width, height, cell_px, max_canvas_px
+        )

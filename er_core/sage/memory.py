@@ -49,12 +49,12 @@ from er_core.sage.kernels import (
     Scratch,
     absorb_events,
     bearing_cells,
+    canvas_cells_projected,
     explain_events,
-    project_selected,
     readout_add,
     world_directions,
 )
-from er_core.sage.proposal import find_components
+from er_core.sage.proposal import components_on_canvas
 
 READOUT_CHANNELS = ("events", "persistence", "transient", "since_observed_s", "observed")
 """Polar readout channels: decayed event rate [events/s/cell], fraction of those events that
@@ -241,8 +241,11 @@ class SceneMemory:
 
         clock.append(time.perf_counter())
         # --- proposal on a motion-compensated image
-        uv = project_selected(w.dirs_W, prop, R_ref, cam.K)
-        comps = find_components(uv, cam.width, cam.height, self.cfg.proposal, self._scratch)
+        pc_ = self.cfg.proposal
+        canvas = canvas_cells_projected(
+            w.dirs_W, prop, R_ref, cam.K, cam.width, cam.height, pc_.cell_px, pc_.max_canvas_px
+        )
+        comps = components_on_canvas(canvas, pc_, self._scratch)
         candidates: list[Candidate] = []
         in_cand = np.zeros(events.size, bool)
         for comp in comps:

@@ -73,13 +73,19 @@ def find_components(
     are kept. Bounding boxes are in pixels, over the members without the ``bbox_trim``
     outlier fraction on each side.
     """
-    n = uv.shape[1]
-    if n == 0:
+    if uv.shape[1] == 0:
         return []
     canvas = canvas_cells(uv, width, height, cfg.cell_px, cfg.max_canvas_px)
+    return components_on_canvas(canvas, cfg, scratch)
+
+
+def components_on_canvas(canvas, cfg: ProposalConfig, scratch: Scratch | None = None):
+    """:func:`find_components` from the integer pixels and raster cells of
+    :func:`~er_core.sage.kernels.canvas_cells` (``None``: nothing on the canvas)."""
     if canvas is None:
         return []
     ui, vi, inside, lin_in, (_, _, cw, ch) = canvas
+    n = ui.size
     c = cfg.cell_px
     b = max(1, -(-cfg.box_px // c))
     mu = float(lin_in.size) * b * b / float(cw * ch)

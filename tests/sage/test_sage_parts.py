@@ -256,6 +256,14 @@ def test_compiled_projection_equals_numpy_reference():
     a, b = project_selected(dirs, idx, R, K), project_pinhole(dirs[:, idx], R, K)
     assert np.array_equal(np.isnan(a), np.isnan(b))
     assert np.allclose(np.nan_to_num(a), np.nan_to_num(b), rtol=1e-6, atol=1e-3)
+    # projection and pixel rounding fused: exactly the two passes composed
+    from er_core.sage.kernels import canvas_cells, canvas_cells_projected
+
+    fused = canvas_cells_projected(dirs, idx, R, K, 1280, 720, 2, 4096)
+    apart = canvas_cells(a, 1280, 720, 2, 4096)
+    for x, y in zip(fused[:4], apart[:4], strict=True):
+        assert np.array_equal(x, y)
+    assert fused[4] == apart[4]
 
 
 def test_trimmed_span_is_the_inverted_cdf_quantile_pair():
