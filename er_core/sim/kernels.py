@@ -189,65 +189,57 @@ def edge_jobs_reference(P, front, dL, bright_img, blur_px, t_rel, width, height,
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _edge_job(P, front, dL, bright, k, s, width, height, c_lo_on, c_lo_off, margin):
-    """(lam, pol) of segment s in sub-step k, lam = 0 when it cannot emit."""
-    if not (front[k, s, 0] and front[k, s, 1] and front[k + 1, s, 0] and front[k + 1, s, 1]):
-        return 0.0, 0
-    x0a, y0a, x1a, y1a = P[k, s, 0, 0], P[k, s, 0, 1], P[k, s, 1, 0], P[k, s, 1, 1]
-    x0b, y0b = P[k + 1, s, 0, 0], P[k + 1, s, 0, 1]
-    x1b, y1b = P[k + 1, s, 1, 0], P[k + 1, s, 1, 1]
-    x_hi = max(max(x0a, x1a), max(x0b, x1b))
-    x_lo = min(min(x0a, x1a), min(x0b, x1b))
-    y_hi = max(max(y0a, y1a), max(y0b, y1b))
-    y_lo = min(min(y0a, y1a), min(y0b, y1b))
-    if not (x_hi > -margin and x_lo < width - 1 + margin):
-        return 0.0, 0
-    if not (y_hi > -margin and y_lo < height - 1 + margin):
-        return 0.0, 0
-    ex, ey = x1a - x0a, y1a - y0a
-    length = np.sqrt(ex * ex + ey * ey)
-    nx, ny = -ey / length, ex / length
-    dx = 0.5 * (x0b + x1b - x0a - x1a)
-    dy = 0.5 * (y0b + y1b - y0a - y1a)
-    dn = dx * nx + dy * ny
-    pol = 1 if dn * bright[s] < 0 else 0
-    lam = length * abs(dn) * dL[s] / (c_lo_on if pol == 1 else c_lo_off)
-    if not lam > 0:  # NaN (a zero-length segment) too
-        return 0.0, 0
-    return lam, pol
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _edge_jobs_jit(P, front, dL, bright, blur_s, t_rel, width, height, c_lo_on, c_lo_off,
                    psf, margin):  # pragma: no cover  # fmt: skip
     K, S = P.shape[0] - 1, P.shape[1]
-    n = 0
-    for k in range(K):
-        for s in range(S):
-            if _edge_job(P, front, dL, bright, k, s, width, height, c_lo_on, c_lo_off, margin)[0]:
-                n += 1
-    seg = np.empty((n, 8))
-    t_a, dt, lam, blur = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    pol = np.empty(n, np.uint8)
+    seg = np.empty((K * S, 8))
+    t_a, dt, lam, blur = np.empty(K * S), np.empty(K * S), np.empty(K * S), np.empty(K * S)
+    pol = np.empty(K * S, np.uint8)
     j = 0
     for k in range(K):
         for s in range(S):
-            lj, pj = _edge_job(P, front, dL, bright, k, s, width, height, c_lo_on, c_lo_off,
-                               margin)  # fmt: skip
-            if not lj:
+            if not (
+                front[k, s, 0] and front[k, s, 1] and front[k + 1, s, 0] and front[k + 1, s, 1]
+            ):
                 continue
-            for c in range(2):
-                seg[j, c] = P[k, s, 0, c]
-                seg[j, 2 + c] = P[k, s, 1, c]
-                seg[j, 4 + c] = P[k + 1, s, 0, c]
-                seg[j, 6 + c] = P[k + 1, s, 1, c]
+            x0a, y0a, x1a, y1a = P[k, s, 0, 0], P[k, s, 0, 1], P[k, s, 1, 0], P[k, s, 1, 1]
+            x0b, y0b = P[k + 1, s, 0, 0], P[k + 1, s, 0, 1]
+            x1b, y1b = P[k + 1, s, 1, 0], P[k + 1, s, 1, 1]
+            x_hi = max(max(x0a, x1a), max(x0b, x1b))
+            x_lo = min(min(x0a, x1a), min(x0b, x1b))
+            y_hi = max(max(y0a, y1a), max(y0b, y1b))
+            y_lo = min(min(y0a, y1a), min(y0b, y1b))
+            if not (x_hi > -margin and x_lo < width - 1 + margin):
+                continue
+            if not (y_hi > -margin and y_lo < height - 1 + margin):
+                continue
+            # the reference's arithmetic, operation for operation (bit-identical jobs)
+            ex, ey = x1a - x0a, y1a - y0a
+            length = np.sqrt(ex * ex + ey * ey)
+            nx, ny = -ey / length, ex / length
+            dx = 0.5 * (x0b + x1b - x0a - x1a)
+            dy = 0.5 * (y0b + y1b - y0a - y1a)
+            dn = dx * nx + dy * ny
+            on = dn * bright[s] < 0  # ON when the edge moves toward the dark side
+            lj = length * abs(dn) * dL[s] / (c_lo_on if on else c_lo_off)
+            if not lj > 0:  # NaN (a zero-length segment) too
+                continue
+            seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3] = x0a, y0a, x1a, y1a
+            seg[j, 4], seg[j, 5], seg[j, 6], seg[j, 7] = x0b, y0b, x1b, y1b
             t_a[j] = np.float64(t_rel[k])
             dt[j] = np.float64(t_rel[k + 1] - t_rel[k])
             lam[j] = lj
-            pol[j] = pj
+            pol[j] = 1 if on else 0
             blur[j] = _TRIANGLE * np.sqrt(psf * psf + blur_s[s] ** 2)
             j += 1
-    return seg, t_a, dt, lam, pol, blur
+    return (
+        seg[:j].copy(),
+        t_a[:j].copy(),
+        dt[:j].copy(),
+        lam[:j].copy(),
+        pol[:j].copy(),
+        blur[:j].copy(),
+    )
 
 
 def edge_jobs(P, front, dL, bright_img, blur_px, t_rel, width, height, c_lo_on, c_lo_off,
