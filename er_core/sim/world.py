@@ -310,6 +310,8 @@ class SyntheticWorld:
             ex, ey = d[..., 0] / dist, d[..., 1] / dist
             width = 2 * np.sqrt(a * a * ey * ey + b * b * ex * ex)
         swept = np.where(dist > 0, dist * width, 0.0) * dL[draw, None]  # (m, K)
+        if not (swept > 0).any():  # nothing moves (a dwell on hovering targets): no draws,
+            return sil  # and poisson(0) consumes no random bits, so the stream is unchanged
         m_, K = swept.shape
         lead_pol = np.where(dark[draw], 0, 1).astype(np.uint8)  # leading half: covered
         pol = np.stack(
