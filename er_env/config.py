@@ -102,6 +102,8 @@ class DetectorConfig:
     cell_deg: float = 0.03  # SAGE fine cell at binning 1; scaled with the binning [deg]
     threshold: float | None = 1.2  # per-window acceptance; None: the verifier's own [-]
     freq_tol: float = 0.03  # confirmation: M hits' fundamentals agree to this fraction [-]
+    # CHG-LISTA weights (er_core/chg/weights/<name> or a path); v0 pins v1, see docs/env.md
+    weights: str = "chg_lista_v1.npz"
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 
 from er_core.chg import HarmonicVerifier
+from er_core.chg.verifier import default_weights_path
 from er_core.config import ConfigError
 from er_core.pipeline import Detection, EventRadar, PipelineConfig
 from er_core.sage import SageConfig
@@ -60,10 +61,14 @@ def detections_info(dets: list[Detection]) -> list[dict[str, Any]]:
 
 
 @functools.cache
-def shared_verifier() -> HarmonicVerifier:
-    """The shipped CHG-LISTA, loaded once per process and shared by its envs (inference
-    only: ``verify_events`` keeps no state between calls)."""
-    return HarmonicVerifier.pretrained()
+def shared_verifier(weights: str = "chg_lista_v1.npz") -> HarmonicVerifier:
+    """A shipped CHG-LISTA (a file name in ``er_core/chg/weights`` or a path), loaded once
+    per process and shared by its envs (inference only: ``verify_events`` keeps no state
+    between calls)."""
+    path = Path(weights)
+    if not path.is_absolute() and path.parent == Path("."):
+        path = default_weights_path().parent / path
+    return HarmonicVerifier.pretrained(weights=path)
 
 
 class ScanEnv(gym.Env):
@@ -271,7 +276,7 @@ class ScanEnv(gym.Env):
             camera,
             pipe,
             sage=dataclasses.replace(sage, grid=grid),
-            verifier=shared_verifier(),
+            verifier=shared_verifier(cfg.detector.weights),
         )
 
     # ----------------------------------------------------------------- episode

@@ -40,6 +40,7 @@ detector:
                                # a 0.15 deg gate whose fundamentals agree to freq_tol, which
                                # keeps false tracks rare at 1.2 (see docs/env.md) [-]
   freq_tol: 0.03               # relative agreement of the confirming hits' frequencies [-]
+  weights: chg_lista_v1.npz    # CHG-LISTA weights v1 (v2's operating point confirms 4/12 drones, see docs/env.md)
 
 action:
   type: discrete_grid          # discrete_grid | continuous | sector

@@ -53,6 +53,7 @@ chg:  # CHG-LISTA harmonic verifier (er_core.chg.config.ChgConfig)
   guard_bins: 5              # guard half-width excluded from the reference (20 Hz: the Hann main lobe) [bins]
   reference_bins: 8          # reference bins per side beyond the guard [bins]
   score_eps: 0.5             # local-ratio floor [x white-noise reference level]
+  reference: own             # local-ratio reference bins: own (recovered spectrum r) | dense (Hann DFT d, weights v1)
   octave_ratio: 0.2          # odd-line evidence to report f*/2 instead of f* [-]
   third_ratio: 0.4           # non-multiple-line evidence to report f*/3 instead of f* [-]
   octave_snr: 2.0            # that evidence must also exceed this x the noise level [-]
@@ -60,7 +61,7 @@ chg:  # CHG-LISTA harmonic verifier (er_core.chg.config.ChgConfig)
   mains_hz: [100.0, 120.0]   # mains flicker fundamentals, labelled non-rotor [Hz]
   mains_tol_hz: 2.0          # a fundamental this close to mains is mains-locked [Hz]
   mains_gain: 0.0            # confidence factor of a mains-locked fundamental [-]
-  threshold: 1.0             # decision threshold on confidence [-]
+  threshold: 2.0             # uncalibrated decision threshold (~p97 of white noise; shipped weights carry calibrated ones) [-]
   train:
     seed: 0                  # training seed [-]
     steps: 300               # optimiser steps [-]

@@ -23,6 +23,8 @@ Design notes:
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -103,7 +105,8 @@ class OmpScorer:
         model = ChgLista(cfg)
         with torch.no_grad():
             self.a = model.sketched_dictionary().contiguous()  # (M, A)
-        self.readout: Readout = model.readout
+        # an OMP spectrum is sparse (its own neighbours are 0): always the dense reference
+        self.readout = Readout(dataclasses.replace(model.tables, own_reference=False))
         self.phi_t = model.phi_eff.T.contiguous()
         self.basis = model.basis
         self.group = model.group

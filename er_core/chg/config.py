@@ -43,6 +43,9 @@ class ChgTrainConfig:
             raise ValueError(f"{self.negative_fraction=} must be in [0, 1)")
 
 
+REFERENCES = ("own", "dense")  # local-ratio references (ChgConfig.reference)
+
+
 @dataclass(frozen=True)
 class ChgConfig:
     """All CHG-LISTA parameters (signal, dictionary, sketch, LISTA, scoring, decision)."""
@@ -65,6 +68,9 @@ class ChgConfig:
     guard_bins: int = 5  # guard half-width around j excluded from the reference [bins]
     reference_bins: int = 8  # reference bins on each side beyond the guard [bins]
     score_eps: float = 0.5  # local-ratio floor in units of the white-noise reference level
+    # reference bins of the local ratio: "own" = the recovered group spectrum r itself,
+    # "dense" = the Hann-DFT spectrum d (v1 weights; see er_core/chg/scoring.py)
+    reference: str = "own"
     octave_ratio: float = 0.2  # odd-line evidence needed to report f* / 2 (scoring.py)
     third_ratio: float = 0.4  # non-multiple-line evidence needed to report f* / 3
     octave_snr: float = 2.0  # contrary lines must also exceed this x the noise level
@@ -72,7 +78,8 @@ class ChgConfig:
     mains_hz: tuple[float, ...] = (100.0, 120.0)  # mains flicker fundamentals (non-rotor)
     mains_tol_hz: float = 2.0  # |f - mains| within this -> confidence x mains_gain [Hz]
     mains_gain: float = 0.0  # confidence factor of a mains-locked fundamental
-    threshold: float = 1.0  # decision threshold on confidence (rotor-like if >=)
+    threshold: float = 2.0  # uncalibrated decision threshold (rotor-like if >=): ~p97 of
+    # white Poisson noise windows under the own reference (shipped weights carry their own)
     train: ChgTrainConfig = field(default_factory=ChgTrainConfig)
 
     def __post_init__(self) -> None:
@@ -105,6 +112,8 @@ class ChgConfig:
             raise ValueError(f"{self.octave_ratio=} and {self.third_ratio=} must be > 0")
         if self.mains_tol_hz < 0 or not 0.0 <= self.mains_gain <= 1.0:
             raise ValueError(f"{self.mains_tol_hz=} must be >= 0, {self.mains_gain=} in [0, 1]")
+        if self.reference not in REFERENCES:
+            raise ValueError(f"{self.reference=} must be one of {REFERENCES}")
         if self.guard_bins < 0 or self.reference_bins < 1:
             raise ValueError(f"{self.guard_bins=} must be >= 0, {self.reference_bins=} >= 1")
 
@@ -167,5 +176,6 @@ def load_config(path: str | Path | None = None, section: str = "chg") -> ChgConf
 
 
 def config_from_mapping(mapping: dict, path: str = "chg") -> ChgConfig:
-    """Build :class:`ChgConfig` from a plain mapping (e.g. a weights sidecar)."""
-    return from_mapping(ChgConfig, mapping, path)
+    """Build :class:`ChgConfig` from a plain mapping (e.g. a weights sidecar). A mapping
+    without ``reference`` predates it (weights v1) and gets that version's ``"dense"``."""
+    return from_mapping(ChgConfig, {"reference": "dense", **mapping}, path)

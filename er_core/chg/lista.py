@@ -198,6 +198,7 @@ class ChgLista(torch.nn.Module):
             cfg.mains_hz,
             cfg.mains_tol_hz,
             cfg.mains_gain,
+            own_reference=cfg.reference == "own",
         )
         self.readout = Readout(self.tables)
         self.dict_delta = torch.nn.Parameter(torch.zeros(m, 2 * self.n_lines))

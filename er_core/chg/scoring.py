@@ -9,30 +9,37 @@ estimates U (same shape):
 * group score ``r_j = sqrt(sum_h w_h^2 E_{h f_j})`` (w_h = 1/h),
 * dense reference spectrum ``d_j = |Z_w(f_j)|``, the Hann-windowed DFT of the prepared
   residual z (all N samples, no sketch) at the fundamental, scaled to X's units,
-* confidence ``c_j = r_j / (mean of d over j's reference bins + floor)``,
+* confidence ``c_j = r_j / (mean of r over j's reference bins + floor)`` (``reference:
+  own``, weights v2); weights v1 used d's reference bins (``reference: dense``),
 * frequency: the fundamental of the recovered harmonic explanation (below).
 
 Design notes:
-    *Reference.* A ratio of the sparse recovered spectrum to its own neighbours is
-    meaningless: group shrinkage sets the neighbours of any strong group to exactly 0,
-    so ``r / (0 + eps)`` explodes for every strong input, periodic or not (bursts, bird
-    beats, slow swells all scored as rotors in our first version). The reference is
-    therefore read from a dense spectrum d, which cannot collapse: a spectral *line*
-    stands high above its d-neighbours, broadband energy (a burst, a swell edge, dense
-    low harmonics of a wing beat) raises the neighbours with it. d is the Hann-windowed
-    DFT of z read on the harmonic lattice (one zero-padded rfft, ~0.1 MFLOP): Hann
-    sidelobes (-31 dB, fast decay) keep a line's own leakage out of its reference bins,
-    and reading z directly avoids both the sketch's noise folding and the cross-talk of
-    1000+ sketched atoms in M dimensions, which set the floor of a sketched matched
-    filter (and the first-layer correlations would cost another 2 M A FLOPs for a
-    tapered version). d is scaled so a unit coefficient on a unit-norm atom reads 1,
-    the units of r. It is read at the fundamental only: a harmonic-pooled dense spectrum
-    has ghost peaks at rational multiples f k / h (the group at 2 f / 3 holds 2 f in its
-    h = 3 slot), which would sit in the reference bins of the true f0 and hand the
-    ratio argmax to 3 f0. The reported f* is refined by a parabola on d (r is sparse: its
-    neighbours are often exactly 0). ``floor = score_eps x d_noise`` where d_noise is the
-    median of d on white unit noise (the input is in noise units after median/MAD), so
-    the floor is a fixed fraction of the noise level for every input.
+    *Reference.* With a vanishing eps, a ratio of the sparse recovered spectrum to its
+    own neighbours explodes for every strong input: group shrinkage sets the neighbours
+    of a strong group to exactly 0 (bursts, bird beats, slow swells all scored as rotors
+    in our first version). v1 therefore read the reference from a dense spectrum d. That
+    fails the other way on SAGE's candidates: a sparse clutter ROI (50-300 events) keeps
+    a few recovered groups far above the d level of their neighbourhood, so v1's
+    confidence had a heavy clutter tail (p95 ~4 against drones' median 1.4) and ranked
+    the simulated candidate pool at chance (AP 0.07 for a base rate of 0.07; FFT 0.29).
+    With the floor below (a fixed fraction of the noise level, not an eps), r's own
+    reference bins do neither: the floor caps a lone group on an empty neighbourhood,
+    and a broadband response raises its own neighbours. Measured with v1's layers:
+    simulated pool AP 0.30, and synthetic AP easy/medium/hard 0.92/0.68/0.57 against
+    0.85/0.63/0.56 with the dense reference (``python -m er_core.chg.evaluate``).
+    d remains the dense line check of the fundamental read-out below and the reference
+    of the OMP baseline (an OMP spectrum has 3 non-zero groups).
+    d is the Hann-windowed DFT of z read on the harmonic lattice (one zero-padded rfft,
+    ~0.1 MFLOP): Hann sidelobes (-31 dB, fast decay) keep a line's own leakage out of
+    its reference bins, and reading z directly avoids both the sketch's noise folding and
+    the cross-talk of 1000+ sketched atoms in M dimensions. d is scaled so a unit
+    coefficient on a unit-norm atom reads 1, the units of r. It is read at the
+    fundamental only: a harmonic-pooled dense spectrum has ghost peaks at rational
+    multiples f k / h (the group at 2 f / 3 holds 2 f in its h = 3 slot). The reported
+    f* is refined by a parabola on d (r is sparse: its neighbours are often exactly 0).
+    ``floor = score_eps x d_noise`` where d_noise is the median of d on white unit noise
+    (the input is in noise units after median/MAD), so the floor is a fixed fraction of
+    the noise level for every input.
 
     *Line pooling.* Identical columns share a line in any proportion at the same group
     penalty, and ISTA from X = 0 splits it evenly: a pure tone at f sits a third each in
@@ -138,6 +145,7 @@ class ReadoutTables:
     mains_hz: np.ndarray  # (n_mains,) mains flicker fundamentals [Hz]
     mains_tol_hz: float
     mains_gain: float
+    own_reference: bool = False  # local ratio against r's own bins (True) or d's (False)
 
 
 def make_tables(
@@ -156,6 +164,7 @@ def make_tables(
     mains_hz: tuple[float, ...] = (),
     mains_tol_hz: float = 0.0,
     mains_gain: float = 1.0,
+    own_reference: bool = False,
 ) -> ReadoutTables:
     """Build the read-out tables of a grid; the floor is ``floor_eps`` x d_noise."""
     step = float(freqs_hz[1] - freqs_hz[0]) if freqs_hz.size > 1 else 1.0
@@ -185,6 +194,7 @@ def make_tables(
         mains_hz=np.asarray(mains_hz, dtype=np.float64),
         mains_tol_hz=float(mains_tol_hz),
         mains_gain=float(mains_gain),
+        own_reference=bool(own_reference),
         window=window,
         n_fft=n_fft,
         dft_idx=dft_idx,
@@ -224,9 +234,9 @@ def reference_spectrum_np(z: np.ndarray, tab: ReadoutTables) -> np.ndarray:
     return spec * tab.dft_gain
 
 
-def local_ratio_np(r: np.ndarray, d: np.ndarray, ref_w: np.ndarray, floor: float) -> np.ndarray:
-    """c = r / (d @ W + floor), (B, F)."""
-    return r / (d @ ref_w + floor)
+def local_ratio_np(r: np.ndarray, ref: np.ndarray, ref_w: np.ndarray, floor: float) -> np.ndarray:
+    """c = r / (ref @ W + floor), (B, F): ``ref`` is r itself or the dense spectrum d."""
+    return r / (ref @ ref_w + floor)
 
 
 def _line_excess_np(lines: np.ndarray) -> np.ndarray:
@@ -264,7 +274,7 @@ def readout_np(
 
     A row without evidence (all-zero score) gets freq NaN and confidence 0.
     """
-    ratio = local_ratio_np(r, d, tab.ref_w, tab.floor)
+    ratio = local_ratio_np(r, r if tab.own_reference else d, tab.ref_w, tab.floor)
     d_ratio = local_ratio_np(d, d, tab.ref_w, tab.floor)
     b = np.arange(r.shape[0])
     n_freqs = r.shape[1]
@@ -364,8 +374,9 @@ class Readout(torch.nn.Module):
         return (peak - 3.0 * bg / (2 * LINE_BG)).clamp(min=0.0)
 
     def ratio(self, r: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
-        """c = r / (d @ W + floor), (B, F)."""
-        return r / (d @ self.ref_w + self.tab.floor)
+        """c = r / (ref @ W + floor), (B, F); ref = r itself (own reference) or d."""
+        ref = r if self.tab.own_reference else d
+        return r / (ref @ self.ref_w + self.tab.floor)
 
     def forward(self, r: torch.Tensor, d: torch.Tensor, lines: torch.Tensor):
         """(ratio (B, F), freq_hz (B,), confidence (B,)); lines from :meth:`line_energies`."""

@@ -1,10 +1,17 @@
 """Train CHG-LISTA on synthetic windows plus weak labels; writes the shipped weights.
 
-Reproduce the shipped file (about 55 s on one core)::
+Reproduce the shipped files (v1: about 55 s on one core; v2: a few seconds)::
 
-    python -m er_core.chg.train --out er_core/chg/weights/chg_lista_v1.npz
+    python -m er_core.chg.train --config configs/chg/v1.yaml \
+        --out er_core/chg/weights/chg_lista_v1.npz
+    python -m er_core.chg.train --layers-from er_core/chg/weights/chg_lista_v1.npz \
+        --out er_core/chg/weights/chg_lista_v2.npz
 
-(or ``eventradar train-verifier --out ...``). Beside the weights a JSON sidecar
+(or ``eventradar train-verifier --out ...``). v2, the default, is v1's learned layers
+under the current read-out (the local ratio against the recovered spectrum's own
+reference bins, ``reference: own``) with recalibrated thresholds: trained from scratch
+under that read-out, checkpoint selection keeps the untrained comb (step 0), while v1's
+layers score higher under it on the same validation split. Beside the weights a JSON sidecar
 (``<out>.json``) records the command, seeds, resolved config, loss and validation curve,
 the selected step, the untrained comb's validation score, weak-label statistics and the
 calibrated thresholds of every scorer.
@@ -350,22 +357,67 @@ def train(cfg: ChgConfig, log=print) -> tuple[ChgLista, dict]:
                 best_step = step
             log(f"step {step:4d} " + " ".join(f"{k}={v}" for k, v in rec.items() if k != "step"))
     model.load_state_dict(best_state)
+    record = _calibrated_record(
+        model,
+        cfg,
+        rng_cal,
+        seed=tc.seed,
+        train_seconds=round(time.perf_counter() - t_start, 1),
+        best_step=best_step,
+        best_validation=best,
+        comb_validation=comb,
+        history=history,
+        weak_labels=weak_stats,
+    )
+    return model, record
+
+
+def _calibrated_record(model: ChgLista, cfg: ChgConfig, rng_cal, **fields) -> dict:
+    """Sidecar record: ``fields``, then every scorer's threshold at the false-positive rate
+    on the seeded held-out negatives, and the resolved layer schedule."""
     negatives = calibration_negatives(cfg, rng_cal)
-    thresholds = calibrate_thresholds(model, cfg, negatives, tc.false_positive_rate)
+    thresholds = calibrate_thresholds(model, cfg, negatives, cfg.train.false_positive_rate)
     with torch.no_grad():
         alphas, thetas = model.alphas(), model.thetas()
-    record = {
-        "seed": tc.seed,
-        "train_seconds": round(time.perf_counter() - t_start, 1),
-        "best_step": best_step,
-        "best_validation": best,
-        "comb_validation": comb,
-        "history": history,
-        "weak_labels": weak_stats,
+    return {
+        **fields,
         "thresholds": thresholds,
         "alphas": [round(float(v), 6) for v in alphas],
         "thetas": [round(float(v), 6) for v in thetas],
     }
+
+
+def recalibrate(weights: str | Path, cfg: ChgConfig, log=print) -> tuple[ChgLista, dict]:
+    """The learned layers of ``weights`` under ``cfg``'s read-out, thresholds recalibrated.
+
+    For a read-out change that leaves the recovery alone (weights v2 = v1's layers with
+    the local ratio against the recovered spectrum's own reference bins): alpha_k,
+    theta_k and B are copied, the validation score is recorded, and every scorer's
+    threshold is set again at ``false_positive_rate`` on the same seeded held-out
+    negatives :func:`train` uses. Geometry keys (grid, sketch, layers) must match.
+    """
+    src, meta = ChgLista.load(weights)
+    model = ChgLista(cfg)
+    if src.dict_delta.shape != model.dict_delta.shape or src.cfg.n_layers != cfg.n_layers:
+        raise ValueError(f"{weights}: layers do not fit {cfg.n_layers=} and the grid of cfg")
+    with torch.no_grad():
+        for name in ("dict_delta", "alpha_raw", "theta_raw"):
+            getattr(model, name).copy_(getattr(src, name))
+    root = np.random.default_rng(cfg.train.seed)
+    rng_val, rng_cal = root.spawn(4)[2:]
+    val = validation_split(cfg, rng_val)
+    score, comb = validation_score(model, val), validation_score(ChgLista(cfg), val)
+    log(f"validation {score} (untrained comb {comb})")
+    record = _calibrated_record(
+        model,
+        cfg,
+        rng_cal,
+        seed=cfg.train.seed,
+        layers_from=Path(weights).name,
+        layers_from_seed=meta.get("seed"),
+        best_validation=score,
+        comb_validation=comb,
+    )
     return model, record
 
 
@@ -381,6 +433,11 @@ def main(argv: list[str] | None = None) -> int:
         "--config", default=None, help="YAML with a chg: section (default: packaged)"
     )
     parser.add_argument("--steps", type=int, default=None, help="override train.steps")
+    parser.add_argument(
+        "--layers-from",
+        default=None,
+        help="weights whose learned layers are kept: only recalibrate thresholds (no training)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     cfg = load_config(args.config) if args.config else ChgConfig()
@@ -389,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
             train=cfg.train.__class__(**{**to_mapping(cfg.train), "steps": args.steps})
         )
     t0 = time.perf_counter()
-    model, record = train(cfg)
+    model, record = recalibrate(args.layers_from, cfg) if args.layers_from else train(cfg)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     record["command"] = "python -m er_core.chg.train " + " ".join(

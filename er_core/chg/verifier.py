@@ -34,7 +34,7 @@ from er_core.chg.config import ChgConfig
 from er_core.chg.lista import ChgLista
 from er_core.chg.signal import bin_events
 
-WEIGHTS_NAME = "chg_lista_v1.npz"
+WEIGHTS_NAME = "chg_lista_v2.npz"
 
 
 def default_weights_path() -> Path:

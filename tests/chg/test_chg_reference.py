@@ -1,6 +1,7 @@
 """The numpy float64 references and the torch inference path agree on small inputs."""
 
 import numpy as np
+import pytest
 import torch
 from chg_signals import N_BINS, pulse_rate, to_counts, tone_rate
 
@@ -102,3 +103,45 @@ def test_sketch_is_balanced_binary_with_orthogonal_rows():
     np.testing.assert_array_equal(gram, np.diag(np.diag(gram)))  # no noise folding overlap
     phi4 = sparse_binary_sketch(200, 640, 4, seed=1)
     np.testing.assert_array_equal(phi4.sum(axis=0), 4.0)  # 4 distinct rows per column
+
+
+def test_local_ratio_reference_is_the_recovered_spectrum_or_the_dense_one():
+    """c_j = r_j / (mean of r over j's reference bins + floor) with ``reference: own``;
+    the dense DFT spectrum d takes r's place in the denominator with ``dense`` (v1)."""
+    import dataclasses
+
+    from er_core.chg.scoring import Readout, local_ratio_np
+
+    model = ChgLista(ChgConfig())
+    tab = model.tables
+    assert tab.own_reference
+    f = tab.freqs_hz.size
+    r = np.full((1, f), 0.2)
+    r[0, 50] = 3.0  # a line on a flat recovered floor
+    d = np.full((1, f), 1.0)  # a dense spectrum 5x higher around it
+    own = 3.0 / (0.2 + tab.floor)
+    dense = 3.0 / (1.0 + tab.floor)
+    assert local_ratio_np(r, r, tab.ref_w, tab.floor)[0, 50] == pytest.approx(own)
+    got = Readout(tab).ratio(
+        torch.tensor(r, dtype=torch.float32), torch.tensor(d, dtype=torch.float32)
+    )
+    assert float(got[0, 50]) == pytest.approx(own, rel=1e-5)
+    v1 = Readout(dataclasses.replace(tab, own_reference=False))
+    got = v1.ratio(torch.tensor(r, dtype=torch.float32), torch.tensor(d, dtype=torch.float32))
+    assert float(got[0, 50]) == pytest.approx(dense, rel=1e-5)
+
+
+def test_weights_v1_keep_their_dense_read_out_and_v2_recalibrates_the_same_layers():
+    from er_core.chg.config import config_from_mapping
+    from er_core.config import to_mapping
+
+    legacy = {k: v for k, v in to_mapping(ChgConfig()).items() if k != "reference"}
+    assert config_from_mapping(legacy).reference == "dense"
+    weights = default_weights_path()
+    v1, _ = ChgLista.load(weights.parent / "chg_lista_v1.npz")
+    v2, meta = ChgLista.load(weights)
+    assert weights.name == "chg_lista_v2.npz"
+    assert (v1.cfg.reference, v2.cfg.reference) == ("dense", "own")
+    for name in ("dict_delta", "alpha_raw", "theta_raw"):
+        assert torch.equal(getattr(v1, name), getattr(v2, name))
+    assert meta["thresholds"]["chg"] != 3.6155  # recalibrated for the new read-out

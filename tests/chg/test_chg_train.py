@@ -83,9 +83,13 @@ def test_shipped_weights_are_small_and_documented():
     path = default_weights_path()
     assert path.stat().st_size < 2_000_000
     side = json.loads(path.with_suffix(".json").read_text())
-    assert (
-        side["command"] == "python -m er_core.chg.train --out er_core/chg/weights/chg_lista_v1.npz"
+    assert side["command"] == (
+        "python -m er_core.chg.train --layers-from er_core/chg/weights/chg_lista_v1.npz "
+        "--out er_core/chg/weights/chg_lista_v2.npz"
     )
+    v1 = json.loads((path.parent / "chg_lista_v1.json").read_text())
+    assert v1["command"] == "python -m er_core.chg.train --out er_core/chg/weights/chg_lista_v1.npz"
+    assert v1["config"]["threshold"] == 1.0 and "reference" not in v1["config"]  # dense read-out
     assert side["seed"] == 0
     assert side["weights"] == path.name
     # selection on the validation split: never worse than the untrained comb (step 0)

@@ -37,7 +37,9 @@ def test_clean_tone_recovered_within_one_grid_step(chg, f_hz):
     counts = to_counts(tone_rate(f_hz))[None, :]
     res = chg.verify_counts(counts)
     assert abs(res.freq_hz[0] - f_hz) <= _step(chg)
-    assert res.confidence[0] >= 2 * chg.threshold
+    # well above the 1 %-false-positive threshold (measured 1.5-2.2x with weights v2,
+    # whose local ratio is against the recovered spectrum's own bins; v1: 2.2-3.1x)
+    assert res.confidence[0] >= 1.4 * chg.threshold
 
 
 @pytest.mark.parametrize("f_hz", [97.0, 301.0, 640.0])

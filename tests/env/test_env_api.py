@@ -209,3 +209,18 @@ def test_a_nan_action_through_gym_make_raises_before_the_gimbal_moves():
     with pytest.raises(ValueError, match=r"contains NaN or inf"):
         env.step(np.array([0.0, np.nan], np.float32))
     np.testing.assert_array_equal(env.unwrapped.backend.world.gimbal.target, before)
+
+
+def test_v0_ids_pin_the_verifier_their_operating_point_was_measured_with():
+    """Scan*-v0 keep CHG-LISTA weights v1 (dense read-out, 1 %-FP threshold 3.6155) while
+    the detector's default is v2; a weights file outside the package is taken as a path."""
+    from er_env.scan_env import shared_verifier
+
+    env = gym.make("EventRadar/Scan-Fast-v0")
+    v = env.unwrapped.detector.verifier
+    assert v.config.reference == "dense" and v.threshold == pytest.approx(3.6155)
+    assert v is shared_verifier("chg_lista_v1.npz")
+    from er_core.chg.verifier import default_weights_path
+
+    assert shared_verifier(str(default_weights_path())).config.reference == "own"
+    env.close()
