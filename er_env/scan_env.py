@@ -164,7 +164,12 @@ class ScanEnv(gym.Env):
       result was published: the detector's per-window threshold became 2.0, the latency
       decay 30 s and the slew cost 1e-4 per degree; then tracks confirm only on agreeing
       fundamentals, ``detector.freq_tol`` 0.03, with the per-window threshold at 1.2;
-      then the memory gained its 7th channel, ``dwell``).
+      then the memory gained its 7th channel, ``dwell``). Final with issue 6: it pins
+      CHG-LISTA weights v1 (``detector.weights``) now that the detector's default is v2.
+      The compiled CHG layer pass of that release rounds differently from the torch ops it
+      replaced (confidences within float32 epsilon, 1.2e-7 at most in a 120-step rollout):
+      a decision exactly at a threshold could flip, so reruns of v0 results may differ in
+      rare windows.
 
     Version rule: any change that can alter an episode for a given seed and action
     sequence (scenario, task, reward weights, observation content or scaling, detector
