@@ -138,7 +138,7 @@ def edge_events_reference(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off)
     return pack(t, xi[keep], yi[keep], pol[j][keep]), kept
 
 
-_TRIANGLE = math.sqrt(6.0)  # half-width of a triangular kernel per Gaussian sigma
+TRIANGLE = math.sqrt(6.0)  # half-width of a triangular kernel per Gaussian sigma
 
 
 def edge_jobs_reference(P, front, dL, bright_img, blur_px, t_rel, width, height, c_lo_on,
@@ -184,7 +184,7 @@ def edge_jobs_reference(P, front, dL, bright_img, blur_px, t_rel, width, height,
     t_a = t_rel[kk].astype(np.float64)
     dt = (t_rel[kk + 1] - t_rel[kk]).astype(np.float64)
     blur_s = np.broadcast_to(np.asarray(blur_px, float), (P.shape[1],))[ss]
-    blur = _TRIANGLE * np.sqrt(psf_sigma_px * psf_sigma_px + blur_s**2)
+    blur = TRIANGLE * np.sqrt(psf_sigma_px * psf_sigma_px + blur_s**2)
     return seg, t_a, dt, lam[kk, ss], pol[kk, ss], blur
 
 
@@ -230,7 +230,7 @@ def _edge_jobs_jit(P, front, dL, bright, blur_s, t_rel, width, height, c_lo_on, 
             dt[j] = np.float64(t_rel[k + 1] - t_rel[k])
             lam[j] = lj
             pol[j] = 1 if on else 0
-            blur[j] = _TRIANGLE * np.sqrt(psf * psf + blur_s[s] ** 2)
+            blur[j] = TRIANGLE * np.sqrt(psf * psf + blur_s[s] ** 2)
             j += 1
     return (
         seg[:j].copy(),

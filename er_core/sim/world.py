@@ -61,7 +61,7 @@ from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC, ray_of_bearing
 from er_core.sim.config import CameraSection, ScenarioConfig, load_scenario
 from er_core.sim.gimbal import GimbalModel
 from er_core.sim.kernels import (
-    _TRIANGLE,
+    TRIANGLE,
     counting_sort,
     edge_events_kernel,
     edge_jobs,
@@ -335,7 +335,7 @@ class SyntheticWorld:
         job[..., 6] = t_rel[None, :-1, None]
         job[..., 7] = np.diff(t_rel)[None, :, None]
         side = np.broadcast_to(np.array([1, 0], np.uint8), (m_, K, 2)).ravel()
-        blur = np.full(counts.size, _TRIANGLE * self.cfg.sensor.psf_sigma_px)
+        blur = np.full(counts.size, TRIANGLE * self.cfg.sensor.psf_sigma_px)
         kept = np.zeros(counts.size, np.int64)
         raw = self.rng.bit_generator.random_raw(total)
         m = silhouette_kernel(
