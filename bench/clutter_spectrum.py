@@ -5,18 +5,19 @@ bins the events of a grid of 48 x 48 px patches into 640-sample count series (th
 verifier's N), takes each patch's Hann-windowed power spectrum normalised to its mean
 above 40 Hz, and prints the strongest lines of the median spectrum over all patches.
 ``--stride K`` forces the simulator's linear sub-steps to K feedback samples (1 ms each)
-while the gimbal moves, to show that a line follows the sub-step rate.
+while the gimbal moves; ``--scenario NAME`` swaps the env's scenario (e.g. one that
+inherits ``scan_site`` with ``sky_timing: independent``).
 
     OMP_NUM_THREADS=1 .venv/bin/python bench/clutter_spectrum.py [--stride K] [--steps N]
 
 Found with it (December 2026): random slews on Scan-v0 use 3 ms sub-steps, and the median
-clutter patch carries a comb at 333 Hz, 667 Hz, 1 kHz at ~20-30x the mean spectral level;
-forcing 4 ms sub-steps moves it to 250 / 500 / 750 Hz, 1 ms to 1 / 2 / 3 kHz, and a steady
-60 deg/s sweep of the ``default`` scenario forced to the same 3 ms sub-steps shows no line
-at 333 Hz (0.7x the mean). So it is the acceleration: each linear sub-step places its
-events uniformly in time although the edge speeds up within it, and the event rate is a
-staircase at the sub-step rate (a fix: place event times by the inverse CDF of a rate
-that varies linearly between the boundary speeds).
+clutter patch carried a comb at 333 Hz, 667 Hz, 1 kHz at ~20-30x the mean spectral level;
+forcing 4 ms sub-steps moved it to 250 / 500 / 750 Hz, 1 ms to 1 / 2 / 3 kHz. The source
+was the sky-gradient events while the camera pitches: they were drawn as one swept
+"edge" from the top row to the horizon per sub-step, so their time was tied to their row
+and every sky patch fired at a fixed phase of each sub-step. ``sky_timing: independent``
+(the scenarios' default now; the env's v0 ``scan_site`` keeps ``sweep`` for its results)
+draws their times independently: 0.7x the mean at 333 Hz, a flat spectrum.
 """
 
 from __future__ import annotations
@@ -63,8 +64,20 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=0, help="force sub-steps of K ms (0: auto)")
     ap.add_argument("--min-events", type=int, default=300_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scenario", default=None, help="configs/scenarios/<name> for the env")
     args = ap.parse_args()
-    env = gym.make(args.env, disable_env_checker=True)
+    kwargs = {}
+    if args.scenario:
+        import dataclasses
+
+        from er_env.config import load_env_config
+
+        spec_cfg = gym.spec(args.env).kwargs.get("config", "scan")
+        base = load_env_config(spec_cfg)
+        kwargs["config"] = dataclasses.replace(
+            base, backend=dataclasses.replace(base.backend, scenario=args.scenario)
+        )
+    env = gym.make(args.env, disable_env_checker=True, **kwargs)
     u = env.unwrapped
     world = u.backend.world
     strides: dict[int, int] = {}

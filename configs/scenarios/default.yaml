@@ -7,6 +7,7 @@ lighting: day                  # day | dusk | night (presets in er_core.sim.sens
 visibility_m: 15000.0          # contrast attenuation exp(-range / visibility) [m]
 window_us: 100000              # step / ground-truth window [us]
 substep_us: 1000               # finest linear sub-step while turning (coarser when linear) [us]
+sky_timing: independent        # sky events' times while pitching: independent of the row | sweep (env v0)
 
 camera:
   focal_mm: 30.0               # EVK4 HD behind a 30 mm lens: IFOV 0.162 mrad, HFOV 11.84 deg

@@ -4,3 +4,6 @@ inherit: default
 name: scan_site
 description: "default site by day; targets come from the env's intruder spawner"
 targets: []
+# the env ids v0 were measured with the sky's event times tied to their row (a comb at
+# the sub-step rate on pitching slews, bench/clutter_spectrum.py); kept for their results
+sky_timing: sweep

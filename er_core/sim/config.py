@@ -191,6 +191,10 @@ class ScenarioConfig:
     visibility_m: float = 15000.0  # meteorological visibility (contrast attenuation) [m]
     window_us: int = 100_000  # ground-truth / step window [us]
     substep_us: int = 1000  # finest linearisation step while the camera moves [us]
+    # times of the sky's events while the camera pitches: "independent" of the row;
+    # "sweep" (the env's v0 ids) ties them to the row, so every sky patch fires at a fixed
+    # phase of each linear sub-step: a comb at the sub-step rate (bench/clutter_spectrum.py)
+    sky_timing: Literal["independent", "sweep"] = "independent"
     camera: CameraSection = CameraSection()
     sensor: SensorConfig = SensorConfig()
     gimbal: GimbalConfig = GimbalConfig()

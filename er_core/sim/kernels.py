@@ -56,13 +56,19 @@ def edge_events_kernel(
     counts: np.ndarray,  # (J,) int64 events drawn per job
     pol: np.ndarray,  # (J,) uint8 polarity
     blur: np.ndarray,  # (J,) float64 half-width of the triangular across-edge blur [px]
-    raw: np.ndarray,  # (sum(counts),) uint64 random bits
+    t_free: np.ndarray,  # (J,) uint8: 1 = event times independent of the sweep position
+    raw: np.ndarray,  # (sum(counts) + sum(counts[t_free])) uint64 random bits
     acc_on: np.ndarray,  # (H, W) uint32 acceptance thresholds, ON
     acc_off: np.ndarray,  # (H, W) uint32 acceptance thresholds, OFF
     out: np.ndarray,  # (>= sum(counts),) uint64 packed events (see :func:`pack`)
     kept: np.ndarray,  # (J,) int64, incremented by the events kept per job
 ) -> int:
-    """Sample edge events over swept parallelograms; returns how many were kept."""
+    """Sample edge events over swept parallelograms; returns how many were kept.
+
+    An edge event's time is the moment the edge crosses its point (the across-sweep
+    fraction s of the sub-step). A ``t_free`` job is an area whose brightness changes all
+    at once (the sky while the camera pitches): its events take their time from a second
+    random word, so no row of the area fires at a fixed phase of every sub-step."""
     height, width = acc_on.shape
     m = 0
     r = 0
@@ -79,6 +85,10 @@ def edge_events_kernel(
         for _ in range(n):
             bits = raw[r]
             r += 1
+            tau = -1.0
+            if t_free[j]:
+                tau = ((raw[r] & _M16) + 0.5) * _U16
+                r += 1
             u = ((bits & _M16) + 0.5) * _U16
             s = (((bits >> _S16) & _M16) + 0.5) * _U16
             v = ((((bits >> _S32) & _M8) + ((bits >> _S40) & _M8)) + 1.0) * _U8 - 1.0
@@ -96,17 +106,23 @@ def edge_events_kernel(
                 continue
             if a >= acc[int(yi), int(xi)]:
                 continue
-            t = np.uint64(math.floor(t_a[j] + s * dt[j]))
+            t = np.uint64(math.floor(t_a[j] + (s if tau < 0 else tau) * dt[j]))
             out[m] = (t << _ST) | (np.uint64(yi) << _SY) | (np.uint64(xi) << _SX) | pol[j]
             kept[j] += 1
             m += 1
     return m
 
 
-def edge_events_reference(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off):
+def edge_events_reference(seg, t_a, dt, counts, pol, blur, t_free, raw, acc_on, acc_off):
     """Numpy reference of :func:`edge_events_kernel`: (packed events, kept per job)."""
     height, width = acc_on.shape
     j = np.repeat(np.arange(counts.size), counts)
+    words = 1 + t_free[j].astype(np.int64)  # random words per event, consumed in order
+    first = np.cumsum(words) - words
+    free = t_free[j] == 1
+    tau = (((raw[np.where(free, first + 1, first)] & np.uint64(0xFFFF)).astype(np.float64)
+            + 0.5) * _U16)  # fmt: skip
+    raw = raw[first]
     s_ = seg[j]
     ex, ey = s_[:, 2] - s_[:, 0], s_[:, 3] - s_[:, 1]
     norm = np.sqrt(ex * ex + ey * ey)
@@ -133,7 +149,7 @@ def edge_events_reference(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off)
     yc = np.where(inside, yi, 0).astype(np.intp)
     thr = np.where(pol[j] == 1, acc_on[yc, xc], acc_off[yc, xc])
     keep = inside & (a < thr)
-    t = np.floor(t_a[j] + s * dt[j])[keep].astype(np.int64)
+    t = np.floor(t_a[j] + np.where(free, tau, s) * dt[j])[keep].astype(np.int64)
     kept = np.bincount(j[keep], minlength=counts.size)
     return pack(t, xi[keep], yi[keep], pol[j][keep]), kept
 
@@ -617,7 +633,7 @@ def warm_up() -> None:
     one = np.zeros(1, np.uint64)
     edge_events_kernel(
         np.zeros((1, 8)), z, z, np.zeros(1, np.int64), np.zeros(1, np.uint8), z,
-        np.zeros(0, np.uint64), acc, acc, one, np.zeros(1, np.int64),
+        np.zeros(1, np.uint8), np.zeros(0, np.uint64), acc, acc, one, np.zeros(1, np.int64),
     )  # fmt: skip
     noise_kernel(
         np.zeros((1, 2), np.uint64), np.ones(1), np.zeros(1, np.int64), np.zeros(1, np.int64),

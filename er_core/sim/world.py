@@ -240,7 +240,11 @@ class SyntheticWorld:
             self.sensor.c_lo_on, self.sensor.c_lo_off, self.cfg.sensor.psf_sigma_px,
         )  # fmt: skip
 
-    def _run_jobs(self, jobs, buf: _Buffer, kept: np.ndarray | None = None) -> int:
+    def _run_jobs(
+        self, jobs, buf: _Buffer, kept: np.ndarray | None = None, t_free: bool = False
+    ) -> int:
+        """Draw and place the events of edge jobs; ``t_free``: the jobs are areas that
+        change brightness at once (their events' times are independent of position)."""
         seg, t_a, dt, lam, pol, blur = jobs
         if lam.size == 0:
             return 0
@@ -248,12 +252,13 @@ class SyntheticWorld:
         total = int(counts.sum())
         if total == 0:
             return 0
-        raw = self.rng.bit_generator.random_raw(total)
+        free = np.full(counts.size, np.uint8(t_free))
+        raw = self.rng.bit_generator.random_raw(total * (2 if t_free else 1))
         out = buf.reserve(total)
         if kept is None:
             kept = np.zeros(counts.size, np.int64)
         m = edge_events_kernel(
-            np.ascontiguousarray(seg), t_a, dt, counts, pol, blur, raw,
+            np.ascontiguousarray(seg), t_a, dt, counts, pol, blur, free, raw,
             self.sensor.acc_on, self.sensor.acc_off, out, kept,
         )  # fmt: skip
         buf.commit(m)
@@ -446,7 +451,8 @@ class SyntheticWorld:
                         seg.astype(float), t_rel[:-1].astype(float),
                         np.diff(t_rel).astype(float), lam, pol, np.zeros(K),
                     )  # fmt: skip
-                    counts["sky"] = self._run_jobs(jobs, buf)
+                    free = self.cfg.sky_timing == "independent"
+                    counts["sky"] = self._run_jobs(jobs, buf, t_free=free)
         # --- clouds (drift: fire in a dwell too, slowly)
         cl = sc.clouds
         if cl.size:

@@ -45,13 +45,15 @@ def test_edge_kernel_matches_numpy_reference_bit_for_bit():
     counts = rng.integers(0, 50, J).astype(np.int64)
     pol = rng.integers(0, 2, J).astype(np.uint8)
     blur = rng.uniform(0, 3, J)
-    raw = rng.bit_generator.random_raw(int(counts.sum()))
+    free = (rng.random(J) < 0.3).astype(np.uint8)  # area jobs draw a second word per event
+    raw = rng.bit_generator.random_raw(int(counts.sum() + counts[free == 1].sum()))
     acc_on = rng.integers(30000, 65537, (90, 100)).astype(np.uint32)
     acc_off = rng.integers(30000, 65537, (90, 100)).astype(np.uint32)
     out = np.empty(counts.sum(), np.uint64)
     kept = np.zeros(J, np.int64)
-    m = edge_events_kernel(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off, out, kept)
-    ref, ref_kept = edge_events_reference(seg, t_a, dt, counts, pol, blur, raw, acc_on, acc_off)
+    args = (seg, t_a, dt, counts, pol, blur, free, raw, acc_on, acc_off)
+    m = edge_events_kernel(*args, out, kept)
+    ref, ref_kept = edge_events_reference(*args)
     assert 0 < m < counts.sum()  # some fell outside the sensor or were thinned
     assert np.array_equal(out[:m], ref) and np.array_equal(kept, ref_kept)
 

@@ -3,6 +3,7 @@ consistency of events with the pose track."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -173,3 +174,35 @@ def test_static_structure_lands_at_fixed_bearings_through_the_pose_track():
     ifov = w.camera.ifov_rad
     # every event within the mast's width plus blur, pixel rounding and encoder noise
     assert az.min() > az_lo - 4 * ifov and az.max() < az_hi + 4 * ifov
+
+
+@pytest.mark.parametrize(("timing", "comb"), [("independent", False), ("sweep", True)])
+def test_pitching_sky_has_no_comb_at_the_sub_step_rate(timing, comb):
+    """While the camera pitches, the whole sky changes brightness at once. With the
+    v0 ``sweep`` timing its events took the time at which a swept edge would reach their
+    row, so every sky patch fired at a fixed phase of each 3 ms linear sub-step (measured:
+    20x the mean power at 333 Hz, a rotor-like comb); independent times leave it flat."""
+    cfg = load_scenario("scan_site")
+    cfg = dataclasses.replace(
+        cfg, sky_timing=timing, camera=dataclasses.replace(cfg.camera, binning=4)
+    )
+    w = SyntheticWorld(cfg, seed=3)
+    w.reset(seed=3)
+    spectra = []
+    for k in range(12):  # slews of 8 deg in pitch (and 6 in yaw), back and forth
+        w.command(math.radians(6.0 * (k % 2)), math.radians(8.0 * (k % 2)))
+        ev, _, truth = w.step()
+        if not truth.moving:
+            continue
+        for y0 in range(0, w.camera.height - 16, 16):
+            for x0 in range(0, w.camera.width - 16, 32):
+                sel = (ev["x"] >= x0) & (ev["x"] < x0 + 16) & (ev["y"] >= y0) & (ev["y"] < y0 + 16)
+                t = ev["t"][sel] - truth.t0_us
+                if t.size < 100:
+                    continue
+                c = np.bincount((t * 640 // 100_000).clip(0, 639), minlength=640).astype(float)
+                p = np.abs(np.fft.rfft((c - c.mean()) * np.hanning(640))) ** 2
+                spectra.append(p / p[4:].mean())
+    assert len(spectra) > 300
+    at_333 = np.median(np.array(spectra), axis=0)[33]  # 10 Hz bins
+    assert (at_333 > 10.0) if comb else (at_333 < 1.5)
