@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 from er_core.sage.config import HotPixelConfig
+from er_core.sage.kernels import tally
 
 
 @numba.njit(cache=True, nogil=True)
@@ -19,15 +20,8 @@ def _spike_pixels_jit(pix, width, height, min_events, ratio, counts):  # pragma:
     """Pixels of one window that fire >= ``min_events`` times and ``ratio`` times more than
     their in-image neighbours' mean (+ 0.5); ``counts`` is an all-zero (H*W,) int32 scratch,
     returned to zero."""
-    n = pix.shape[0]
-    uniq = np.empty(n, np.int64)
-    n_u = 0
-    for i in range(n):
-        k = pix[i]
-        if counts[k] == 0:
-            uniq[n_u] = k
-            n_u += 1
-        counts[k] += 1
+    uniq = tally(pix, counts)
+    n_u = uniq.shape[0]
     out = np.empty(n_u, np.int64)
     m = 0
     for j in range(n_u):

@@ -216,16 +216,24 @@ if numba is not None:
                         label[rr * cw + cc] = value
 
     @numba.njit(cache=True, nogil=True)
-    def _cluster_cells_jit(lin, cw, ch, box, thr, count, slot, label):  # pragma: no cover
-        n = lin.shape[0]
-        uniq = np.empty(n, np.int64)
+    def tally(keys, count):  # pragma: no cover
+        """Add each key's occurrences to the all-zero scratch ``count``; returns the distinct
+        keys in first-seen order (the caller sets their counts back to zero)."""
+        uniq = np.empty(keys.shape[0], np.int64)
         n_u = 0
-        for i in range(n):
-            k = lin[i]
+        for i in range(keys.shape[0]):
+            k = keys[i]
             if count[k] == 0:
                 uniq[n_u] = k
                 n_u += 1
             count[k] += 1
+        return uniq[:n_u]
+
+    @numba.njit(cache=True, nogil=True)
+    def _cluster_cells_jit(lin, cw, ch, box, thr, count, slot, label):  # pragma: no cover
+        n = lin.shape[0]
+        uniq = tally(lin, count)
+        n_u = uniq.shape[0]
         lo = -(box // 2)
         hi = box - 1 - box // 2
         seeds = np.empty(n_u, np.int64)
@@ -605,30 +613,29 @@ _BIG = 2.0**62  # beyond this a float32 pixel does not fit int64: treated as not
 
 if numba is not None:
 
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _keep_pixel(fu, fv, j, ui, vi, n_ok, x_min, x_max, y_min, y_max):  # pragma: no cover
+        """Store the floored float32 pixel (fu, fv) of event j, or the not-finite fill;
+        returns the extent (n_ok, x_min, x_max, y_min, y_max) grown by it."""
+        big = np.float32(_BIG)
+        if not (abs(fu) < big and abs(fv) < big):  # NaN and inf fail too
+            ui[j] = _NOT_FINITE
+            vi[j] = _NOT_FINITE
+            return n_ok, x_min, x_max, y_min, y_max
+        a, b = np.int64(fu), np.int64(fv)
+        ui[j], vi[j] = a, b
+        if n_ok == 0:
+            return 1, a, a, b, b
+        return n_ok + 1, min(x_min, a), max(x_max, a), min(y_min, b), max(y_max, b)
+
     @numba.njit(cache=True, nogil=True)
     def _round_pixels_jit(uv, ui, vi):  # pragma: no cover
         half = np.float32(0.5)
-        big = np.float32(_BIG)
-        n_ok = 0
-        x_min, x_max = np.int64(0), np.int64(0)
-        y_min, y_max = np.int64(0), np.int64(0)
+        n, x0, x1, y0, y1 = 0, np.int64(0), np.int64(0), np.int64(0), np.int64(0)
         for i in range(uv.shape[1]):
-            fu = np.floor(uv[0, i] + half)
-            fv = np.floor(uv[1, i] + half)
-            if not (abs(fu) < big and abs(fv) < big):  # NaN and inf fail too
-                ui[i] = _NOT_FINITE
-                vi[i] = _NOT_FINITE
-                continue
-            a, b = np.int64(fu), np.int64(fv)
-            ui[i], vi[i] = a, b
-            if n_ok == 0:
-                x_min = x_max = a
-                y_min = y_max = b
-            else:
-                x_min, x_max = min(x_min, a), max(x_max, a)
-                y_min, y_max = min(y_min, b), max(y_max, b)
-            n_ok += 1
-        return n_ok, x_min, x_max, y_min, y_max
+            fu, fv = np.floor(uv[0, i] + half), np.floor(uv[1, i] + half)
+            n, x0, x1, y0, y1 = _keep_pixel(fu, fv, i, ui, vi, n, x0, x1, y0, y1)
+        return n, x0, x1, y0, y1
 
     @numba.njit(cache=True, nogil=True)
     def _canvas_lin_jit(ui, vi, x_lo, x_hi, y_lo, y_hi, c, cw, inside):  # pragma: no cover
@@ -656,40 +663,25 @@ if numba is not None:
     def _project_round_jit(dirs, idx, R, fx, skew, cx, fy, cy, ui, vi):  # pragma: no cover
         """:func:`_project_jit` then :func:`_round_pixels_jit` in one pass (same values)."""
         half = np.float32(0.5)
-        big = np.float32(_BIG)
-        n_ok = 0
-        x_min, x_max = np.int64(0), np.int64(0)
-        y_min, y_max = np.int64(0), np.int64(0)
+        nan = np.float32(np.nan)
+        n, x0, x1, y0, y1 = 0, np.int64(0), np.int64(0), np.int64(0), np.int64(0)
         for j in range(idx.shape[0]):
             i = idx[j]
             x, y, z = dirs[0, i], dirs[1, i], dirs[2, i]
             xc = R[0, 0] * x + R[1, 0] * y + R[2, 0] * z
             yc = R[0, 1] * x + R[1, 1] * y + R[2, 1] * z
             zc = R[0, 2] * x + R[1, 2] * y + R[2, 2] * z
-            if not zc > 0:
-                ui[j] = _NOT_FINITE
-                vi[j] = _NOT_FINITE
-                continue
-            inv = np.float32(1.0) / zc
-            fu = np.floor(fx * xc * inv + skew * yc * inv + cx + half)
-            fv = np.floor(fy * yc * inv + cy + half)
-            if not (abs(fu) < big and abs(fv) < big):
-                ui[j] = _NOT_FINITE
-                vi[j] = _NOT_FINITE
-                continue
-            a, b = np.int64(fu), np.int64(fv)
-            ui[j], vi[j] = a, b
-            if n_ok == 0:
-                x_min = x_max = a
-                y_min = y_max = b
-            else:
-                x_min, x_max = min(x_min, a), max(x_max, a)
-                y_min, y_max = min(y_min, b), max(y_max, b)
-            n_ok += 1
-        return n_ok, x_min, x_max, y_min, y_max
+            if zc > 0:
+                inv = np.float32(1.0) / zc
+                fu = np.floor(fx * xc * inv + skew * yc * inv + cx + half)
+                fv = np.floor(fy * yc * inv + cy + half)
+            else:  # behind the camera
+                fu = fv = nan
+            n, x0, x1, y0, y1 = _keep_pixel(fu, fv, j, ui, vi, n, x0, x1, y0, y1)
+        return n, x0, x1, y0, y1
 
     def _finish_canvas(ui, vi, extent, width, height, cell_px, max_canvas_px):
-        n_ok, x_min, x_max, y_min, y_max = extent
+        n_ok, x_min, x_max, y_min, y_max = (int(v) for v in extent)
         if n_ok == 0:
             return None
         c, half = int(cell_px), int(max_canvas_px) // 2
