@@ -46,13 +46,22 @@ class BenchSet:
 
 
 def benchmark_windows(
-    benchmark: Sequence[tuple[str, int, int]] = BENCHMARK, scale: float = 1.0
+    benchmark: Sequence[tuple[str, int, int]] = BENCHMARK,
+    scale: float = 1.0,
+    *,
+    propeller_gain: float | None = None,
 ) -> Iterable[BenchSet]:
-    """The benchmark's scenarios stepped in memory; ``scale`` shortens them (tests)."""
-    from er_core.sim import SyntheticWorld
+    """The benchmark's scenarios stepped in memory; ``scale`` shortens them (tests),
+    ``propeller_gain`` replaces the scenarios' own (the simulator's uncalibrated yield)."""
+    import dataclasses
+
+    from er_core.sim import SyntheticWorld, load_scenario
 
     for name, seed, n in benchmark:
-        world = SyntheticWorld(name, seed=seed)
+        cfg = load_scenario(name)
+        if propeller_gain is not None:
+            cfg = dataclasses.replace(cfg, propeller_gain=propeller_gain)
+        world = SyntheticWorld(cfg, seed=seed)
         world.reset(seed=seed)
         yield BenchSet(name, world.camera, list(world_windows(world, max(1, round(n * scale)))))
 
@@ -227,13 +236,16 @@ def markdown_table(rows: dict[str, dict[str, float]], columns: Sequence[str]) ->
     return "\n".join([head, *body])
 
 
-def run_ablations(out: Path, *, scale: float = 1.0, log=print) -> dict:
-    """Both ablations and the kite case; writes Markdown tables and the figure under out."""
+def run_ablations(
+    out: Path, *, scale: float = 1.0, propeller_gain: float | None = None, log=print
+) -> dict:
+    """Both ablations and the kite case; writes Markdown tables and the figure under out
+    (``propeller_gain``: see :func:`benchmark_windows`)."""
     from er_core.chg import HarmonicVerifier
 
     out.mkdir(parents=True, exist_ok=True)
     verifier = HarmonicVerifier.pretrained()
-    sets = list(benchmark_windows(scale=scale))
+    sets = list(benchmark_windows(scale=scale, propeller_gain=propeller_gain))
     log("benchmark: " + ", ".join(f"{b.name} ({len(b.windows)} windows)" for b in sets))
     prop = proposal_ablation(sets, verifier)
     t1 = markdown_table(prop, ("P.3", "R.3", "F1.3", "mAP.3", "FP/win.3", "CHR"))

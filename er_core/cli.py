@@ -173,6 +173,12 @@ def _ablate(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="eventradar ablate")
     parser.add_argument("--out", default="out/ablate", help="output directory")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the benchmark")
+    parser.add_argument(
+        "--propeller-gain",
+        type=float,
+        default=None,
+        help="replace the scenarios' propeller_gain (the simulator's uncalibrated yield)",
+    )
     args = parser.parse_args(argv)
     import torch
 
@@ -180,12 +186,10 @@ def _ablate(argv: list[str]) -> int:
 
     torch.set_num_threads(1)
     out = Path(args.out)
-    result = run_ablations(out, scale=args.scale)
-    _write_run_record(
-        out,
-        ["ablate", *argv],
-        {"benchmark": [list(b) for b in BENCHMARK], "scale": args.scale, "result": result},
-    )
+    result = run_ablations(out, scale=args.scale, propeller_gain=args.propeller_gain)
+    resolved = {"benchmark": [list(b) for b in BENCHMARK], "scale": args.scale,
+                "propeller_gain": args.propeller_gain, "result": result}  # fmt: skip
+    _write_run_record(out, ["ablate", *argv], resolved)
     return 0
 
 

@@ -5,6 +5,7 @@ name: default
 description: "60 deg/s sweep over a site with buildings, trees and masts; one M30T hovering at 1 km"
 lighting: day                  # day | dusk | night (presets in er_core.sim.sensor.LIGHTING)
 visibility_m: 15000.0          # contrast attenuation exp(-range / visibility) [m]
+propeller_gain: 1.0            # x events per blade pass of the propeller model (uncalibrated) [-]
 window_us: 100000              # step / ground-truth window [us]
 substep_us: 1000               # finest linear sub-step while turning (coarser when linear) [us]
 sky_timing: independent        # sky events' times while pitching: independent of the row | sweep (env v0)

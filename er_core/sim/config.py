@@ -189,6 +189,9 @@ class ScenarioConfig:
     description: str = ""
     lighting: Literal["day", "dusk", "night"] = "day"  # presets in sensor.LIGHTING
     visibility_m: float = 15000.0  # meteorological visibility (contrast attenuation) [m]
+    # x the propeller model's events per blade pass (er_core.sim.movers): its one factor no
+    # public recording calibrates (bench/yield_sensitivity.py measures what it moves)
+    propeller_gain: float = 1.0
     window_us: int = 100_000  # ground-truth / step window [us]
     substep_us: int = 1000  # finest linearisation step while the camera moves [us]
     # times of the sky's events while the camera pitches: "independent" of the row;
@@ -213,6 +216,8 @@ class ScenarioConfig:
             )
         if self.visibility_m <= 0:
             raise ValueError(f"visibility_m={self.visibility_m} must be > 0")
+        if not 0 < self.propeller_gain <= 100:
+            raise ValueError(f"propeller_gain={self.propeller_gain} must be in (0, 100]")
 
 
 def load_scenario(path_or_name: str | Path = "default") -> ScenarioConfig:

@@ -14,7 +14,11 @@ the pixels' reference levels at random phase the expected events per pass are
 threshold's worth of log change). ``A_b_px`` falls as ``range^-2`` and ``c = c0 exp(-R / V)``
 with the meteorological visibility V, so the count per pass is
 
-    m(R) = PROP_GAIN * g_light * 2 |ln(1 + c0 exp(-R/V))| * A_b (f_px / R)^2 / C.
+    m(R) = PROP_GAIN * G * g_light * 2 |ln(1 + c0 exp(-R/V))| * A_b (f_px / R)^2 / C,
+
+with the scenario's ``propeller_gain`` G (1 by default): no public long-range recording of a
+drone calibrates the yield, so it is a knob, and ``bench/yield_sensitivity.py`` measures
+how the detector's table moves with it.
 
 Passes are dropped with the model's ``missing_cycle_prob`` (and Poisson zeros), events of a
 pass spread over ``PASS_SPREAD`` of the blade-pass period plus Gaussian timestamp jitter.
@@ -171,7 +175,8 @@ class Drone(WorldObject):
         """Expected events per blade pass of one rotor at ``range_m`` (module docstring)."""
         c = self.contrast0 * k["contrast_scale"] * math.exp(-range_m / k["visibility_m"])
         area_px = BLADE_AREA_FRAC * self.spec.prop_diameter_m**2 * (f_px / range_m) ** 2
-        return PROP_GAIN * k["bandwidth_gain"] * 2 * abs(math.log1p(c)) * area_px / k["c_mean"]
+        gain = PROP_GAIN * k["propeller_gain"] * k["bandwidth_gain"]
+        return gain * 2 * abs(math.log1p(c)) * area_px / k["c_mean"]
 
     def expected_prop_events(self, window_us: int, range_m: float, f_px: float, k: dict) -> float:
         """Expected propeller events in a window (before dead time) at ``range_m``."""

@@ -171,6 +171,7 @@ class SyntheticWorld:
             "contrast_scale": self.light.contrast_scale,
             "bandwidth_gain": self.light.bandwidth_gain,
             "visibility_m": self.cfg.visibility_m,
+            "propeller_gain": self.cfg.propeller_gain,
             "c_mean": 0.5 * (self.cfg.sensor.contrast_on + self.cfg.sensor.contrast_off),
         }
         self.reset(seed)

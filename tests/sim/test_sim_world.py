@@ -111,6 +111,25 @@ def test_propeller_events_scale_with_range_as_the_model_predicts():
     assert 14 < ratio < 20  # 4^2 = 16 from area, x ~1.1 from attenuation
 
 
+def test_propeller_gain_scales_the_propeller_events_only():
+    base = hover_scenario(1200.0, noise=True)
+    counts = {}
+    for gain in (1.0, 3.0):
+        w = SyntheticWorld(replace(base, propeller_gain=gain), seed=4)
+        steps = run(w, 10)
+        own = sum(t.object_events[0][1] for *_, t in steps)
+        total = sum(t.counts["generated"] for *_, t in steps)
+        counts[gain] = own, total - own
+        assert own == pytest.approx(
+            w.targets[0].expected_prop_events(1_000_000, 1200.0, w.camera.focal_px, w._k),
+            rel=4 / math.sqrt(own),
+        )
+    assert counts[3.0][0] / counts[1.0][0] == pytest.approx(3.0, rel=0.15)
+    assert counts[3.0][1] == pytest.approx(counts[1.0][1], rel=0.05)  # noise: unchanged
+    with pytest.raises(ValueError, match="propeller_gain=0"):
+        replace(base, propeller_gain=0.0)
+
+
 def test_sweep_scan_clutter_swamps_the_target_by_100x():
     cfg = load_scenario("default")
     assert cfg.scan.rate_deg_s == 60.0
