@@ -6,7 +6,10 @@
 
 Design notes: proposal and verification stay separate, as in the paper: the bbox and bearing
 of a detection come from SAGE's support, the frequency and confidence from CHG-LISTA, and
-the frequency evidence never moves the box. Every candidate becomes a ``Detection`` with its
+the frequency evidence never moves the box. A candidate's confidence pools the verifier's
+spectra of its bearing's recent windows (``er_core.evidence``; ``integration.windows: 1``
+keeps the paper's per-window confidence, always in ``window_confidence``). Every candidate
+becomes a ``Detection`` with its
 confidence (so AP can rank them); those at or above the verifier's threshold are *accepted*
 and feed the tracker. A track is confirmed when it was accepted in at least M of its last N
 windows with consistent bearings (a gate in degrees on the sphere) *and* consistent
@@ -39,6 +42,7 @@ import numpy as np
 from er_core.camera import CameraModel
 from er_core.config import load_section
 from er_core.events import iter_windows
+from er_core.evidence import EvidenceMemory, IntegrationConfig
 from er_core.pose import PoseTrack
 from er_core.sage import Candidate, SageConfig, SceneMemory
 from er_core.sage.baselines import FrameProposer, TileProposer
@@ -80,6 +84,8 @@ class PipelineConfig:
     frequency_gate_hz: tuple[float, float] | None = None  # ablation only: drop off-band
     proposal: Literal["adaptive", "frame", "tile"] = "adaptive"  # ablation: proposal stage
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    # harmonic evidence pooled across windows per bearing (er_core.evidence); windows: 1 = off
+    integration: IntegrationConfig = field(default_factory=IntegrationConfig)
 
     @classmethod
     def from_yaml(cls, path: str | Path, section: str = "pipeline") -> PipelineConfig:
@@ -95,8 +101,9 @@ class Detection:
     el_rad: float
     t_us: int  # the window's reference time
     freq_hz: float  # fundamental of the ROI's event train [Hz] (NaN: no evidence)
-    confidence: float  # CHG-LISTA local-ratio confidence
+    confidence: float  # CHG-LISTA confidence, pooled over the bearing's recent windows
     support: int  # ROI events
+    window_confidence: float = float("nan")  # this window's own CHG-LISTA confidence
     accepted: bool = False  # confidence >= threshold
     track_id: int = -1  # the track it updated (accepted detections only)
     confirmed: bool = False  # that track is confirmed as of this window
@@ -251,6 +258,7 @@ class EventRadar:
             verifier.threshold if self.cfg.threshold is None else self.cfg.threshold
         )
         self.tracker = Tracker(self.cfg.tracker)
+        self.evidence = EvidenceMemory(verifier, self.cfg.integration, self.cfg.window_us)
         self.last_candidates: list[Candidate] = []
         self.timing: dict[str, float] = {}  # wall time of the last window's stages [s]
 
@@ -258,6 +266,7 @@ class EventRadar:
         """Forget the scene memory and all tracks (a new recording or episode)."""
         self.memory.reset()
         self.tracker.reset()
+        self.evidence.reset()
         self.last_candidates = []
 
     @property
@@ -287,11 +296,18 @@ class EventRadar:
         w0 = int(events["t"][0]) if t0_us is None and events.size else int(t0_us or 0)
         w1 = int(events["t"][-1]) + 1 if t1_us is None and events.size else int(t1_us or w0 + 1)
         res = self.verifier.verify_events([c.roi_t_us for c in cands], w0, w1 - w0)
+        pooled = self.evidence.update(
+            t_ref if t_ref is not None else w0,
+            np.array([c.az_rad for c in cands]),
+            np.array([c.el_rad for c in cands]),
+            res.spectrum,
+            res.confidence,
+        )
         self.timing = {"sage_s": t_sage - t_start, "verify_s": time.perf_counter() - t_sage}
         dets = []
         for k, c in enumerate(cands):
             f = float(res.freq_hz[k])
-            conf = float(res.confidence[k])
+            conf = float(pooled[k])
             if self.cfg.frequency_gate_hz is not None:
                 lo, hi = self.cfg.frequency_gate_hz
                 if not (lo <= f <= hi):
@@ -305,6 +321,7 @@ class EventRadar:
                     freq_hz=f,
                     confidence=conf,
                     support=c.support,
+                    window_confidence=float(res.confidence[k]),
                     accepted=conf >= self.threshold,
                 )
             )

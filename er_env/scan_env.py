@@ -276,6 +276,8 @@ class ScanEnv(gym.Env):
             window_us=cfg.window_us,
             threshold=cfg.detector.threshold,
             tracker=dataclasses.replace(base.tracker, freq_tol=cfg.detector.freq_tol),
+            # v0's operating point was measured on per-window confidences
+            integration=dataclasses.replace(base.integration, windows=1),
         )
         return EventRadar(
             camera,

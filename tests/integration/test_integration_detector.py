@@ -10,7 +10,8 @@ import pytest
 
 from er_core.chg import HarmonicVerifier
 from er_core.detect import detect_windows, world_windows
-from er_core.pipeline import EventRadar
+from er_core.evidence import IntegrationConfig
+from er_core.pipeline import EventRadar, PipelineConfig
 from er_core.sim import SyntheticWorld
 from er_core.sim.config import load_scenario
 
@@ -90,3 +91,23 @@ def test_detect_cli_names_a_missing_recording(tmp_path):
                          capture_output=True, text=True)  # fmt: skip
     assert res.returncode == 2
     assert "nope: not a recording directory" in res.stderr
+
+
+def test_pooling_a_bearings_windows_confirms_a_far_drone_that_single_windows_miss(verifier):
+    cfg = stare_at_one_drone(1500.0)  # an M30T at the benchmark's far end
+    world = SyntheticWorld(cfg, seed=6)
+    world.reset(seed=6)
+    windows = list(world_windows(world, 30))
+    runs = {}
+    for k in (1, 16):
+        pipe = PipelineConfig(integration=IntegrationConfig(windows=k))
+        runs[k] = detect_windows(EventRadar(world.camera, pipe, verifier=verifier), windows)
+    per_window = [d for ds in runs[1].detections for d in ds]
+    assert all(d.confidence == d.window_confidence for d in per_window)
+    pooled = [d for ds in runs[16].detections for d in ds]
+    assert all(d.confidence >= d.window_confidence for d in pooled)
+    # the same windows: per window the drone is hardly ever accepted, pooled it is
+    hits = {k: sum(d.accepted for ds in r.detections for d in ds) for k, r in runs.items()}
+    assert hits[16] >= 3 * max(hits[1], 1)
+    assert not any(t.confirmed for t in runs[1].tracks)
+    assert [t.confirmed for t in runs[16].tracks].count(True) == 1
