@@ -11,7 +11,10 @@ threshold, and the best F1.3 over all thresholds (an oracle operating point, to 
 the scoring ablation (frozen SAGE pool of the ablation benchmark) at each gain.
 
     OMP_NUM_THREADS=1 python bench/yield_sensitivity.py [--gains 1,2,4,8] [--windows 200]
-        [--seed 1] [--ablation]
+        [--seed 1] [--pool-windows 16,1] [--ablation]
+
+Each gain runs once per ``--pool-windows`` value (the detector's evidence pooling per
+bearing, ``er_core.evidence``; 1 = the paper's per-window scores).
 """
 
 from __future__ import annotations
@@ -28,8 +31,9 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from er_core.detect import PAPER_ROW, DetectionRun, detect_windows, world_windows  # noqa: E402
+from er_core.evidence import IntegrationConfig  # noqa: E402
 from er_core.metrics import WindowDetections, detection_metrics  # noqa: E402
-from er_core.pipeline import EventRadar  # noqa: E402
+from er_core.pipeline import EventRadar, PipelineConfig  # noqa: E402
 from er_core.sim import SyntheticWorld, load_scenario  # noqa: E402
 
 COLUMNS = ("P.3", "R.3", "F1.3", "mAP.3", "FN.3", "FP/win.3", "CHR")
@@ -73,20 +77,25 @@ def main() -> None:
     ap.add_argument("--windows", type=int, default=200)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--scenario", default="static_windows")
+    ap.add_argument("--pool-windows", default="16,1", help="evidence pooling per bearing")
     ap.add_argument("--ablation", action="store_true", help="also the scoring ablation")
     args = ap.parse_args()
     torch.set_num_threads(1)
     gains = [float(g) for g in args.gains.split(",")]
     base = load_scenario(args.scenario)
     rows, ablation = [], {}
+    pools = [int(k) for k in args.pool_windows.split(",")]
     for g in gains:
         world = SyntheticWorld(dataclasses.replace(base, propeller_gain=g), seed=args.seed)
         world.reset(seed=args.seed)
-        run = detect_windows(EventRadar(world.camera), world_windows(world, args.windows))
-        at = run.report(range_bins_m=()).overall
-        ceiling = run.report(range_bins_m=(), select="all").overall["R.3"]
-        thr, best = best_f1(run)
-        rows.append((g, drone_signal(run), ceiling, run.threshold, at, thr, best))
+        windows = list(world_windows(world, args.windows))
+        for k in pools:
+            pipe = PipelineConfig(integration=IntegrationConfig(windows=k))
+            run = detect_windows(EventRadar(world.camera, pipe), windows)
+            at = run.report(range_bins_m=()).overall
+            ceiling = run.report(range_bins_m=(), select="all").overall["R.3"]
+            thr, best = best_f1(run)
+            rows.append((g, k, drone_signal(run), ceiling, run.threshold, at, thr, best))
         if args.ablation:
             from er_core.ablate import benchmark_windows, freeze_pool, scoring_ablation
             from er_core.chg import HarmonicVerifier
@@ -96,15 +105,15 @@ def main() -> None:
     print(f"{args.scenario}, seed {args.seed}, {args.windows} windows of 100 ms per gain; "
           "detector: SAGE + CHG-LISTA (shipped weights)\n")  # fmt: skip
     head = " | ".join(COLUMNS)
-    print(f"| gain | drone events/win | proposal R.3 | thr | {head} | best-F1 thr | "
-          "P.3 | R.3 | F1.3 |")  # fmt: skip
-    print("|" + "---|" * (len(COLUMNS) + 8))
-    for g, sig, ceil, thr0, at, thr, best in rows:
+    print(f"| gain | pooled windows | drone events/win | proposal R.3 | thr | {head} | "
+          "best-F1 thr | P.3 | R.3 | F1.3 |")  # fmt: skip
+    print("|" + "---|" * (len(COLUMNS) + 9))
+    for g, k, sig, ceil, thr0, at, thr, best in rows:
         cols = " | ".join(f"{at[c]:.3f}" for c in COLUMNS)
-        print(f"| {g:g} | {sig:.0f} | {ceil:.3f} | {thr0:.2f} | {cols} | {thr:.2f} | "
+        print(f"| {g:g} | {k} | {sig:.0f} | {ceil:.3f} | {thr0:.2f} | {cols} | {thr:.2f} | "
               f"{best['P.3']:.3f} | {best['R.3']:.3f} | {best['F1.3']:.3f} |")  # fmt: skip
     paper = " | ".join(f"{PAPER_ROW[c]:.3f}" for c in COLUMNS)
-    print(f"| paper (field data) | | | | {paper} | | | | |")
+    print(f"| paper (field data) | | | | | {paper} | | | | |")
     if ablation:
         print("\nscoring ablation on the frozen SAGE pool (Top1.3 / AP.3); "
               "paper Top1.3: chg 0.928, cs 0.856, fft 0.630, count 0.088\n")  # fmt: skip

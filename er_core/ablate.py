@@ -32,7 +32,7 @@ BENCHMARK: tuple[tuple[str, int, int], ...] = (
     ("kite_distractor", 13, 150),
 )
 """(scenario, seed, windows of 100 ms) of the simulated ablation benchmark."""
-SCORERS = ("count", "fft", "cs", "chg")
+SCORERS = ("count", "fft", "cs", "chg", "chg+pool")
 PROPOSALS = ("tile", "frame", "adaptive")
 
 
@@ -114,45 +114,80 @@ class CandidatePool:
     iou: np.ndarray  # (c,) best IoU with a drone of its window
     window_has_target: np.ndarray  # (w,) bool
     window_us: int
+    az_rad: np.ndarray | None = None  # (c,) candidate bearings (for evidence pooling)
+    el_rad: np.ndarray | None = None
+    window_set: np.ndarray | None = None  # (w,) benchmark set of each window
 
 
 def freeze_pool(sets: Sequence[BenchSet], verifier) -> CandidatePool:
-    """SAGE's candidates on every benchmark window, with their best IoU against a drone."""
-    rois, t0s, widx, ious, has = [], [], [], [], []
+    """SAGE's in-view candidates on every benchmark window, with their best IoU against a
+    drone."""
+    rois, t0s, widx, ious, has, az, el, wset = [], [], [], [], [], [], [], []
     k = 0
-    for b in sets:
+    for i, b in enumerate(sets):
         radar = EventRadar(b.camera, verifier=verifier)
         for w in b.windows:
-            radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)
+            dets = radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)
             gt = _drone_boxes(w.labels)
             has.append(len(gt) > 0)
-            for c in radar.last_candidates:
+            wset.append(i)
+            for c, d in zip(radar.last_candidates, dets, strict=True):
+                if not d.in_view:  # no image-plane box (detect.SELECTIONS)
+                    continue
                 rois.append(c.roi_t_us)
                 t0s.append(w.t0_us)
                 widx.append(k)
+                az.append(c.az_rad)
+                el.append(c.el_rad)
                 best = iou_matrix(np.array([c.bbox], float), gt).max() if len(gt) else 0.0
                 ious.append(best)
             k += 1
     window_us = sets[0].windows[0].t1_us - sets[0].windows[0].t0_us
     return CandidatePool(rois, np.array(t0s, np.int64), np.array(widx, np.int64),
-                         np.array(ious, float), np.array(has, bool), window_us)  # fmt: skip
+                         np.array(ious, float), np.array(has, bool), window_us,
+                         np.array(az, float), np.array(el, float), np.array(wset))  # fmt: skip
+
+
+def _pooled_confidences(pool: CandidatePool, spectra: np.ndarray, conf: np.ndarray) -> np.ndarray:
+    """The detector's pooled confidences (``er_core.evidence``, default integration) of the
+    pool's candidates, set by set in window order."""
+    from er_core.chg import HarmonicVerifier
+    from er_core.evidence import EvidenceMemory, IntegrationConfig
+
+    if pool.az_rad is None or pool.window_set is None:
+        raise ValueError("this pool has no candidate bearings: freeze it with freeze_pool")
+    mem = EvidenceMemory(HarmonicVerifier.pretrained(), IntegrationConfig(), pool.window_us)
+    out = conf.copy()
+    for wk in range(pool.window_has_target.size):
+        if wk and pool.window_set[wk] != pool.window_set[wk - 1]:
+            mem.reset()
+        sel = np.flatnonzero(pool.window == wk)
+        if sel.size:
+            t = int(pool.t0_us[sel[0]]) + pool.window_us // 2
+            out[sel] = mem.update(t, pool.az_rad[sel], pool.el_rad[sel], spectra[sel], conf[sel])
+    return out
 
 
 def scoring_ablation(
     pool: CandidatePool, scorers: Sequence[str] = SCORERS, batch: int = 1024
 ) -> dict[str, dict[str, float]]:
-    """Top1.3 and AP.3 of each scorer on the frozen pool."""
+    """Top1.3 and AP.3 of each scorer on the frozen pool (``chg+pool``: CHG-LISTA with the
+    detector's evidence pooling per bearing, candidates scored in window order)."""
     from er_core.chg import HarmonicVerifier
 
     out = {}
     n_targets_windows = int(pool.window_has_target.sum())
     for name in scorers:
-        v = HarmonicVerifier.pretrained(scorer=name)
+        v = HarmonicVerifier.pretrained(scorer=name.removesuffix("+pool"))
         conf = np.empty(len(pool.roi_t_us))
+        spectra = np.empty((len(pool.roi_t_us), v.config.n_freqs))
         for s in range(0, len(pool.roi_t_us), batch):
             res = v.verify_events(pool.roi_t_us[s : s + batch], pool.t0_us[s : s + batch],
                                   pool.window_us)  # fmt: skip
             conf[s : s + batch] = np.nan_to_num(res.confidence, nan=0.0)
+            spectra[s : s + batch] = res.spectrum
+        if name.endswith("+pool"):
+            conf = _pooled_confidences(pool, spectra, conf)
         top1 = 0
         for wk in np.flatnonzero(pool.window_has_target):
             sel = np.flatnonzero(pool.window == wk)
@@ -181,8 +216,9 @@ def _first_hits(conf: np.ndarray, tp: np.ndarray, window: np.ndarray) -> np.ndar
 
 
 def kite_case(bench: BenchSet, verifier, path: Path) -> dict[str, float]:
-    """Plot the ROI spectrum of the best drone and the best kite/bird candidate of a
-    ``kite_distractor`` run; returns their median confidences."""
+    """Plot the ROI spectrum of the median drone, kite and bird candidate of a
+    ``kite_distractor`` run; returns their median confidences, per window and pooled over
+    the bearing's windows (the detector's, ``er_core.evidence``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -191,11 +227,11 @@ def kite_case(bench: BenchSet, verifier, path: Path) -> dict[str, float]:
     radar = EventRadar(bench.camera, verifier=verifier)
     by_class: dict[str, list] = {"drone": [], "kite": [], "bird": []}
     for w in bench.windows:
-        radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)
+        dets = radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)
         if w.labels is None or not radar.last_candidates:
             continue
         vis = w.labels[w.labels["visible"] == 1]
-        for c in radar.last_candidates:
+        for c, d in zip(radar.last_candidates, dets, strict=True):
             boxes = np.stack([vis[k] for k in ("x0", "y0", "x1", "y1")], 1).astype(float)
             if not len(boxes):
                 continue
@@ -204,8 +240,9 @@ def kite_case(bench: BenchSet, verifier, path: Path) -> dict[str, float]:
             cls = str(vis["class"][j])
             if iou[j] >= 0.1 and cls in by_class:
                 res = verifier.verify_events([c.roi_t_us], w.t0_us, w.t1_us - w.t0_us)
-                by_class[cls].append((float(res.confidence[0]), res.spectrum[0], res.freqs_hz))
-    fig, ax = plt.subplots(figsize=(6, 3.2))
+                by_class[cls].append((float(res.confidence[0]), res.spectrum[0], res.freqs_hz,
+                                      d.confidence))  # fmt: skip
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 3.4), sharex=True)
     summary = {}
     for cls, color in (("drone", "#cc0000"), ("kite", "#3465a4"), ("bird", "#4e9a06")):
         items = by_class[cls]
@@ -213,14 +250,24 @@ def kite_case(bench: BenchSet, verifier, path: Path) -> dict[str, float]:
         if not items:
             continue
         confs = np.array([i[0] for i in items])
+        pooled = float(np.median([i[3] for i in items]))
         summary[f"{cls}_median_confidence"] = float(np.median(confs))
+        summary[f"{cls}_median_pooled_confidence"] = pooled
         best = items[int(np.argsort(confs)[len(confs) // 2])]  # the median example
-        ax.plot(best[2], best[1] / max(best[1].max(), 1e-9), color=color,
+        ax.plot(best[2], best[1] / max(best[1].max(), 1e-9), color=color, lw=1,
                 label=f"{cls} (median conf {np.median(confs):.1f}, n={len(items)})")  # fmt: skip
-    ax.set_xlabel("candidate fundamental [Hz]")
-    ax.set_ylabel("group spectrum r (normalised)")
-    ax.set_title("kite case: ROI harmonic evidence, drone vs distractors")
-    ax.legend(fontsize=8)
+        mean = np.mean([i[1] for i in items], axis=0)
+        ax2.plot(best[2], mean / max(float(np.median(mean)), 1e-9), color=color, lw=1,
+                 label=f"{cls} (median pooled conf {pooled:.1f})")  # fmt: skip
+    ax.set_title("one window (the median candidate)")
+    ax.set_ylabel("group spectrum r (/ max)")
+    ax2.set_title("mean over the class's candidates")
+    ax2.set_ylabel("mean r (/ median)")
+    for a in (ax, ax2):
+        a.set_xlabel("candidate fundamental [Hz]")
+        if a.lines:
+            a.legend(fontsize=7)
+    fig.suptitle("kite case: ROI harmonic evidence, drone vs distractors", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -257,6 +304,8 @@ def run_ablations(
     (out / "proposal_ablation.md").write_text(t1 + "\n")
     (out / "scoring_ablation.md").write_text(
         t2 + "\n\npaper (frozen pool, Top1.3): chg 0.928, cs 0.856, fft 0.630, count 0.088\n"
+        "chg+pool: CHG-LISTA with the detector's evidence pooling per bearing "
+        "(er_core.evidence; not in the paper)\n"
     )
     log("proposal-side ablation (full detector, CHG-LISTA):\n" + t1)
     log("\nscoring ablation (frozen SAGE candidate pool):\n" + t2)

@@ -118,6 +118,11 @@ def _detect(argv: list[str]) -> int:
         type=float,
         help="per-window acceptance (default: the pipeline's, else the scorer's)",
     )
+    parser.add_argument(
+        "--pool-windows",
+        type=int,
+        help="windows of harmonic evidence pooled per bearing (1: per window, the paper's)",
+    )
     parser.add_argument("--out", default="out/detect", help="output directory")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
@@ -139,6 +144,9 @@ def _detect(argv: list[str]) -> int:
         pipe = dataclasses.replace(pipe, proposal=args.proposal)
         if args.threshold is not None:
             pipe = dataclasses.replace(pipe, threshold=args.threshold)
+        if args.pool_windows is not None:
+            pooled = dataclasses.replace(pipe.integration, windows=args.pool_windows)
+            pipe = dataclasses.replace(pipe, integration=pooled)
         radar = EventRadar(
             rec.camera, pipe, sage=sage, verifier=HarmonicVerifier.pretrained(scorer=args.scorer)
         )

@@ -34,11 +34,14 @@ TABLE_COLUMNS = ("P.3", "R.3", "F1.3", "mAP.3", "R.5", "CHR", "FN.3", "FP/win.3"
 
 
 SELECTIONS = {
-    "all": lambda d: True,
-    "accepted": lambda d: d.accepted,
-    "confirmed": lambda d: d.accepted and d.confirmed,
+    "all": lambda d: d.in_view,
+    "accepted": lambda d: d.in_view and d.accepted,
+    "confirmed": lambda d: d.in_view and d.accepted and d.confirmed,
 }
-"""Which detections of a window count as the detector's output (``DetectionRun.report``)."""
+"""Which detections of a window count as the detector's output (``DetectionRun.report``).
+Image-plane metrics score in-view detections only (box centre inside the image at the
+window's reference time, the simulator labels' visibility rule): a target a slew carried out of
+the image is labelled invisible, and a detection of it has no box to score."""
 
 
 @dataclass

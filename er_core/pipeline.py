@@ -104,6 +104,7 @@ class Detection:
     confidence: float  # CHG-LISTA confidence, pooled over the bearing's recent windows
     support: int  # ROI events
     window_confidence: float = float("nan")  # this window's own CHG-LISTA confidence
+    in_view: bool = True  # the box centre is inside the image at t_us (else: bearing only)
     accepted: bool = False  # confidence >= threshold
     track_id: int = -1  # the track it updated (accepted detections only)
     confirmed: bool = False  # that track is confirmed as of this window
@@ -322,6 +323,7 @@ class EventRadar:
                     confidence=conf,
                     support=c.support,
                     window_confidence=float(res.confidence[k]),
+                    in_view=self._in_view(c.bbox),
                     accepted=conf >= self.threshold,
                 )
             )
@@ -330,6 +332,14 @@ class EventRadar:
         for d in dets:
             d.confirmed = d.track_id in live and live[d.track_id].confirmed
         return dets
+
+    def _in_view(self, bbox: tuple[int, int, int, int]) -> bool:
+        """Whether a box's centre lies inside the image: a slew can carry a candidate's
+        box at the window's reference time off the image (its events were recorded
+        before); such a detection has a bearing but no image-plane box."""
+        # centre (x0 + x1 - 1) / 2 in [-0.5, width - 0.5), as the simulator's labels
+        sx, sy = bbox[0] + bbox[2], bbox[1] + bbox[3]
+        return 0 <= sx < 2 * self.camera.width and 0 <= sy < 2 * self.camera.height
 
     def _track(self, t_us: int | None, accepted: list[Detection]) -> None:
         if t_us is None:

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from er_core.pipeline import Detection, Tracker, TrackerConfig, angular_distance_rad
+from er_core.pipeline import Detection, EventRadar, Tracker, TrackerConfig, angular_distance_rad
 
 
 def det(az_deg, el_deg=2.0, conf=10.0, freq=120.0):
@@ -107,5 +107,24 @@ def test_detection_run_selects_all_accepted_or_confirmed_detections():
         s: [len(w.scores) for w in run.predictions(s)] for s in ("all", "accepted", "confirmed")
     }
     assert counts == {"all": [2, 2], "accepted": [1, 1], "confirmed": [0, 1]}
+    b.in_view = False  # a slew carried its box off the image: bearing only, not scored
+    counts = {
+        s: [len(w.scores) for w in run.predictions(s)] for s in ("all", "accepted", "confirmed")
+    }
+    assert counts == {"all": [2, 1], "accepted": [1, 0], "confirmed": [0, 0]}
     with pytest.raises(ValueError, match="unknown selection 'tracked'"):
         run.predictions("tracked")
+
+
+def test_in_view_follows_the_labels_centre_rule():
+    from er_core.camera import CameraModel
+
+    radar = EventRadar.__new__(EventRadar)  # only the camera is needed
+    radar.camera = CameraModel.default()
+    w, h = radar.camera.width, radar.camera.height
+    assert radar._in_view((0, 0, 4, 4))
+    assert radar._in_view((w - 4, h - 4, w, h))
+    assert not radar._in_view((-40, 165, -31, 169))  # centre -36: left of the image
+    assert radar._in_view((-3, 10, 3, 14))  # centre at pixel -0.5: the labels' first column
+    assert not radar._in_view((-4, 10, 3, 14))
+    assert not radar._in_view((w - 2, 10, w + 3, 14))
