@@ -6,7 +6,7 @@
 At 1-1.5 km one 100 ms window holds a few hundred propeller events, and the four rotors'
 blade passes add with random relative phases, so the fundamental's depth fades from window
 to window (``static_windows``: the ROI periodogram at the true blade-pass frequency is
-1-150x its median, window to window, at one bearing). A hovering or slow drone stays at
+0.4-160x its median, window to window, at one bearing). A hovering or slow drone stays at
 one world bearing, so the detector can pool the verifier's spectra of the candidates SAGE
 proposes there: the line adds up, the noise's peaks do not (radar's non-coherent
 integration). Each candidate is associated with the nearest evidence *cell* (a bearing
