@@ -9,13 +9,12 @@ of a detection come from SAGE's support, the frequency and confidence from CHG-L
 the frequency evidence never moves the box. A candidate's confidence pools the verifier's
 spectra of its bearing's recent windows (``er_core.evidence``; ``integration.windows: 1``
 keeps the paper's per-window confidence, always in ``window_confidence``). Every candidate
-becomes a ``Detection`` with its
-confidence (so AP can rank them); those at or above the verifier's threshold are *accepted*
-and feed the tracker. A track is confirmed when it was accepted in at least M of its last N
-windows with consistent bearings (a gate in degrees on the sphere) *and* consistent
-frequencies (M of those hits within ``freq_tol`` of one another's fundamental); its cells are
-then protected in the scene memory so that a hovering drone is never absorbed into the
-background.
+becomes a ``Detection`` with its confidence (so AP can rank them); those at or above the
+verifier's threshold are *accepted* and feed the tracker. A track is confirmed when it was
+accepted in at least M of its last N windows with consistent bearings (a gate in degrees on
+the sphere) *and* consistent frequencies (M of those hits within ``freq_tol`` of one
+another's fundamental); its cells are then protected in the scene memory so that a
+hovering drone is never absorbed into the background.
 
 Why frequency consistency: at 1-1.5 km a drone's single-window confidence barely clears
 clutter's (Scan-v0 validation logs: drone median 1.0-1.1, the best clutter candidates p99
