@@ -176,6 +176,55 @@ def _detect(argv: list[str]) -> int:
     return 0
 
 
+@command("calibrate", "site threshold: the detector's FP/window budget on a drone-free recording")
+def _calibrate(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="eventradar calibrate")
+    parser.add_argument("recording", help="a drone-free recording of the site")
+    parser.add_argument("--fp-per-window", type=float, default=0.1, help="budget (default 0.1)")
+    parser.add_argument("--config", help="YAML with pipeline: and sage: sections (the base)")
+    parser.add_argument("--scorer", default="chg", choices=("chg", "comb", "cs", "fft"))
+    parser.add_argument("--out", required=True, help="YAML to write (for detect --config)")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    import dataclasses
+
+    import yaml
+
+    from er_core.chg import HarmonicVerifier
+    from er_core.config import ConfigError, to_mapping
+    from er_core.detect import detect_windows, recording_windows, site_threshold
+    from er_core.io.recording import RecordingError, read_recording
+    from er_core.pipeline import EventRadar, PipelineConfig
+    from er_core.sage import SageConfig
+
+    try:
+        rec = read_recording(args.recording)
+        pipe, sage = PipelineConfig(), SageConfig()
+        if args.config:
+            pipe = PipelineConfig.from_yaml(args.config)
+            sage = SageConfig.from_yaml(args.config)
+        verifier = HarmonicVerifier.pretrained(scorer=args.scorer)
+        radar = EventRadar(rec.camera, pipe, sage=sage, verifier=verifier)
+        run = detect_windows(
+            radar, recording_windows(rec, pipe.window_us), progress=not args.no_progress
+        )
+        thr, info = site_threshold(run, args.fp_per_window)
+    except (RecordingError, ConfigError, ValueError) as exc:
+        print(f"eventradar calibrate: {exc}", file=sys.stderr)
+        return 2
+    pipe = dataclasses.replace(pipe, threshold=thr)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"pipeline": to_mapping(pipe), "sage": to_mapping(sage)}
+    head = (f"# eventradar calibrate {args.recording} --fp-per-window {args.fp_per_window} "
+            f"(scorer {args.scorer}): {info}\n")  # fmt: skip
+    out.write_text(head + yaml.safe_dump(doc, sort_keys=False))
+    print(f"threshold {thr:.4f} (verifier's own {verifier.threshold:.4f}): "
+          f"{info['fp_per_window']:.3f} false detections per window over {info['windows']} "
+          f"windows; written to {out} (use: eventradar detect REC --config {out})")  # fmt: skip
+    return 0
+
+
 @command("ablate", "the paper's proposal and scoring ablations on the simulated benchmark")
 def _ablate(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="eventradar ablate")

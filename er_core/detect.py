@@ -14,6 +14,7 @@ aircraft) are not targets, so accepted detections on them count as false positiv
 from __future__ import annotations
 
 import csv
+import math
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -171,6 +172,41 @@ class DetectionRun:
             m = detection_metrics(wins, gt_arr)
             out.append((float(thr), m["FN.3"], m["FP/win.3"]))
         return out
+
+
+def site_threshold(run: DetectionRun, fp_per_window: float) -> tuple[float, dict]:
+    """The lowest acceptance threshold at which a *drone-free* run's in-view detections
+    number at most ``fp_per_window`` per window (a CFAR-style site calibration: every
+    detection on a drone-free recording is a false positive). Returns (threshold, info).
+
+    Raises:
+        ValueError: the run's labels list visible drones, or it is too short for the
+            budget to bind (fewer detections than the budget allows).
+    """
+    if not fp_per_window > 0:
+        raise ValueError(f"fp_per_window={fp_per_window} must be > 0")
+    labels = run.all_labels()
+    if labels is not None and "class" in (labels.dtype.names or ()):
+        drones = labels[labels["class"] == "drone"]
+        if "visible" in (labels.dtype.names or ()):
+            drones = drones[drones["visible"] == 1]
+        if drones.size:
+            raise ValueError(
+                f"the recording's labels list {drones.size} visible drone rows: calibrate on "
+                "a drone-free recording (every detection there is a false positive)"
+            )
+    n_windows = len(run.t_us)
+    conf = np.sort([d.confidence for ds in run.detections for d in ds if d.in_view])[::-1]
+    allowed = math.floor(fp_per_window * n_windows + 1e-9)
+    if allowed >= conf.size:
+        raise ValueError(
+            f"{conf.size} in-view detections in {n_windows} windows: the budget of "
+            f"{fp_per_window} per window ({allowed}) does not bind; record longer"
+        )
+    thr = float(np.nextafter(conf[allowed], np.inf))  # the (allowed + 1)-th is rejected
+    info = {"windows": n_windows, "detections": int(conf.size), "allowed": allowed,
+            "fp_per_window": float((conf >= thr).sum() / n_windows)}  # fmt: skip
+    return thr, info
 
 
 def detect_windows(

@@ -128,3 +128,24 @@ def test_in_view_follows_the_labels_centre_rule():
     assert radar._in_view((-3, 10, 3, 14))  # centre at pixel -0.5: the labels' first column
     assert not radar._in_view((-4, 10, 3, 14))
     assert not radar._in_view((w - 2, 10, w + 3, 14))
+
+
+def test_site_threshold_meets_the_false_detection_budget_exactly():
+    import numpy as np
+
+    from er_core.detect import DetectionRun, site_threshold
+
+    confs = [[3.0, 1.0], [2.0], [5.0, 0.5], [], [4.0], [1.5], [], [2.5], [0.2], [1.2]]
+    dets = [[Detection((0, 0, 4, 4), 0.0, 0.0, 0, 200.0, c, 40) for c in w] for w in confs]
+    dets[3] = [Detection((-40, 0, -30, 4), 0.0, 0.0, 0, 200.0, 9.0, 40, in_view=False)]
+    run = DetectionRun(detections=dets, labels=[None] * 10, t_us=list(range(10)))
+    thr, info = site_threshold(run, 0.2)  # 2 of 10 windows' worth: 5.0 and 4.0 pass
+    assert 3.0 < thr <= np.nextafter(3.0, 4.0) and info["fp_per_window"] == 0.2
+    assert site_threshold(run, 0.35)[0] == np.nextafter(2.5, 3.0)  # 3 allowed
+    with pytest.raises(ValueError, match="does not bind"):
+        site_threshold(run, 1.0)  # 10 allowed, 10 in-view detections
+    lab = np.zeros(1, [("t_us", "i8"), ("class", "U8"), ("visible", "u1")])
+    lab["class"], lab["visible"] = "drone", 1
+    run.labels[0] = lab
+    with pytest.raises(ValueError, match="1 visible drone rows: calibrate on a drone-free"):
+        site_threshold(run, 0.2)

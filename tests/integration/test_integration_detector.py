@@ -111,3 +111,32 @@ def test_pooling_a_bearings_windows_confirms_a_far_drone_that_single_windows_mis
     assert hits[16] >= 3 * max(hits[1], 1)
     assert not any(t.confirmed for t in runs[1].tracks)
     assert [t.confirmed for t in runs[16].tracks].count(True) == 1
+
+
+def test_calibrate_cli_writes_a_site_threshold_that_detect_reads(tmp_path):
+    import yaml
+
+    from er_core.config import resolve_mapping
+    from er_core.sim.config import SCENARIO_DIR
+
+    # static_windows' site and raster without its drones
+    scen = resolve_mapping(SCENARIO_DIR / "static_windows.yaml")
+    scen.update(name="site_only", targets=[])
+    (tmp_path / "site_only.yaml").write_text(yaml.safe_dump(scen))
+    exe = [sys.executable, "-m", "er_core.cli"]
+    rec, out = tmp_path / "rec", tmp_path / "site.yaml"
+    sim = ["simulate", "--scenario", str(tmp_path / "site_only.yaml"), "--duration", "2s"]
+    subprocess.run([*exe, *sim, "--seed", "8", "--out", str(rec)], check=True, capture_output=True)
+    cal = ["calibrate", str(rec), "--fp-per-window", "0.25", "--out", str(out), "--no-progress"]
+    res = subprocess.run([*exe, *cal], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    pipe = PipelineConfig.from_yaml(out)
+    assert f"threshold {pipe.threshold:.4f}" in res.stdout
+    assert "0.250 false detections per window over 20 windows" in res.stdout
+    # a recording with drones is refused, naming why
+    rec2 = tmp_path / "rec2"
+    sim = ["simulate", "--scenario", "static_windows", "--duration", "0.5s", "--seed", "2"]
+    subprocess.run([*exe, *sim, "--out", str(rec2)], check=True, capture_output=True)
+    res = subprocess.run([*exe, "calibrate", str(rec2), "--out", str(out), "--no-progress"],
+                         capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 2 and "calibrate on a drone-free recording" in res.stderr
