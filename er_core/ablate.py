@@ -164,7 +164,7 @@ def _pooled_confidences(pool: CandidatePool, spectra: np.ndarray, conf: np.ndarr
         sel = np.flatnonzero(pool.window == wk)
         if sel.size:
             t = int(pool.t0_us[sel[0]]) + pool.window_us // 2
-            out[sel] = mem.update(t, pool.az_rad[sel], pool.el_rad[sel], spectra[sel], conf[sel])
+            out[sel] = mem.update(t, pool.az_rad[sel], pool.el_rad[sel], spectra[sel], conf[sel])[0]
     return out
 
 

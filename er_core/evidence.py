@@ -1,7 +1,7 @@
 """Harmonic evidence pooled across windows at one bearing (non-coherent integration).
 
 >>> memory = EvidenceMemory(verifier, IntegrationConfig(windows=4), window_us=100_000)
->>> conf = memory.update(t_us, az_rad, el_rad, spectra, window_confidence)   # one window
+>>> conf, freq = memory.update(t_us, az_rad, el_rad, spectra, window_confidence)  # a window
 
 At 1-1.5 km one 100 ms window holds a few hundred propeller events, and the four rotors'
 blade passes add with random relative phases, so the fundamental's depth fades from window
@@ -24,7 +24,8 @@ window's own confidence and the mapped S_m of the suffixes m = 2, 4, 8, .. (< ``
 and ``windows`` that the cell holds: a drone that just came into view is judged on the
 windows it has, a long-lived cell on its recent ones, and few lengths are tested (each is
 one more chance for noise). A pooled fundamental locked to mains (the verifier's
-``mains_hz``) gets ``mains_gain``.
+``mains_hz``) gets ``mains_gain``. Where the pooled evidence wins, its peak is the
+reported frequency (the window's own fundamental is noise when its line has faded).
 
 This is an addition to the paper's per-window protocol (its detector scores each window
 alone): ``windows: 1`` turns it off and gives the per-window confidences unchanged.
@@ -179,14 +180,16 @@ class EvidenceMemory:
         el_rad: np.ndarray,
         spectra: np.ndarray,
         confidence: np.ndarray,
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Pooled confidences (c,) of one window's candidates (bearings, spectra (c, F),
-        their own confidences); the cells take the candidates' spectra."""
+        their own confidences), and the pooled peak frequency [Hz] where the pooled
+        evidence beat the window's own (NaN elsewhere); the cells take the spectra."""
         from er_core.pipeline import angular_distances_rad
 
         out = np.asarray(confidence, np.float64).copy()
+        freq = np.full(out.size, np.nan)
         if self.null is None or out.size == 0:
-            return out
+            return out, freq
         cfg = self.cfg
         self.cells = [c for c in self.cells if t_us - c.t_us <= cfg.hold_us]
         gate = math.radians(cfg.gate_deg)
@@ -212,24 +215,28 @@ class EvidenceMemory:
                 used.add(len(self.cells) - 1)
             cell.az_rad, cell.el_rad, cell.t_us = float(az_rad[i]), float(el_rad[i]), t_us
             cell.spectra.append(np.asarray(spectra[i], np.float64))
-            out[i] = max(out[i], self._pooled(np.array(cell.spectra)))
-        return out
+            c, f = self._pooled(np.array(cell.spectra))
+            if c > out[i]:
+                out[i], freq[i] = c, f
+        return out, freq
 
-    def _pooled(self, spectra: np.ndarray) -> float:
-        """Largest mapped S_m over the dyadic suffixes of a cell's spectra (n, F)."""
+    def _pooled(self, spectra: np.ndarray) -> tuple[float, float]:
+        """Largest mapped S_m over the dyadic suffixes of a cell's spectra (n, F), and the
+        frequency of its peak [Hz]."""
         n = spectra.shape[0]
         lengths = [m for m in suffix_lengths(self.cfg.windows) if m <= n]
         if not lengths:
-            return 0.0
+            return 0.0, float("nan")
         null = self.null
         csum = np.cumsum(spectra[::-1], axis=0)
         suffix = csum[np.array(lengths) - 1] / np.array(lengths, np.float64)[:, None]
         s, j = null.statistic(suffix)
-        best = 0.0
+        best, best_f = 0.0, float("nan")
         for m, s_m, j_m in zip(lengths, s, j, strict=True):
             c = null.equivalent_confidence(float(s_m), m)
-            f = null.freqs_hz[j_m]
+            f = float(null.freqs_hz[j_m])
             if null.mains_hz.size and np.any(np.abs(f - null.mains_hz) <= null.mains_tol_hz):
                 c *= null.mains_gain
-            best = max(best, c)
-        return best
+            if c > best:
+                best, best_f = c, f
+        return best, best_f

@@ -99,7 +99,7 @@ class Detection:
     az_rad: float
     el_rad: float
     t_us: int  # the window's reference time
-    freq_hz: float  # fundamental of the ROI's event train [Hz] (NaN: no evidence)
+    freq_hz: float  # fundamental [Hz] of the ROI's train (or of its pooled evidence; NaN: none)
     confidence: float  # CHG-LISTA confidence, pooled over the bearing's recent windows
     support: int  # ROI events
     window_confidence: float = float("nan")  # this window's own CHG-LISTA confidence
@@ -296,7 +296,7 @@ class EventRadar:
         w0 = int(events["t"][0]) if t0_us is None and events.size else int(t0_us or 0)
         w1 = int(events["t"][-1]) + 1 if t1_us is None and events.size else int(t1_us or w0 + 1)
         res = self.verifier.verify_events([c.roi_t_us for c in cands], w0, w1 - w0)
-        pooled = self.evidence.update(
+        pooled, pooled_freq = self.evidence.update(
             t_ref if t_ref is not None else w0,
             np.array([c.az_rad for c in cands]),
             np.array([c.el_rad for c in cands]),
@@ -306,7 +306,8 @@ class EventRadar:
         self.timing = {"sage_s": t_sage - t_start, "verify_s": time.perf_counter() - t_sage}
         dets = []
         for k, c in enumerate(cands):
-            f = float(res.freq_hz[k])
+            pooled_wins = np.isfinite(pooled_freq[k])
+            f = float(pooled_freq[k] if pooled_wins else res.freq_hz[k])
             conf = float(pooled[k])
             if self.cfg.frequency_gate_hz is not None:
                 lo, hi = self.cfg.frequency_gate_hz

@@ -47,7 +47,7 @@ def test_one_window_leaves_the_confidences_unchanged(verifier):
     rng = np.random.default_rng(0)
     spec, conf = window_of(verifier, [pulse_train(rng), pulse_train(rng)])
     for t in range(3):
-        out = mem.update(t * WINDOW, np.zeros(2), np.zeros(2), spec, conf)
+        out, _ = mem.update(t * WINDOW, np.zeros(2), np.zeros(2), spec, conf)
         assert np.array_equal(out, conf)
     assert mem.cells == []
 
@@ -74,7 +74,8 @@ def test_a_weak_rotor_at_one_bearing_gains_confidence_window_by_window(verifier)
     singles, pooled = [], []
     for k in range(8):
         spec, conf = window_of(verifier, [pulse_train(rng)])
-        out = mem.update(k * WINDOW, np.array([0.1]), np.array([0.02]), spec, conf)
+        out, freq = mem.update(k * WINDOW, np.array([0.1]), np.array([0.02]), spec, conf)
+        assert np.isnan(freq[0]) == (out[0] == conf[0])  # a pooled peak only where it won
         singles.append(conf[0])
         pooled.append(out[0])
         assert out[0] >= conf[0]  # never below the window's own evidence
@@ -82,6 +83,7 @@ def test_a_weak_rotor_at_one_bearing_gains_confidence_window_by_window(verifier)
     assert max(singles) < verifier.threshold  # no single window is a detection ...
     assert pooled[-1] >= verifier.threshold  # ... eight at one bearing are
     assert pooled[-1] > 1.5 * np.median(singles)
+    assert abs(freq[0] - 200.0) <= 4.0  # the pooled peak is the blade-pass line
 
 
 def test_trains_at_distinct_bearings_are_not_pooled(verifier):
@@ -90,7 +92,7 @@ def test_trains_at_distinct_bearings_are_not_pooled(verifier):
     for k in range(6):
         spec, conf = window_of(verifier, [pulse_train(rng)])
         az = np.array([math.radians(0.5 * k)])  # a new bearing every window
-        out = mem.update(k * WINDOW, az, np.zeros(1), spec, conf)
+        out, _ = mem.update(k * WINDOW, az, np.zeros(1), spec, conf)
         assert out[0] == conf[0]
     assert len(mem.cells) == 6
 
@@ -101,7 +103,7 @@ def test_a_second_support_of_one_target_is_not_counted_twice(verifier):
     bearing = np.zeros(2)
     for k in range(4):
         spec, conf = window_of(verifier, [pulse_train(rng), pulse_train(rng)])
-        out = mem.update(k * WINDOW, bearing, bearing, spec, conf)
+        out, _ = mem.update(k * WINDOW, bearing, bearing, spec, conf)
         weaker = int(np.argmin(conf))
         assert out[weaker] == conf[weaker]  # the second support keeps its own evidence
     assert len(mem.cells) == 1 and len(mem.cells[0].spectra) == 4
@@ -115,7 +117,7 @@ def test_cells_expire_after_the_hold_time(verifier):
     mem.update(0, np.zeros(1), np.zeros(1), spec, conf)
     mem.update(WINDOW, np.zeros(1), np.zeros(1), spec, conf)
     assert len(mem.cells[0].spectra) == 2
-    out = mem.update(WINDOW + 400_000, np.zeros(1), np.zeros(1), spec, conf)
+    out, _ = mem.update(WINDOW + 400_000, np.zeros(1), np.zeros(1), spec, conf)
     assert out[0] == conf[0] and len(mem.cells) == 1 and len(mem.cells[0].spectra) == 1
 
 
