@@ -121,7 +121,8 @@ def _detect(argv: list[str]) -> int:
     parser.add_argument(
         "--pool-windows",
         type=int,
-        help="windows of harmonic evidence pooled per bearing (1: per window, the paper's)",
+        help="windows of harmonic evidence pooled per bearing (1: per window, the paper's; "
+        "default: the config's, 1 for --scorer count)",
     )
     parser.add_argument("--out", default="out/detect", help="output directory")
     parser.add_argument("--no-progress", action="store_true")
@@ -144,9 +145,13 @@ def _detect(argv: list[str]) -> int:
         pipe = dataclasses.replace(pipe, proposal=args.proposal)
         if args.threshold is not None:
             pipe = dataclasses.replace(pipe, threshold=args.threshold)
-        if args.pool_windows is not None:
-            pooled = dataclasses.replace(pipe.integration, windows=args.pool_windows)
-            pipe = dataclasses.replace(pipe, integration=pooled)
+        pool = args.pool_windows
+        if pool is None and args.scorer == "count":
+            pool = 1  # an event count has no spectrum to pool
+        if pool is not None:
+            pipe = dataclasses.replace(
+                pipe, integration=dataclasses.replace(pipe.integration, windows=pool)
+            )
         radar = EventRadar(
             rec.camera, pipe, sage=sage, verifier=HarmonicVerifier.pretrained(scorer=args.scorer)
         )

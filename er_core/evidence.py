@@ -14,7 +14,7 @@ with the spectra of its last ``windows`` candidates) within ``gate_deg``.
 
 Statistic and calibration. For the last m spectra of a cell, the mean spectrum's local
 ratio against its own reference bins (the verifier's guard / reference geometry, a floor
-at ``score_eps`` x the white-noise median of the spectrum), maximised over the grid: S_m.
+at ``score_eps`` x the white-noise level of the spectrum), maximised over the grid: S_m.
 Its null is measured, not modelled: the verifier runs once on seeded white Poisson ROIs
 (24-2,000 events), and S_m is taken over random m-groups of them. S_m is mapped to the
 verifier confidence with the same white-noise survival (empirical quantiles, exponential
@@ -87,7 +87,9 @@ class EvidenceNull:
         rois = [np.sort(rng.integers(0, window_us, n)) for n in sizes]
         res = verifier.verify_events(rois, 0, window_us)
         spec = res.spectrum.astype(np.float64)
-        level = float(np.median(spec))
+        # the white-noise level of the spectrum: its median, or its mean for a sparse one
+        # (an OMP spectrum has 3 non-zero groups: median 0); the count scorer has none
+        level = float(np.median(spec)) or float(spec.mean())
         if not level > 0:
             raise ValueError(
                 f"scorer {getattr(verifier, 'scorer_name', '?')!r} has no spectrum to pool: "

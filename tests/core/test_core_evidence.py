@@ -124,6 +124,9 @@ def test_cells_expire_after_the_hold_time(verifier):
 def test_a_scorer_without_a_spectrum_cannot_be_pooled():
     with pytest.raises(ValueError, match="'count' has no spectrum to pool"):
         EvidenceMemory(HarmonicVerifier.pretrained(scorer="count"), IntegrationConfig(), WINDOW)
+    # a sparse spectrum (OMP: 3 groups, white-noise median 0) pools on its mean level
+    cs = EvidenceMemory(HarmonicVerifier.pretrained(scorer="cs"), IntegrationConfig(), WINDOW)
+    assert cs.null.floor > 0
 
 
 def test_integration_config_is_checked():
