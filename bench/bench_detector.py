@@ -4,7 +4,8 @@ Windows come from the synthetic world (``static_windows`` scenario: raster with 
 60-150 deg/s slews between them, hovering drones, the default site's clutter); each window
 is classified as *dwell* (gimbal rate < 1 deg/s) or *scan* and timed through
 ``EventRadar.process``: SAGE anchoring + memory (``anchor``, ``explain``, ``update``),
-proposal, and CHG-LISTA verification. Target (issue 5): <= 10 ms per scanning window.
+proposal, and CHG-LISTA verification with the evidence pooling per bearing. Target
+(issue 5): <= 10 ms per scanning window.
 
     OMP_NUM_THREADS=1 python bench/bench_detector.py [--windows 120] [--scorer chg]
 """
@@ -56,8 +57,8 @@ def main() -> None:
         )  # fmt: skip
     print(f"EventRadar detector, {args.scenario}, 1280x720, scorer {args.scorer}, one core")
     print()
-    print("| window | n | events (median) | SAGE memory [ms] | proposal [ms] | CHG-LISTA [ms] "
-          "| total [ms] | p90 total [ms] | candidates |")  # fmt: skip
+    print("| window | n | events (median) | SAGE memory [ms] | proposal [ms] "
+          "| CHG-LISTA + pooling [ms] | total [ms] | p90 total [ms] | candidates |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")
     for kind, r in rows.items():
         if not r:
