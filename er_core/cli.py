@@ -106,6 +106,29 @@ def _simulate(argv: list[str]) -> int:
     return 0
 
 
+def _run_detector(args, adjust: Callable | None = None):
+    """The detector of ``args.config`` (defaults without; ``adjust`` edits its pipeline
+    config) and ``args.scorer`` run over the recording ``args.recording``: returns
+    (pipeline config, sage config, verifier, DetectionRun)."""
+    from er_core.chg import HarmonicVerifier
+    from er_core.detect import detect_windows, recording_windows
+    from er_core.io.recording import read_recording
+    from er_core.pipeline import EventRadar, PipelineConfig
+    from er_core.sage import SageConfig
+
+    rec = read_recording(args.recording)
+    pipe, sage = PipelineConfig(), SageConfig()
+    if args.config:
+        pipe = PipelineConfig.from_yaml(args.config)
+        sage = SageConfig.from_yaml(args.config)
+    if adjust is not None:
+        pipe = adjust(pipe)
+    verifier = HarmonicVerifier.pretrained(scorer=args.scorer)
+    radar = EventRadar(rec.camera, pipe, sage=sage, verifier=verifier)
+    windows = recording_windows(rec, pipe.window_us)
+    return pipe, sage, verifier, detect_windows(radar, windows, progress=not args.no_progress)
+
+
 @command("detect", "run the detector on a recording and print the paper's metrics table")
 def _detect(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="eventradar detect")
@@ -129,19 +152,11 @@ def _detect(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     import dataclasses
 
-    from er_core.chg import HarmonicVerifier
     from er_core.config import ConfigError, to_mapping
-    from er_core.detect import detect_windows, paper_table, recording_windows, write_outputs
-    from er_core.io.recording import RecordingError, read_recording
-    from er_core.pipeline import EventRadar, PipelineConfig
-    from er_core.sage import SageConfig
+    from er_core.detect import paper_table, write_outputs
+    from er_core.io.recording import RecordingError
 
-    try:
-        rec = read_recording(args.recording)
-        pipe, sage = PipelineConfig(), SageConfig()
-        if args.config:
-            pipe = PipelineConfig.from_yaml(args.config)
-            sage = SageConfig.from_yaml(args.config)
+    def adjust(pipe):
         pipe = dataclasses.replace(pipe, proposal=args.proposal)
         if args.threshold is not None:
             pipe = dataclasses.replace(pipe, threshold=args.threshold)
@@ -152,12 +167,10 @@ def _detect(argv: list[str]) -> int:
             pipe = dataclasses.replace(
                 pipe, integration=dataclasses.replace(pipe.integration, windows=pool)
             )
-        radar = EventRadar(
-            rec.camera, pipe, sage=sage, verifier=HarmonicVerifier.pretrained(scorer=args.scorer)
-        )
-        run = detect_windows(
-            radar, recording_windows(rec, pipe.window_us), progress=not args.no_progress
-        )
+        return pipe
+
+    try:
+        pipe, sage, _, run = _run_detector(args, adjust)
         report = run.report(strata=("state", "model"))
         confirmed = run.report(select="confirmed")
     except (RecordingError, ConfigError, ValueError) as exc:
@@ -195,24 +208,12 @@ def _calibrate(argv: list[str]) -> int:
 
     import yaml
 
-    from er_core.chg import HarmonicVerifier
     from er_core.config import ConfigError, to_mapping
-    from er_core.detect import detect_windows, recording_windows, site_threshold
-    from er_core.io.recording import RecordingError, read_recording
-    from er_core.pipeline import EventRadar, PipelineConfig
-    from er_core.sage import SageConfig
+    from er_core.detect import site_threshold
+    from er_core.io.recording import RecordingError
 
     try:
-        rec = read_recording(args.recording)
-        pipe, sage = PipelineConfig(), SageConfig()
-        if args.config:
-            pipe = PipelineConfig.from_yaml(args.config)
-            sage = SageConfig.from_yaml(args.config)
-        verifier = HarmonicVerifier.pretrained(scorer=args.scorer)
-        radar = EventRadar(rec.camera, pipe, sage=sage, verifier=verifier)
-        run = detect_windows(
-            radar, recording_windows(rec, pipe.window_us), progress=not args.no_progress
-        )
+        pipe, sage, verifier, run = _run_detector(args)
         thr, info = site_threshold(run, args.fp_per_window)
     except (RecordingError, ConfigError, ValueError) as exc:
         print(f"eventradar calibrate: {exc}", file=sys.stderr)
