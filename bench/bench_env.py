@@ -79,7 +79,7 @@ def run(env_id: str, steps: int, warmup: int, seed: int, policy: str) -> dict[st
         per["total"].append(time.perf_counter() - t)
         for k in STAGES:
             per[k].append(acc[k])
-        frame = u._last_frame
+        frame = u.last_frame
         per["events"].append(frame.events.size)
         if term or trunc:
             env.reset()

@@ -99,7 +99,7 @@ def main() -> None:
     specs = []
     for _ in range(args.steps):
         env.step(env.action_space.sample())
-        ev = u._last_frame.events
+        ev = u.last_frame.events
         if ev.size >= args.min_events:
             specs += patch_spectra(ev, world.camera.width, world.camera.height, window_us)
     env.close()

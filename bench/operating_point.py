@@ -30,7 +30,9 @@ import torch
 
 import er_env
 from agents.policies import load_policy
-from er_core.pipeline import Detection, Tracker, TrackerConfig, angular_distances_rad
+from er_core.pipeline import Detection
+from er_core.pose import angular_distances_rad
+from er_core.tracker import Tracker, TrackerConfig
 
 MATCH_DEG = 0.1  # a candidate within this of a true drone is that drone's
 FIELDS = ("step", "az", "el", "conf", "freq", "drone", "range_m")

@@ -216,9 +216,9 @@ def detect_windows(
     run = DetectionRun(threshold=radar.threshold)
     it = windows
     if progress:
-        from er_core.pipeline import _progress
+        from er_core.pipeline import progress_iter
 
-        it = _progress(windows, len(windows) if hasattr(windows, "__len__") else None)
+        it = progress_iter(windows, len(windows) if hasattr(windows, "__len__") else None)
     for w in it:
         t = time.perf_counter()
         dets = radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)

@@ -33,7 +33,6 @@ alone): ``windows: 1`` turns it off and gives the per-window confidences unchang
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -41,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from er_core.chg.scoring import reference_matrix
+from er_core.pose import angular_distances_rad
 
 TAIL_Q = 0.01  # survival beyond which the null's tails are exponential fits
 
@@ -132,13 +132,8 @@ _NULLS: dict[tuple, EvidenceNull] = {}
 
 def _verifier_key(verifier) -> tuple:
     """What a verifier's outputs depend on: scorer, config and the model's parameters."""
-    model = getattr(verifier, "_model", None)
-    digest = None
-    if model is not None:
-        h = hashlib.sha1()
-        for t in model.state_dict().values():
-            h.update(t.detach().cpu().numpy().tobytes())
-        digest = h.hexdigest()
+    fingerprint = getattr(verifier, "fingerprint", None)
+    digest = fingerprint() if callable(fingerprint) else None
     key = (type(verifier).__name__, getattr(verifier, "scorer_name", None), digest)
     try:
         return (*key, hash(verifier.config))
@@ -186,8 +181,6 @@ class EvidenceMemory:
         """Pooled confidences (c,) of one window's candidates (bearings, spectra (c, F),
         their own confidences), and the pooled peak frequency [Hz] where the pooled
         evidence beat the window's own (NaN elsewhere); the cells take the spectra."""
-        from er_core.pipeline import angular_distances_rad
-
         out = np.asarray(confidence, np.float64).copy()
         freq = np.full(out.size, np.nan)
         if self.null is None or out.size == 0:

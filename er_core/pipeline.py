@@ -28,9 +28,9 @@ A frequency gate at proposal time exists only for the ablation (``frequency_gate
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,12 +39,15 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from er_core.camera import CameraModel
+from er_core.chg import HarmonicVerifier
 from er_core.config import load_section
 from er_core.events import iter_windows
 from er_core.evidence import EvidenceMemory, IntegrationConfig
 from er_core.pose import PoseTrack
-from er_core.sage import Candidate, SageConfig, SceneMemory
+from er_core.sage import READOUT_CHANNELS, Candidate, SageConfig, SceneMemory
 from er_core.sage.baselines import FrameProposer, TileProposer
+from er_core.sage.grid import PolarGrid
+from er_core.tracker import Track, Tracker, TrackerConfig, TrackView
 
 PROPOSERS = {"adaptive": SceneMemory, "frame": FrameProposer, "tile": TileProposer}
 """Proposal stages by name: SAGE (``adaptive``) and the ablation's two baselines."""
@@ -54,25 +57,6 @@ class Verifier(Protocol):
     threshold: float
 
     def verify_events(self, timestamps_us: list[np.ndarray], t0_us: Any, window_us: int) -> Any: ...
-
-
-@dataclass(frozen=True)
-class TrackerConfig:
-    confirm_m: int = 3  # accepted windows needed ...
-    confirm_n: int = 5  # ... among the last N windows of a track
-    gate_deg: float = 0.15  # bearing consistency gate between consecutive hits [deg]
-    freq_tol: float = 0.03  # M hits' fundamentals within this fraction of one another; 0: off
-    timeout_us: int = 1_000_000  # a track not hit for this long is dropped [us]
-    protect_radius_px: float = 12.0  # protected memory disc around a confirmed track [px]
-    protect_hold_us: int = 2_000_000  # protection lasts this long past the last hit [us]
-
-    def __post_init__(self) -> None:
-        if not 1 <= self.confirm_m <= self.confirm_n:
-            raise ValueError(
-                f"need 1 <= confirm_m <= confirm_n, got {self.confirm_m}, {self.confirm_n}"
-            )
-        if not 0.0 <= self.freq_tol < 1.0:
-            raise ValueError(f"freq_tol={self.freq_tol} must be in [0, 1)")
 
 
 @dataclass(frozen=True)
@@ -109,119 +93,31 @@ class Detection:
     confirmed: bool = False  # that track is confirmed as of this window
 
 
-@dataclass
-class Track:
-    """A bearing-consistent sequence of accepted detections."""
+@dataclass(frozen=True)
+class DetectorSnapshot:
+    """What the detector knows after a window, as a read-only value (``EventRadar.snapshot``).
 
-    track_id: int
-    first_seen_us: int
-    last_seen_us: int
-    az_rad: float
-    el_rad: float
-    freq_hz: float
-    hits: deque = field(default_factory=deque)  # recent windows: hit's freq [Hz], None = miss
-    n_hits: int = 0
-    confirmed_us: int | None = None  # time of the window that confirmed it
+    Consumers that only read (the env's observation, task book and renderer, baselines,
+    evaluation) take this instead of reaching into the memory or the tracker.
+    """
+
+    t_us: int | None  # reference time of the latest window (None before the first) [us]
+    threshold: float  # the detector's acceptance threshold on confidence [-]
+    grid: PolarGrid  # geometry of ``polar`` (SAGE's coarse polar grid over the field)
+    # (len(READOUT_CHANNELS), n_el, n_az) float32, read-only: SAGE's polar readout with
+    # ``since_observed_s`` uncapped (inf: never observed)
+    polar: np.ndarray
+    detections: tuple[Detection, ...]  # the latest window's verified candidates (copies)
+    tracks: tuple[TrackView, ...]  # live tracks, by id
+
+    def channel(self, name: str) -> np.ndarray:
+        """One readout channel (n_el, n_az) by name (``READOUT_CHANNELS``)."""
+        return self.polar[READOUT_CHANNELS.index(name)]
 
     @property
-    def confirmed(self) -> bool:
-        return self.confirmed_us is not None
-
-
-def angular_distances_rad(az1, el1, az2, el2) -> np.ndarray:
-    """Great-circle distances between bearings [rad] (haversine, stable at small angles);
-    arrays broadcast."""
-    s = np.sin((el2 - el1) / 2) ** 2 + np.cos(el1) * np.cos(el2) * np.sin((az2 - az1) / 2) ** 2
-    return 2 * np.arcsin(np.minimum(1.0, np.sqrt(s)))
-
-
-def angular_distance_rad(az1: float, el1: float, az2: float, el2: float) -> float:
-    """:func:`angular_distances_rad` of two bearings, as a float."""
-    return float(angular_distances_rad(az1, el1, az2, el2))
-
-
-def agreeing_hits(freqs: np.ndarray, tol: float) -> np.ndarray:
-    """The largest set of fundamentals within ``tol`` (relative) of one of them (a bool
-    mask over ``freqs``); ``tol`` 0 counts every hit."""
-    if tol == 0.0 or freqs.size == 0:
-        return np.ones(freqs.size, bool)
-    near = np.abs(freqs[None, :] - freqs[:, None]) <= tol * freqs[:, None]
-    return near[int(np.argmax(near.sum(axis=1)))]
-
-
-class Tracker:
-    """M-of-N confirmation with bearing gating (nearest track within the gate) and, with
-    ``freq_tol`` > 0, frequency consistency of the M hits."""
-
-    def __init__(self, config: TrackerConfig | None = None) -> None:
-        self.cfg = config or TrackerConfig()
-        self.reset()
-
-    def reset(self) -> None:
-        self.tracks: dict[int, Track] = {}
-        self.ended: list[Track] = []
-        self._next_id = 1
-
-    def update(self, t_us: int, accepted: list[Detection]) -> list[Track]:
-        """Associate one window's accepted detections; returns tracks confirmed just now."""
-        cfg = self.cfg
-        gate = math.radians(cfg.gate_deg)
-        hit_ids: set[int] = set()
-        hit_freq: dict[int, float] = {}
-        live = list(self.tracks.values())
-        n = len(live)
-        az = np.empty(n + len(accepted))  # track bearings, grown by the tracks born here
-        el = np.empty_like(az)
-        az[:n] = [tr.az_rad for tr in live]
-        el[:n] = [tr.el_rad for tr in live]
-        for det in sorted(accepted, key=lambda d: -d.confidence):
-            best = None
-            if n:
-                d = angular_distances_rad(az[:n], el[:n], det.az_rad, det.el_rad)
-                k = int(np.argmin(d))  # the nearest track, if inside the gate
-                if d[k] <= gate:
-                    best = live[k]
-            if best is not None and best.track_id in hit_ids:
-                # a second support of a target already updated in this window (a split
-                # cluster): it belongs to that track, and must not start a duplicate
-                det.track_id = best.track_id
-                continue
-            if best is None:
-                best = Track(self._next_id, t_us, t_us, det.az_rad, det.el_rad, det.freq_hz)
-                self._next_id += 1
-                self.tracks[best.track_id] = best
-                live.append(best)
-                k, n = n, n + 1
-            best.az_rad, best.el_rad = det.az_rad, det.el_rad
-            hit_freq[best.track_id] = det.freq_hz
-            drift = abs(det.freq_hz - best.freq_hz)
-            if not best.confirmed or cfg.freq_tol == 0 or drift <= cfg.freq_tol * best.freq_hz:
-                best.freq_hz = det.freq_hz  # a confirmed track follows its own rotor line
-            az[k], el[k] = det.az_rad, det.el_rad
-            best.last_seen_us = t_us
-            det.track_id = best.track_id
-            hit_ids.add(best.track_id)
-        newly: list[Track] = []
-        for tid in list(self.tracks):
-            tr = self.tracks[tid]
-            hit = tid in hit_ids
-            tr.hits.append(hit_freq.get(tid))
-            tr.n_hits += int(hit)
-            while len(tr.hits) > cfg.confirm_n:
-                tr.hits.popleft()
-            if hit and not tr.confirmed:  # only a new hit can complete M agreeing ones
-                freqs = np.array([f for f in tr.hits if f is not None])
-                agree = agreeing_hits(freqs, cfg.freq_tol)
-                if agree.sum() >= cfg.confirm_m:
-                    tr.confirmed_us = t_us
-                    tr.freq_hz = float(np.median(freqs[agree]))
-                    newly.append(tr)
-            if t_us - tr.last_seen_us > cfg.timeout_us:
-                self.ended.append(self.tracks.pop(tid))
-        return newly
-
-    def all_tracks(self) -> list[Track]:
-        return sorted([*self.ended, *self.tracks.values()], key=lambda t: t.track_id)
+    def confirmed(self) -> tuple[TrackView, ...]:
+        """The live confirmed tracks."""
+        return tuple(t for t in self.tracks if t.confirmed)
 
 
 class EventRadar:
@@ -249,17 +145,14 @@ class EventRadar:
                 f"unknown proposal {self.cfg.proposal!r} (valid: {', '.join(PROPOSERS)})"
             )
         self.memory = PROPOSERS[self.cfg.proposal](camera, sage)
-        if verifier is None:
-            from er_core.chg import HarmonicVerifier
-
-            verifier = HarmonicVerifier.pretrained()
-        self.verifier = verifier
+        self.verifier = verifier if verifier is not None else HarmonicVerifier.pretrained()
         self.threshold = float(
-            verifier.threshold if self.cfg.threshold is None else self.cfg.threshold
+            self.verifier.threshold if self.cfg.threshold is None else self.cfg.threshold
         )
         self.tracker = Tracker(self.cfg.tracker)
-        self.evidence = EvidenceMemory(verifier, self.cfg.integration, self.cfg.window_us)
+        self.evidence = EvidenceMemory(self.verifier, self.cfg.integration, self.cfg.window_us)
         self.last_candidates: list[Candidate] = []
+        self.last_detections: list[Detection] = []
         self.timing: dict[str, float] = {}  # wall time of the last window's stages [s]
 
     def reset(self) -> None:
@@ -268,6 +161,20 @@ class EventRadar:
         self.tracker.reset()
         self.evidence.reset()
         self.last_candidates = []
+        self.last_detections = []
+
+    def snapshot(self) -> DetectorSnapshot:
+        """The detector's state after the latest window, as a frozen value."""
+        polar = self.memory.readout(READOUT_CHANNELS, since_cap_s=math.inf)
+        polar.flags.writeable = False
+        return DetectorSnapshot(
+            t_us=self.memory.t_us,
+            threshold=self.threshold,
+            grid=self.memory.coarse,
+            polar=polar,
+            detections=tuple(dataclasses.replace(d) for d in self.last_detections),
+            tracks=tuple(TrackView.of(t) for t in self.tracker.tracks.values()),
+        )
 
     @property
     def tracks(self) -> list[Track]:
@@ -292,6 +199,7 @@ class EventRadar:
         if not cands:
             self.timing = {"sage_s": t_sage - t_start, "verify_s": 0.0}
             self._track(t_ref, [])
+            self.last_detections = []
             return []
         w0 = int(events["t"][0]) if t0_us is None and events.size else int(t0_us or 0)
         w1 = int(events["t"][-1]) + 1 if t1_us is None and events.size else int(t1_us or w0 + 1)
@@ -331,6 +239,7 @@ class EventRadar:
         live = self.tracker.tracks
         for d in dets:
             d.confirmed = d.track_id in live and live[d.track_id].confirmed
+        self.last_detections = dets
         return dets
 
     def _in_view(self, bbox: tuple[int, int, int, int]) -> bool:
@@ -362,12 +271,12 @@ class EventRadar:
         t_start -= (t_start - poses.t0_us) % w
         windows: Iterable = iter_windows(events, w, t0_us=t_start, t1_us=poses.t1_us)
         if progress:
-            windows = _progress(windows, max(1, -(-(poses.t1_us - t_start) // w)))
+            windows = progress_iter(windows, max(1, -(-(poses.t1_us - t_start) // w)))
         for t0, ev in windows:
             yield t0, self.process(ev, poses, t0_us=t0, t1_us=t0 + w)
 
 
-def _progress(it: Iterable, total: int | None) -> Iterator:
+def progress_iter(it: Iterable, total: int | None) -> Iterator:
     """A minimal text progress bar on stderr (tqdm when installed); ``total`` may be None."""
     try:
         from tqdm import tqdm

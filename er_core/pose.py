@@ -353,3 +353,15 @@ class PoseTrack:
 
     def __repr__(self) -> str:
         return f"PoseTrack(n={len(self)}, t=[{self.t0_us}, {self.t1_us}] us)"
+
+
+def angular_distances_rad(az1, el1, az2, el2) -> np.ndarray:
+    """Great-circle distances between bearings [rad] (haversine, stable at small angles);
+    arrays broadcast."""
+    s = np.sin((el2 - el1) / 2) ** 2 + np.cos(el1) * np.cos(el2) * np.sin((az2 - az1) / 2) ** 2
+    return 2 * np.arcsin(np.minimum(1.0, np.sqrt(s)))
+
+
+def angular_distance_rad(az1: float, el1: float, az2: float, el2: float) -> float:
+    """:func:`angular_distances_rad` of two bearings, as a float."""
+    return float(angular_distances_rad(az1, el1, az2, el2))

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from er_core.pipeline import Detection, EventRadar
+from er_core.pipeline import DetectorSnapshot
 from er_env.backends import GimbalLimits, GimbalState
 from er_env.config import ObservationConfig
 
@@ -58,12 +58,14 @@ _LOG_SUPPORT = math.log1p(1e4)
 class DictObservation:
     """``Dict(memory (C, H, W), candidates (K, 8), gimbal (4,))``, float32."""
 
-    def __init__(self, cfg: ObservationConfig, detector: EventRadar, limits: GimbalLimits) -> None:
+    def __init__(
+        self, cfg: ObservationConfig, view: DetectorSnapshot, limits: GimbalLimits
+    ) -> None:
         if cfg.top_k < 1:
             raise ValueError(f"observation.top_k={cfg.top_k} must be >= 1")
         self.cfg = cfg
-        self.grid = detector.memory.coarse
-        self.threshold = detector.threshold
+        self.grid = view.grid
+        self.threshold = view.threshold
         self.max_rate = limits.max_rate_rad_s
         h, w = self.grid.shape
         c, k = len(MEMORY_CHANNELS), cfg.top_k
@@ -76,7 +78,7 @@ class DictObservation:
                 "gimbal": spaces.Box(-1.0, 1.0, (4,), np.float32),
             }
         )
-        self._memory = np.zeros((c, h, w), np.float32)  # persistent, updated in place
+        self.memory = np.zeros((c, h, w), np.float32)  # persistent, updated in place
         self._cand = np.zeros((k, 8), np.float32)
         self._conf = np.zeros(h * w, np.float32)  # decayed confidence channel
         self._dwell_s = np.zeros((h, w), np.float32)  # time in view without a break [s]
@@ -102,25 +104,23 @@ class DictObservation:
         return c / (c + self.threshold) if c > 0 else 0.0
 
     def observe(
-        self,
-        detector: EventRadar,
-        detections: list[Detection],
-        gimbal: GimbalState,
-        window_s: float,
+        self, view: DetectorSnapshot, gimbal: GimbalState, window_s: float
     ) -> dict[str, np.ndarray]:
-        cfg, m = self.cfg, self._memory
-        rd = detector.memory.readout(
-            ("events", "persistence", "transient", "since_observed_s"), since_cap_s=cfg.since_cap_s
-        )
+        """The observation of the detector's state ``view`` after a window of ``window_s``
+        [s] ending at the attitude ``gimbal``; the memory channels keep their state."""
+        cfg, m = self.cfg, self.memory
+        events, transient = view.channel("events"), view.channel("transient")
+        since_s = np.minimum(view.channel("since_observed_s"), np.float32(cfg.since_cap_s))
         s = np.float32(cfg.rate_scale)
-        np.divide(rd[0], rd[0] + s, out=m[0])
-        m[1] = rd[1]
-        np.divide(rd[2], rd[2] + s, out=m[2])
-        np.multiply(rd[3], np.float32(1.0 / cfg.since_cap_s), out=m[3])
-        in_view = rd[3] <= 0.1 * window_s  # in view at the window's end (its last tenth)
+        np.divide(events, events + s, out=m[0])
+        m[1] = view.channel("persistence")
+        np.divide(transient, transient + s, out=m[2])
+        np.multiply(since_s, np.float32(1.0 / cfg.since_cap_s), out=m[3])
+        in_view = since_s <= 0.1 * window_s  # in view at the window's end (its last tenth)
         self._dwell_s = np.where(in_view, self._dwell_s + np.float32(window_s), np.float32(0))
         np.multiply(self._dwell_s, np.float32(1.0 / cfg.max_age_s), out=m[6])
         self._conf *= np.float32(math.exp(-window_s / cfg.confidence_tau_s))
+        detections = view.detections
         if detections:
             az = np.array([d.az_rad for d in detections])
             el = np.array([d.el_rad for d in detections])
@@ -130,8 +130,8 @@ class DictObservation:
             np.maximum.at(self._conf, idx[ok], cn[ok])
         m[4] = self._conf.reshape(m[4].shape)
         m[5] = 0.0
-        tracks = detector.tracker.tracks
-        live = [t for t in tracks.values() if t.confirmed]
+        tracks = {t.track_id: t for t in view.tracks}
+        live = view.confirmed
         if live:
             idx = self.grid.index(
                 np.array([t.az_rad for t in live]), np.array([t.el_rad for t in live])
@@ -142,7 +142,7 @@ class DictObservation:
 
         cand = self._cand
         cand[:] = 0.0
-        now = detector.memory.t_us or 0
+        now = view.t_us or 0
         for r, d in enumerate(sorted(detections, key=lambda d: -d.confidence)[: cfg.top_k]):
             tr = tracks.get(d.track_id)
             f = d.freq_hz if math.isfinite(d.freq_hz) else 0.0
@@ -175,8 +175,10 @@ class FlatObservation(DictObservation):
     """The ``dict`` observation flattened into one float32 ``Box`` (memory, candidates,
     gimbal, in that order)."""
 
-    def __init__(self, cfg: ObservationConfig, detector: EventRadar, limits: GimbalLimits) -> None:
-        super().__init__(cfg, detector, limits)
+    def __init__(
+        self, cfg: ObservationConfig, view: DetectorSnapshot, limits: GimbalLimits
+    ) -> None:
+        super().__init__(cfg, view, limits)
         self.dict_space = self.space
         parts = [self.dict_space[k] for k in ("memory", "candidates", "gimbal")]
         self.space = spaces.Box(

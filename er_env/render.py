@@ -59,8 +59,8 @@ def event_image(events: np.ndarray, width: int, height: int, out_w: int) -> np.n
 
 def render_panel(env) -> np.ndarray:
     """The panel of the env's last step, (H, W, 3) uint8."""
-    grid = env.detector.memory.coarse
-    obs_mem = env._last_memory
+    grid = env.snapshot.grid
+    obs_mem = env.last_memory
     mem = memory_image(obs_mem, CELL_PX)
     s = float(CELL_PX)
     for sec in env.task.sectors:
@@ -76,17 +76,19 @@ def render_panel(env) -> np.ndarray:
             (255, 220, 0),
             1,
         )
-    if len(env._path) > 1:
-        pts = _to_px(grid, *np.array(env._path).T, s).astype(np.int32)
+    path = env.path
+    if len(path) > 1:
+        pts = _to_px(grid, *np.array(path).T, s).astype(np.int32)
         cv2.polylines(mem, [pts.reshape(-1, 1, 2)], False, (0, 200, 255), 1)
-    g = env._gimbal
+    g = env.gimbal
     cam = env.backend.camera
     c = _to_px(grid, g.yaw_rad, g.pitch_rad, s)
     half = np.array([cam.hfov_rad / grid.d_az, cam.vfov_rad / grid.d_el]) * s / 2
     cv2.rectangle(
         mem, tuple((c - half).astype(int)), tuple((c + half).astype(int)), (0, 255, 255), 1
     )
-    truth = env._last_frame.truth if env._last_frame is not None else None
+    frame = env.last_frame
+    truth = frame.truth if frame is not None else None
     if truth is not None:
         for k in range(truth.track_id.size):
             st = env.task.targets.get(int(truth.track_id[k]))
@@ -94,11 +96,10 @@ def render_panel(env) -> np.ndarray:
             p = _to_px(grid, truth.az_rad[k], truth.el_rad[k], s).astype(int)
             cv2.circle(mem, tuple(p), 4, col, 1)
 
-    frame = env._last_frame
     ev = frame.events if frame is not None else np.zeros(0, [("x", "u2"), ("y", "u2"), ("p", "u1")])
     evi = event_image(ev, cam.width, cam.height, FRAME_W)
     sc = FRAME_W / cam.width
-    for d in env._last_detections:
+    for d in env.snapshot.detections:
         x0, y0, x1, y1 = (int(v * sc) for v in d.bbox)
         col = (0, 255, 0) if d.accepted else (255, 60, 60)
         cv2.rectangle(evi, (x0 - 2, y0 - 2), (x1 + 2, y1 + 2), col, 1)
@@ -108,7 +109,7 @@ def render_panel(env) -> np.ndarray:
 
     text = np.zeros((evi.shape[0], TEXT_W, 3), np.uint8)
     t_s = (frame.t1_us if frame is not None else 0) * 1e-6
-    lines = [f"t = {t_s:6.1f} s   step {env._steps}", f"reward {env._return:+.2f}"]
+    lines = [f"t = {t_s:6.1f} s   step {env.steps}", f"reward {env.episode_return:+.2f}"]
     for name, sec in env.task.summary().items():
         lat = sec["latencies_s"]
         med = f"{np.median(lat):.1f}s" if lat else "-"

@@ -6,6 +6,7 @@ import dataclasses
 import functools
 import math
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -18,7 +19,7 @@ from er_core.config import ConfigError
 from er_core.pipeline import Detection, EventRadar, PipelineConfig
 from er_core.sage import SageConfig
 from er_env.actions import ACTIONS, PointingRange
-from er_env.backends import BACKENDS, Backend, Frame
+from er_env.backends import BACKENDS, Backend, Frame, GimbalState
 from er_env.config import EnvConfig, load_env_config
 from er_env.observations import OBSERVATIONS
 from er_env.rewards import REWARDS
@@ -42,7 +43,7 @@ def _pick(registry: dict[str, Any], kind: str, name: str) -> Any:
     return registry[name]
 
 
-def detections_info(dets: list[Detection]) -> list[dict[str, Any]]:
+def detections_info(dets: Sequence[Detection]) -> list[dict[str, Any]]:
     """``info["detections"]``: one dict per verified candidate of the window (a list, so
     vector envs can batch windows with different counts). ``freq_hz`` 0 = no evidence."""
     return [
@@ -226,7 +227,7 @@ class ScanEnv(gym.Env):
             observation
             if observation is not None and not isinstance(observation, str)
             else _pick(OBSERVATIONS, "observation", cfg.observation.type)(
-                cfg.observation, self.detector, self.backend.limits
+                cfg.observation, self.detector.snapshot(), self.backend.limits
             )
         )
         self.reward = (
@@ -238,6 +239,8 @@ class ScanEnv(gym.Env):
         self.observation_space = self.observation.space
         self._last_frame: Frame | None = None
         self._window = None
+        self.snapshot = self.detector.snapshot()
+        """The detector's state after the latest window (a frozen ``DetectorSnapshot``)."""
 
     # ----------------------------------------------------------------- construction
     @classmethod
@@ -299,11 +302,12 @@ class ScanEnv(gym.Env):
         self._gimbal, self._cmd = gimbal, (gimbal.yaw_rad, gimbal.pitch_rad)
         self._steps, self._return = 0, 0.0
         self._path = [(gimbal.yaw_rad, gimbal.pitch_rad)]
-        self._last_frame, self._last_detections = None, []
+        self._last_frame = None
         peek = getattr(self.backend, "truth_at_reset", None)
         self._reset_truth = peek() if peek is not None else None
-        obs = self.observation.observe(self.detector, [], gimbal, 0.0)
-        self._keep_memory(obs)
+        self.snapshot = self.detector.snapshot()
+        obs = self.observation.observe(self.snapshot, gimbal, 0.0)
+        self._keep_memory()
         info = self._info(None, [], dict.fromkeys(self.reward.components, 0.0))
         if self.render_mode == "human":
             self.render()
@@ -317,15 +321,12 @@ class ScanEnv(gym.Env):
         self._cmd = target
         self.backend.command(*target)
         frame = self.backend.read(self.window_us)
-        detections = self.detector.process(
-            frame.events, frame.poses, t0_us=frame.t0_us, t1_us=frame.t1_us
-        )
+        self.detector.process(frame.events, frame.poses, t0_us=frame.t0_us, t1_us=frame.t1_us)
+        view = self.snapshot = self.detector.snapshot()
         # a track confirmed in this window is live: the ended ones need no look
-        outcome = self.task.update(frame.truth, self.detector.tracker.tracks.values())
+        outcome = self.task.update(frame.truth, view.tracks)
         self._gimbal = frame.gimbal
-        obs = self.observation.observe(
-            self.detector, detections, frame.gimbal, self.window_us * 1e-6
-        )
+        obs = self.observation.observe(view, frame.gimbal, self.window_us * 1e-6)
         rewards = self.reward(outcome, slew_rad)
         reward = float(sum(rewards.values()))
         terminated = self.task.done
@@ -334,9 +335,9 @@ class ScanEnv(gym.Env):
         self._return += reward
         self._path.append((frame.gimbal.yaw_rad, frame.gimbal.pitch_rad))
         del self._path[:-100]
-        self._last_frame, self._last_detections = frame, detections
-        self._keep_memory(obs)
-        info = self._info(frame, detections, rewards)
+        self._last_frame = frame
+        self._keep_memory()
+        info = self._info(frame, view.detections, rewards)
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, False, info
@@ -352,12 +353,38 @@ class ScanEnv(gym.Env):
             return self._last_frame.truth
         return self._reset_truth
 
-    def _keep_memory(self, obs: Any) -> None:
+    def _keep_memory(self) -> None:
         if self.render_mode is not None:
-            self._last_memory = self.observation._memory.copy()
+            self.last_memory = self.observation.memory.copy()
+
+    # ----------------------------------------------------------------- read-only views
+    @property
+    def gimbal(self) -> GimbalState:
+        """The gimbal's state at the end of the latest window."""
+        return self._gimbal
+
+    @property
+    def last_frame(self) -> Frame | None:
+        """The latest window from the backend (None right after ``reset``)."""
+        return self._last_frame
+
+    @property
+    def path(self) -> list[tuple[float, float]]:
+        """The gimbal's (yaw, pitch) [rad] at the last <= 100 window ends, oldest first."""
+        return list(self._path or [])
+
+    @property
+    def steps(self) -> int:
+        """Windows stepped in this episode."""
+        return self._steps
+
+    @property
+    def episode_return(self) -> float:
+        """The summed reward of this episode so far."""
+        return self._return
 
     def _info(
-        self, frame: Frame | None, detections: list[Detection], rewards: dict[str, float]
+        self, frame: Frame | None, detections: Sequence[Detection], rewards: dict[str, float]
     ) -> dict[str, Any]:
         g = self._gimbal
         truth = frame.truth if frame is not None else None

@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from er_core.pipeline import Track, angular_distance_rad
+from er_core.pose import angular_distance_rad
+from er_core.tracker import TrackView
 from er_env.backends import Truth
 from er_env.config import TaskConfig
 
@@ -105,7 +106,7 @@ class TaskBook:
         """Every drone of the episode detected or breached (never with no drone)."""
         return bool(self.targets) and all(t.resolved for t in self.targets.values())
 
-    def update(self, truth: Truth | None, tracks: Iterable[Track]) -> StepEvents:
+    def update(self, truth: Truth | None, tracks: Iterable[TrackView]) -> StepEvents:
         """Book one window: watch entries (at ``truth.t_us``), newly confirmed tracks
         (detections or false tracks), breaches."""
         ev = StepEvents()
@@ -151,7 +152,7 @@ class TaskBook:
                     ev.breaches.append((st.sector, self._priority[st.sector]))
         return ev
 
-    def _match(self, truth: Truth | None, tr: Track) -> int | None:
+    def _match(self, truth: Truth | None, tr: TrackView) -> int | None:
         if truth is None or truth.track_id.size == 0:
             return None
         d = [

@@ -20,6 +20,7 @@ Design notes:
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -144,6 +145,16 @@ class HarmonicVerifier:
             threshold=threshold,
             thresholds=meta.get("thresholds"),
         )
+
+    def fingerprint(self) -> str | None:
+        """sha1 of the trained model's parameters (None without a model): what, besides
+        the scorer and config, this verifier's outputs depend on."""
+        if self._model is None:
+            return None
+        h = hashlib.sha1()
+        for t in self._model.state_dict().values():
+            h.update(t.detach().cpu().numpy().tobytes())
+        return h.hexdigest()
 
     @property
     def freqs_hz(self) -> np.ndarray:

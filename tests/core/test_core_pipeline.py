@@ -2,7 +2,9 @@ import math
 
 import pytest
 
-from er_core.pipeline import Detection, EventRadar, Tracker, TrackerConfig, angular_distance_rad
+from er_core.pipeline import Detection, EventRadar
+from er_core.pose import angular_distance_rad
+from er_core.tracker import Tracker, TrackerConfig
 
 
 def det(az_deg, el_deg=2.0, conf=10.0, freq=120.0):

@@ -11,7 +11,7 @@ import pytest
 import torch
 from env_helpers import absolute_action, drone_bearing, one_drone_config
 
-from er_core.pipeline import Track
+from er_core.tracker import Track
 from er_env import ScanEnv
 from er_env.actions import DiscreteGridAction, PointingRange
 from er_env.backends import GimbalState, SyntheticBackend, Truth
