@@ -84,7 +84,7 @@ def _attribute_false_tracks(new_tracks: list, truth: dict | None, n_false: int) 
     ``match_deg``, so the false ones are exactly the farthest)."""
     if n_false <= 0:
         return []
-    from er_core.pipeline import angular_distance_rad
+    from er_core.pose import angular_distance_rad
 
     def nearest(tr) -> float:
         if truth is None or len(truth["az_rad"]) == 0:
@@ -131,7 +131,7 @@ def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[
                 breach_us[tid] = t_us
         new = [
             tr
-            for tr in u.detector.tracker.tracks.values()
+            for tr in u.snapshot.tracks
             if tr.confirmed_us is not None and tr.track_id not in seen
         ]
         seen.update(tr.track_id for tr in new)
