@@ -106,8 +106,9 @@ def recording_digests(seconds: int) -> tuple[str, str]:
     with tempfile.TemporaryDirectory() as tmp:
         rec_dir = Path(tmp) / "rec"
         subprocess.run(
-            [sys.executable, "-c", "import sys; from er_core.cli import main; "
-             "sys.exit(main(sys.argv[1:]))", "simulate", "--scenario", "static_windows",
+            [sys.executable, "-c", "import sys\ntry:\n from eventradar.cli import main\n"
+             "except ImportError:\n from er_core.cli import main\nsys.exit(main(sys.argv[1:]))",
+             "simulate", "--scenario", "static_windows",
              "--out", str(rec_dir), "--duration", f"{seconds}s", "--seed", "1"],
             check=True, capture_output=True,
         )  # fmt: skip

@@ -12,7 +12,6 @@ gymnasium and stable-baselines3).
 from __future__ import annotations
 
 import platform
-import shlex
 from collections.abc import Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
@@ -64,7 +63,7 @@ def run_record(
         **extra: further entries (results, wall time, paths).
     """
     record: dict[str, Any] = {
-        "command": shlex.join(str(c) for c in command),
+        "command": [str(c) for c in command],
         "versions": versions(),
         "cpu": cpu_model(),
         "platform": platform.platform(),

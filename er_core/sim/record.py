@@ -19,6 +19,7 @@ import yaml
 import er_core
 from er_core.config import to_mapping
 from er_core.io.recording import POSE_YP_DTYPE, RecordingWriter
+from er_core.runrecord import run_record
 from er_core.sim.config import ScenarioConfig
 from er_core.sim.scan import make_scan
 from er_core.sim.world import SyntheticWorld
@@ -67,13 +68,13 @@ def simulate(
     world = SyntheticWorld(cfg, seed=seed)
     scan = make_scan(cfg.scan)
     n_win = math.ceil(duration_us / cfg.window_us)
-    run = {
-        "command": command if command is not None else sys.argv,
-        "seed": seed,
-        "duration_us": duration_us,
-        "windows": n_win,
-        "version": er_core.__version__,
-    }
+    run = run_record(
+        command if command is not None else sys.argv,
+        config={"scenario": cfg.name},
+        seeds=seed,
+        duration_us=duration_us,
+        windows=n_win,
+    )
     extra = {
         "scenario.yaml": yaml.safe_dump(to_mapping(cfg), sort_keys=False),
         "run.yaml": yaml.safe_dump(run, sort_keys=False),

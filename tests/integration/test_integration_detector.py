@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+import yaml
 
 from er_core.chg import HarmonicVerifier
 from er_core.detect import detect_windows, world_windows
@@ -73,7 +74,7 @@ def test_detector_is_deterministic(verifier):
 def test_detect_cli_on_a_simulated_recording(tmp_path):
     rec = tmp_path / "rec"
     out = tmp_path / "out"
-    exe = [sys.executable, "-m", "er_core.cli"]
+    exe = [sys.executable, "-m", "eventradar"]
     sim = ["simulate", "--scenario", "static_windows", "--duration", "1.5s", "--seed", "2"]
     subprocess.run([*exe, *sim, "--out", str(rec)], check=True, capture_output=True)
     det = ["detect", str(rec), "--out", str(out), "--no-progress"]
@@ -84,10 +85,19 @@ def test_detect_cli_on_a_simulated_recording(tmp_path):
         assert (out / name).is_file(), name
     rows = np.genfromtxt(out / "detections.csv", delimiter=",", names=True)
     assert rows.size > 0 and set(np.unique(rows["accepted"])) <= {0.0, 1.0}
+    check_detect_run_record_names_the_sub_command(out / "run.yaml", det)
+
+
+def check_detect_run_record_names_the_sub_command(path, det):
+    """Regression: ``detect``'s run.yaml held its argv without the sub-command."""
+    run = yaml.safe_load(path.read_text())
+    assert run["command"] == ["eventradar", *det]
+    assert run["config"]["pipeline"]["window_us"] == 100_000 and "sage" in run["config"]
+    assert run["versions"]["eventradar"] and run["scorer"] == "chg"
 
 
 def test_detect_cli_names_a_missing_recording(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "er_core.cli", "detect", str(tmp_path / "nope")],
+    res = subprocess.run([sys.executable, "-m", "eventradar", "detect", str(tmp_path / "nope")],
                          capture_output=True, text=True)  # fmt: skip
     assert res.returncode == 2
     assert "nope: not a recording directory" in res.stderr
@@ -123,7 +133,7 @@ def test_calibrate_cli_writes_a_site_threshold_that_detect_reads(tmp_path):
     scen = resolve_mapping(SCENARIO_DIR / "static_windows.yaml")
     scen.update(name="site_only", targets=[])
     (tmp_path / "site_only.yaml").write_text(yaml.safe_dump(scen))
-    exe = [sys.executable, "-m", "er_core.cli"]
+    exe = [sys.executable, "-m", "eventradar"]
     rec, out = tmp_path / "rec", tmp_path / "site.yaml"
     sim = ["simulate", "--scenario", str(tmp_path / "site_only.yaml"), "--duration", "2s"]
     subprocess.run([*exe, *sim, "--seed", "8", "--out", str(rec)], check=True, capture_output=True)

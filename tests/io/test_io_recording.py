@@ -173,7 +173,7 @@ def test_parse_duration():
 def test_simulate_cli_writes_a_reproducible_recording(tmp_path):
     out = tmp_path / "rec"
     scenario = str(REPO / "configs/scenarios/static_windows.yaml")
-    cmd = [sys.executable, "-m", "er_core.cli", "simulate", "--scenario", scenario,
+    cmd = [sys.executable, "-m", "eventradar", "simulate", "--scenario", scenario,
            "--out", str(out), "--duration", "300ms", "--seed", "4"]  # fmt: skip
     subprocess.run(cmd, check=True, capture_output=True, timeout=120)
     rec = read_recording(out)
@@ -181,7 +181,7 @@ def test_simulate_cli_writes_a_reproducible_recording(tmp_path):
     assert rec.events.size > 1000 and len(rec.poses) == 301
     assert rec.labels.size == 3 * 5 and set(rec.labels["class"]) == {"drone"}
     run = yaml.safe_load((out / "run.yaml").read_text())
-    assert run["seed"] == 4 and run["command"][:2] == ["eventradar", "simulate"]
+    assert run["seeds"] == 4 and run["command"][:2] == ["eventradar", "simulate"]
     assert yaml.safe_load((out / "scenario.yaml").read_text())["name"] == "static_windows"
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "already exists" in again.stderr

@@ -1,109 +1,17 @@
-"""The ``eventradar`` command line: one sub-command per job, dispatched through a registry."""
+"""The detector's commands: ``detect``, ``calibrate``, ``ablate``, ``train-verifier``."""
 
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 
-import er_core
 
-# name -> (help, function taking the remaining argv and returning an exit code)
-COMMANDS: dict[str, tuple[str, Callable[[list[str]], int]]] = {}
-
-
-def command(name: str, help: str) -> Callable[[Callable[[list[str]], int]], Callable]:
-    def register(fn: Callable[[list[str]], int]) -> Callable[[list[str]], int]:
-        COMMANDS[name] = (help, fn)
-        return fn
-
-    return register
-
-
-@command("demo", "compare raster, greedy and the shipped policy on the default task")
-def _demo(argv: list[str]) -> int:
-    from agents.demo import main as demo_main
-
-    return demo_main(argv)
-
-
-@command("train", "train an SB3 agent on a scan-scheduling env (agents.train)")
-def _train(argv: list[str]) -> int:
-    from agents.train import main as train_main
-
-    return train_main(argv)
-
-
-@command("evaluate", "compare scan policies on held-out scenario seeds (agents.evaluate)")
-def _evaluate(argv: list[str]) -> int:
-    from agents.evaluate import main as evaluate_main
-
-    return evaluate_main(argv)
-
-
-@command("benchmark", "the RL benchmark: train, evaluate, leaderboard (docs/benchmark.md)")
-def _benchmark(argv: list[str]) -> int:
-    from agents.benchmark import main as benchmark_main
-
-    return benchmark_main(argv)
-
-
-@command("bench", "run the performance suite in bench/ (source checkout) and print tables")
-def _bench(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="eventradar bench")
-    parser.add_argument("names", nargs="*", help="benchmark names (default: all), e.g. sage")
-    args = parser.parse_args(argv)
-    bench_dir = Path(er_core.__file__).resolve().parent.parent / "bench"
-    scripts = sorted(bench_dir.glob("bench_*.py"))
-    if not scripts:
-        print(f"no benchmarks found under {bench_dir} (they live in the source checkout)",
-              file=sys.stderr)  # fmt: skip
-        return 2
-    if args.names:
-        scripts = [s for s in scripts if s.stem.removeprefix("bench_") in args.names]
-    rc = 0
-    for script in scripts:
-        print(f"== {script.stem} ==", flush=True)
-        rc |= subprocess.call([sys.executable, str(script)])
-    return rc
-
-
-@command("train-verifier", "train the CHG-LISTA harmonic verifier (er_core.chg.train)")
-def _train_verifier(argv: list[str]) -> int:
+def train_verifier(argv: list[str]) -> int:
     from er_core.chg.train import main as train_main
 
     return train_main(argv)
-
-
-@command("simulate", "write a synthetic recording (events + poses + labels) from a scenario")
-def _simulate(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="eventradar simulate")
-    parser.add_argument(
-        "--scenario", default="default", help="scenario YAML path or name in configs/scenarios"
-    )
-    parser.add_argument("--out", required=True, help="recording directory to create")
-    parser.add_argument("--duration", default="10s", help="e.g. 30s, 500ms (default 10s)")
-    parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
-    parser.add_argument("--format", choices=("npy", "h5"), default="npy", help="event file")
-    args = parser.parse_args(argv)
-    from er_core.config import ConfigError
-    from er_core.io.recording import parse_duration_us
-    from er_core.sim.config import load_scenario
-    from er_core.sim.record import simulate
-
-    try:
-        cfg = load_scenario(args.scenario)
-        duration_us = parse_duration_us(args.duration)
-        simulate(
-            cfg, args.out, duration_us, args.seed, events_format=args.format,
-            command=["eventradar", "simulate", *argv],
-        )  # fmt: skip
-    except (ConfigError, ValueError, FileExistsError, ImportError) as exc:
-        print(f"eventradar simulate: {exc}", file=sys.stderr)
-        return 2
-    return 0
 
 
 def _run_detector(args, adjust: Callable | None = None):
@@ -129,8 +37,7 @@ def _run_detector(args, adjust: Callable | None = None):
     return pipe, sage, verifier, detect_windows(radar, windows, progress=not args.no_progress)
 
 
-@command("detect", "run the detector on a recording and print the paper's metrics table")
-def _detect(argv: list[str]) -> int:
+def detect(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="eventradar detect")
     parser.add_argument("recording", help="recording directory (events, poses.csv, labels.csv)")
     parser.add_argument("--config", help="YAML with pipeline: and sage: sections")
@@ -155,6 +62,7 @@ def _detect(argv: list[str]) -> int:
     from er_core.config import ConfigError, to_mapping
     from er_core.detect import paper_table, write_outputs
     from er_core.io.recording import RecordingError
+    from er_core.runrecord import write_run_record
 
     def adjust(pipe):
         pipe = dataclasses.replace(pipe, proposal=args.proposal)
@@ -178,15 +86,12 @@ def _detect(argv: list[str]) -> int:
         return 2
     out = Path(args.out)
     write_outputs(run, report, out, confirmed)
-    _write_run_record(
+    write_run_record(
         out,
-        argv,
-        {
-            "pipeline": to_mapping(pipe),
-            "sage": to_mapping(sage),
-            "scorer": args.scorer,
-            "recording": str(args.recording),
-        },
+        ["eventradar", "detect", *argv],
+        config={"pipeline": to_mapping(pipe), "sage": to_mapping(sage)},
+        scorer=args.scorer,
+        recording=str(args.recording),
     )
     print(paper_table(report, confirmed=confirmed))
     n_conf = sum(t.confirmed for t in run.tracks)
@@ -194,8 +99,7 @@ def _detect(argv: list[str]) -> int:
     return 0
 
 
-@command("calibrate", "site threshold: the detector's FP/window budget on a drone-free recording")
-def _calibrate(argv: list[str]) -> int:
+def calibrate(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="eventradar calibrate")
     parser.add_argument("recording", help="a drone-free recording of the site")
     parser.add_argument("--fp-per-window", type=float, default=0.1, help="budget (default 0.1)")
@@ -231,8 +135,7 @@ def _calibrate(argv: list[str]) -> int:
     return 0
 
 
-@command("ablate", "the paper's proposal and scoring ablations on the simulated benchmark")
-def _ablate(argv: list[str]) -> int:
+def ablate(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="eventradar ablate")
     parser.add_argument("--out", default="out/ablate", help="output directory")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the benchmark")
@@ -246,38 +149,26 @@ def _ablate(argv: list[str]) -> int:
     import torch
 
     from er_core.ablate import BENCHMARK, run_ablations
+    from er_core.runrecord import write_run_record
 
     torch.set_num_threads(1)
     out = Path(args.out)
     result = run_ablations(out, scale=args.scale, propeller_gain=args.propeller_gain)
-    resolved = {"benchmark": [list(b) for b in BENCHMARK], "scale": args.scale,
-                "propeller_gain": args.propeller_gain, "result": result}  # fmt: skip
-    _write_run_record(out, ["ablate", *argv], resolved)
+    config = {"benchmark": [list(b) for b in BENCHMARK], "scale": args.scale,
+              "propeller_gain": args.propeller_gain}  # fmt: skip
+    write_run_record(out, ["eventradar", "ablate", *argv], config=config, result=result)
     return 0
 
 
-def _write_run_record(out: Path, argv: list[str], resolved: dict) -> None:
-    """run.yaml beside a command's outputs: command, resolved config, version."""
-    import yaml
-
-    record = {"command": ["eventradar", *argv], "version": er_core.__version__, **resolved}
-    (out / "run.yaml").write_text(yaml.safe_dump(record, sort_keys=False))
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help"):
-        print("usage: eventradar <command> [options]\n\ncommands:")
-        for name, (help_text, _) in COMMANDS.items():
-            print(f"  {name:<16} {help_text}")
-        return 0 if argv else 2
-    name, rest = argv[0], argv[1:]
-    if name not in COMMANDS:
-        print(f"eventradar: unknown command {name!r} (valid: {', '.join(COMMANDS)})",
-              file=sys.stderr)  # fmt: skip
-        return 2
-    return COMMANDS[name][1](rest)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+COMMANDS = {
+    "detect": ("run the detector on a recording and print the paper's metrics table", detect),
+    "calibrate": (
+        "site threshold: the detector's FP/window budget on a drone-free recording",
+        calibrate,
+    ),
+    "ablate": ("the paper's proposal and scoring ablations on the simulated benchmark", ablate),
+    "train-verifier": (
+        "train the CHG-LISTA harmonic verifier (er_core.chg.train)",
+        train_verifier,
+    ),
+}

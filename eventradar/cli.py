@@ -1,0 +1,50 @@
+"""The ``eventradar`` command line: one sub-command per job, dispatched by name.
+
+Each command group is a module of this package with a ``COMMANDS`` mapping, name -> (one
+line of help, function taking the remaining argv and returning an exit code). Groups are
+imported when listed or run; the library packages they call are imported inside each
+command, so ``eventradar --help`` stays light (no torch, gymnasium or stable-baselines3).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+
+GROUPS = ("cmd_agents", "cmd_sim", "cmd_detector", "cmd_bench")
+"""Command-group modules of this package, in the order ``--help`` lists them."""
+
+Command = tuple[str, Callable[[list[str]], int]]
+
+
+def commands() -> dict[str, Command]:
+    """Every sub-command by name (groups in :data:`GROUPS` order)."""
+    out: dict[str, Command] = {}
+    for group in GROUPS:
+        module = importlib.import_module(f"eventradar.{group}")
+        for name, cmd in module.COMMANDS.items():
+            if name in out:
+                raise RuntimeError(f"eventradar.{group}: command {name!r} is defined twice")
+            out[name] = cmd
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    table = commands()
+    if not argv or argv[0] in ("-h", "--help"):
+        print("usage: eventradar <command> [options]\n\ncommands:")
+        for name, (help_text, _) in table.items():
+            print(f"  {name:<16} {help_text}")
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in table:
+        print(f"eventradar: unknown command {name!r} (valid: {', '.join(table)})",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    return table[name][1](rest)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
