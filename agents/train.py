@@ -60,7 +60,9 @@ from typing import Any
 
 import yaml
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "agents"
+from er_core.config import packaged
+
+CONFIG_DIR = packaged("agents", "configs")
 """``<algo>.yaml`` hyper-parameter files."""
 
 ZOO_KEYS = (

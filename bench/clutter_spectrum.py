@@ -64,7 +64,7 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=0, help="force sub-steps of K ms (0: auto)")
     ap.add_argument("--min-events", type=int, default=300_000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--scenario", default=None, help="configs/scenarios/<name> for the env")
+    ap.add_argument("--scenario", default=None, help="scenario name for the env")
     args = ap.parse_args()
     kwargs = {}
     if args.scenario:

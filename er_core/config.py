@@ -13,6 +13,8 @@ import dataclasses
 import types
 import typing
 from collections.abc import Mapping
+from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -119,9 +121,21 @@ def to_mapping(cfg: Any) -> dict[str, Any]:
     return conv(cfg)
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
+def packaged(package: str, *parts: str) -> Traversable:
+    """A config file or directory shipped inside ``package`` (read through
+    ``importlib.resources``, so it works from a wheel as from a checkout), e.g.
+    ``packaged("er_core", "configs", "scenarios")``."""
+    return resources.files(package).joinpath(*parts)
+
+
+def _stem(path: Traversable) -> str:
+    name = path.name
+    return name.rsplit(".", 1)[0] if "." in name else name
+
+
+def load_yaml(path: str | Path | Traversable) -> dict[str, Any]:
     """Read a YAML mapping, naming the file in any error."""
-    path = Path(path)
+    path = Path(path) if isinstance(path, str) else path
     try:
         text = path.read_text()
     except OSError as exc:
@@ -135,31 +149,64 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def load_section(cls: type[T], path: str | Path, section: str) -> T:
-    """Load ``section`` (dotted, e.g. ``"sage"``) of a YAML file into ``cls``."""
-    data: Any = load_yaml(path)
-    stem = Path(path).stem
+def section_of(data: Mapping[str, Any], section: str, where: Any) -> Any:
+    """The dotted ``section`` (e.g. ``"sage.grid"``) of a mapping read from ``where``."""
     for part in section.split("."):
         if not isinstance(data, Mapping) or part not in data:
-            raise ConfigError(f"{path}: {section}: missing section")
+            raise ConfigError(f"{where}: {section}: missing section")
         data = data[part]
-    return from_mapping(cls, data, f"{stem}.{section}")
+    return data
 
 
-def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+def load_section(cls: type[T], path: str | Path | Traversable, section: str) -> T:
+    """Load ``section`` (dotted, e.g. ``"sage"``) of a YAML file into ``cls``."""
+    path = Path(path) if isinstance(path, str) else path
+    data = section_of(load_yaml(path), section, path)
+    return from_mapping(cls, data, f"{_stem(path)}.{section}")
+
+
+def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``over`` merged into ``base``: nested mappings key by key, anything else replaced."""
     out = dict(base)
     for key, value in over.items():
         if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = _merge(out[key], value)
+            out[key] = merge(out[key], value)
         else:
             out[key] = value
     return out
 
 
-def resolve_mapping(path: str | Path, kind: str = "scenario", _depth: int = 0) -> dict[str, Any]:
-    """A YAML file's mapping with its ``inherit: <name>`` chain merged in (the named base
-    file sits beside it; nested mappings merge key by key, the child wins)."""
-    path = Path(path)
+def set_dotted(data: Mapping[str, Any], overrides: Mapping[str, Any], where: str) -> dict:
+    """``data`` with each ``"a.b.c": value`` of ``overrides`` set at its dotted path; a path
+    that does not exist in ``data`` fails with its name (a misspelt key never passes)."""
+    out = merge(data, {})
+    for dotted, value in overrides.items():
+        node: Any = out
+        parts = str(dotted).split(".")
+        for i, part in enumerate(parts):
+            if not isinstance(node, dict) or part not in node:
+                valid = ", ".join(node) if isinstance(node, dict) else "none"
+                raise ConfigError(
+                    f"{where}.{dotted}: unknown key {'.'.join(parts[: i + 1])!r} (valid: {valid})"
+                )
+            if i == len(parts) - 1:
+                node[part] = value
+            else:
+                node[part] = dict(node[part]) if isinstance(node[part], Mapping) else node[part]
+                node = node[part]
+    return out
+
+
+def resolve_mapping(
+    path: str | Path | Traversable,
+    kind: str = "scenario",
+    directory: Traversable | None = None,
+    _depth: int = 0,
+) -> dict[str, Any]:
+    """A YAML file's mapping with its ``inherit: <name>`` chain merged in (nested mappings
+    merge key by key, the child wins). The named base is looked up beside the file first,
+    then in ``directory`` (the packaged configs of its kind)."""
+    path = Path(path) if isinstance(path, str) else path
     data = load_yaml(path)
     base_name = data.pop("inherit", None)
     if base_name is None:
@@ -168,19 +215,30 @@ def resolve_mapping(path: str | Path, kind: str = "scenario", _depth: int = 0) -
         raise ConfigError(f"{path}: inherit chain too deep")
     if not isinstance(base_name, str):
         raise ConfigError(f"{path}: inherit: expected a {kind} name, got {base_name!r}")
-    base_path = path.parent / f"{base_name}.yaml"
-    if not base_path.exists():
-        raise ConfigError(f"{path}: inherit: no {kind} {base_name!r} at {base_path}")
-    return _merge(resolve_mapping(base_path, kind, _depth + 1), data)
+    places = [p for p in (_parent(path), directory) if p is not None]
+    for place in places:
+        base_path = place / f"{base_name}.yaml"
+        if base_path.is_file():
+            return merge(resolve_mapping(base_path, kind, directory, _depth + 1), data)
+    where = " or ".join(str(p) for p in places)
+    raise ConfigError(f"{path}: inherit: no {kind} {base_name!r} in {where}")
 
 
-def load_named(cls: type[T], path_or_name: str | Path, directory: Path, kind: str) -> T:
+def _parent(path: Traversable) -> Traversable | None:
+    return path.parent if isinstance(path, Path) else None
+
+
+def known_names(directory: Traversable) -> list[str]:
+    """The names of the YAML files in ``directory``, sorted."""
+    return sorted(_stem(p) for p in directory.iterdir() if p.name.endswith(".yaml"))
+
+
+def load_named(cls: type[T], path_or_name: str | Path, directory: Traversable, kind: str) -> T:
     """Load ``cls`` from a YAML path, or from ``<directory>/<name>.yaml``, ``inherit``
     resolved; an unknown name lists the known ones."""
-    path = Path(path_or_name)
-    if path.suffix not in (".yaml", ".yml"):
+    path: Traversable = Path(path_or_name)
+    if Path(path_or_name).suffix not in (".yaml", ".yml"):
         path = directory / f"{path_or_name}.yaml"
-    if not path.exists():
-        known = sorted(p.stem for p in directory.glob("*.yaml"))
-        raise ConfigError(f"{path}: no such {kind} (known: {', '.join(known)})")
-    return from_mapping(cls, resolve_mapping(path, kind), path.stem)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such {kind} (known: {', '.join(known_names(directory))})")
+    return from_mapping(cls, resolve_mapping(path, kind, directory), _stem(path))

@@ -14,9 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from er_core.config import load_named
+from er_core.config import load_named, packaged
 
-ENV_CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "env"
+ENV_CONFIG_DIR = packaged("er_env", "configs")
+"""The shipped env configs (``er_env/configs/<name>.yaml``)."""
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import numpy as np
 
 from er_core.chg import HarmonicVerifier
 from er_core.chg.verifier import default_weights_path
-from er_core.config import ConfigError
+from er_core.config import ConfigError, packaged
 from er_core.pipeline import Detection, EventRadar, PipelineConfig
 from er_core.sage import SageConfig
 from er_env.actions import ACTIONS, PointingRange
@@ -25,7 +25,7 @@ from er_env.observations import OBSERVATIONS
 from er_env.rewards import REWARDS
 from er_env.task import TaskBook
 
-PIPELINE_DIR = Path(__file__).resolve().parents[1] / "configs" / "pipeline"
+PIPELINE_DIR = packaged("er_core", "configs", "pipeline")
 _FULL_WIDTH = 1280  # SAGE's fine cell is specified at the full EVK4 HD resolution
 
 TRAIN_SEEDS = range(0, 1_000_000)
@@ -262,7 +262,7 @@ class ScanEnv(gym.Env):
     @staticmethod
     def _make_detector(cfg: EnvConfig, camera) -> EventRadar:
         path = PIPELINE_DIR / f"{cfg.detector.pipeline}.yaml"
-        if not path.exists():
+        if not path.is_file():
             raise ConfigError(f"{path}: no such pipeline config")
         sage = SageConfig.from_yaml(path)
         factor = max(1, round(_FULL_WIDTH / camera.width))

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from er_core.config import from_mapping, load_section
+from er_core.config import from_mapping, load_section, packaged
 
-DEFAULT_YAML = Path(__file__).resolve().parents[2] / "configs" / "pipeline" / "default.yaml"
+DEFAULT_YAML = packaged("er_core", "configs", "pipeline", "default.yaml")
 
 
 @dataclass(frozen=True)

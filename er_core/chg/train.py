@@ -2,7 +2,7 @@
 
 Reproduce the shipped files (v1: about 55 s on one core; v2: a few seconds)::
 
-    python -m er_core.chg.train --config configs/chg/v1.yaml \
+    python -m er_core.chg.train --config er_core/configs/chg/v1.yaml \
         --out er_core/chg/weights/chg_lista_v1.npz
     python -m er_core.chg.train --layers-from er_core/chg/weights/chg_lista_v1.npz \
         --out er_core/chg/weights/chg_lista_v2.npz

@@ -13,9 +13,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from er_core.config import load_named
+from er_core.config import load_named, packaged
 
-SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
+SCENARIO_DIR = packaged("er_core", "configs", "scenarios")
+"""The shipped scenarios (``er_core/configs/scenarios/<name>.yaml``)."""
 
 
 @dataclass(frozen=True)

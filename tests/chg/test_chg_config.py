@@ -7,7 +7,7 @@ import pytest
 from er_core.chg.config import ChgConfig, load_config
 from er_core.config import ConfigError, from_mapping, load_section, to_mapping
 
-YAML = Path(__file__).resolve().parents[2] / "configs" / "pipeline" / "default.yaml"
+YAML = Path(__file__).resolve().parents[2] / "er_core" / "configs" / "pipeline" / "default.yaml"
 
 
 def test_yaml_section_equals_defaults():

@@ -172,7 +172,7 @@ def test_parse_duration():
 
 def test_simulate_cli_writes_a_reproducible_recording(tmp_path):
     out = tmp_path / "rec"
-    scenario = str(REPO / "configs/scenarios/static_windows.yaml")
+    scenario = str(REPO / "er_core/configs/scenarios/static_windows.yaml")
     cmd = [sys.executable, "-m", "eventradar", "simulate", "--scenario", scenario,
            "--out", str(out), "--duration", "300ms", "--seed", "4"]  # fmt: skip
     subprocess.run(cmd, check=True, capture_output=True, timeout=120)

@@ -94,9 +94,9 @@ def test_hot_pixel_map_learns_isolated_spikes_only():
 
 
 def test_default_yaml_equals_dataclass_defaults():
-    cfg = SageConfig.from_yaml(REPO / "configs" / "pipeline" / "default.yaml")
+    cfg = SageConfig.from_yaml(REPO / "er_core" / "configs" / "pipeline" / "default.yaml")
     assert cfg == SageConfig()
-    data = load_yaml(REPO / "configs" / "pipeline" / "default.yaml")["sage"]
+    data = load_yaml(REPO / "er_core" / "configs" / "pipeline" / "default.yaml")["sage"]
     assert to_mapping(cfg) == data
 
 
