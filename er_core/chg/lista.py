@@ -244,7 +244,7 @@ class ChgLista(torch.nn.Module):
         a = self.sketched_lines()
         alphas, thetas = self.alphas(), self.thetas()
         d = self.readout.reference_spectrum(z)
-        pool, spread = self._pool, self._spread
+        pool, spread = self.pool_lines, self._spread
         x = group_shrink(alphas[0] * spread(y @ a), thetas[0], self.group, cfg.group_eps)
         for k in range(1, cfg.n_layers):
             u = x + alphas[k] * spread((y - pool(x) @ a.T) @ a)
@@ -254,7 +254,7 @@ class ChgLista(torch.nn.Module):
         ratio = self.readout.ratio(r, d)
         return {"y": y, "x": x, "a": a, "r": r, "d": d, "lines": lines, "ratio": ratio}
 
-    def _pool(self, x: torch.Tensor) -> torch.Tensor:
+    def pool_lines(self, x: torch.Tensor) -> torch.Tensor:
         """Atom coefficients (B, A) -> line coefficients (B, 2 L) (sum of duplicates)."""
         b = x.shape[0]
         lam = torch.zeros(b, self.n_lines, 2, dtype=x.dtype)

@@ -208,7 +208,7 @@ def loss_terms(
     cmax = ratio.max(dim=1).values
     det_logit = (torch.log(cmax + 1e-6) - np.log(cfg.threshold)) / 0.25
     l_det = torch.nn.functional.binary_cross_entropy_with_logits(det_logit, is_rotor.float())
-    resid = out["y"] - model._pool(out["x"]) @ out["a"].T
+    resid = out["y"] - model.pool_lines(out["x"]) @ out["a"].T
     l_data = resid.square().sum(dim=1).mean() / cfg.m_sketch
     l_sparse = r.mean()
     total = l_freq + tc.lambda_det * l_det + tc.lambda_data * l_data + tc.lambda_sparse * l_sparse
