@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         for rule in args.rules.split(","):
             m, n = map(int, rule.split("/"))
             for tol in map(float, args.tols.split(",")):
-                cfg = TrackerConfig(confirm_m=m, confirm_n=n, freq_tol=tol)
+                cfg = TrackerConfig.default().replace(confirm_m=m, confirm_n=n, freq_tol=tol)
                 false, first = 0, {}
                 for key, lg in logs.items():
                     tracks = sorted(replay(lg, thr, cfg, window_us), key=lambda x: x[2])

@@ -97,7 +97,9 @@ def main() -> None:
         world.reset(seed=args.seed)
         windows = list(world_windows(world, args.windows))
         for k in pools:
-            pipe = PipelineConfig(integration=IntegrationConfig(windows=k))
+            pipe = PipelineConfig.default().replace(
+                integration=IntegrationConfig.default().replace(windows=k)
+            )
             run = detect_windows(EventRadar(world.camera, pipe), windows)
             at = run.report(range_bins_m=()).overall
             ceiling = run.report(range_bins_m=(), select="all").overall["R.3"]

@@ -98,7 +98,9 @@ def proposal_ablation(
     for prop in proposals:
         runs = []
         for b in sets:
-            radar = EventRadar(b.camera, PipelineConfig(proposal=prop), verifier=verifier)
+            radar = EventRadar(
+                b.camera, PipelineConfig.default().replace(proposal=prop), verifier=verifier
+            )
             runs.append(detect_windows(radar, b.windows))
         out[prop] = merge_runs(runs).report(range_bins_m=()).overall
     return out
@@ -156,7 +158,7 @@ def _pooled_confidences(pool: CandidatePool, spectra: np.ndarray, conf: np.ndarr
 
     if pool.az_rad is None or pool.window_set is None:
         raise ValueError("this pool has no candidate bearings: freeze it with freeze_pool")
-    mem = EvidenceMemory(HarmonicVerifier.pretrained(), IntegrationConfig(), pool.window_us)
+    mem = EvidenceMemory(HarmonicVerifier.pretrained(), IntegrationConfig.default(), pool.window_us)
     out = conf.copy()
     for wk in range(pool.window_has_target.size):
         if wk and pool.window_set[wk] != pool.window_set[wk - 1]:

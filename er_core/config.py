@@ -10,13 +10,14 @@ expected, nothing else is coerced.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import types
 import typing
 from collections.abc import Mapping
 from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import yaml
 
@@ -25,6 +26,32 @@ T = TypeVar("T")
 
 class ConfigError(ValueError):
     """A config file or mapping does not match its dataclass."""
+
+
+class Defaults:
+    """Mixin of the stage configs: ``Cls.default()`` is the section ``DEFAULTS`` names in a
+    YAML file shipped with the package, the one place a default is written (the dataclass
+    fields carry none). ``replace`` is :func:`dataclasses.replace` (validated again)."""
+
+    DEFAULTS: ClassVar[tuple[str, str, str]]
+    """(package, resource path inside it, dotted section; "" = the whole file)."""
+
+    @classmethod
+    def default(cls: type[T]) -> T:
+        return _packaged_default(cls)
+
+    def replace(self: T, **changes: Any) -> T:
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+
+@functools.cache
+def _packaged_default(cls: type[T]) -> T:
+    package, resource, section = cls.DEFAULTS  # type: ignore[attr-defined]
+    path = packaged(package, *resource.split("/"))
+    data = load_yaml(path)
+    if section:
+        data = section_of(data, section, path)
+    return from_mapping(cls, data, ".".join(p for p in (_stem(path), section) if p))
 
 
 def _check_value(value: Any, tp: Any, path: str) -> Any:
@@ -50,6 +77,10 @@ def _check_value(value: Any, tp: Any, path: str) -> Any:
             except ConfigError as exc:
                 errors.append(str(exc))
         raise ConfigError(errors[0] if errors else f"{path}: invalid value {value!r}")
+    if origin is dict or tp is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{path}: expected a mapping, got {type(value).__name__}")
+        return {str(k): v for k, v in value.items()}
     if origin is tuple:
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{path}: expected a list, got {type(value).__name__}")
@@ -114,6 +145,8 @@ def to_mapping(cfg: Any) -> dict[str, Any]:
     def conv(v: Any) -> Any:
         if dataclasses.is_dataclass(v):
             return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, Mapping):
+            return {k: conv(x) for k, x in v.items()}
         if isinstance(v, tuple | list):
             return [conv(x) for x in v]
         return v

@@ -1,6 +1,7 @@
 """Harmonic evidence pooled across windows at one bearing (non-coherent integration).
 
->>> memory = EvidenceMemory(verifier, IntegrationConfig(windows=4), window_us=100_000)
+>>> cfg = IntegrationConfig.default().replace(windows=4)
+>>> memory = EvidenceMemory(verifier, cfg, window_us=100_000)
 >>> conf, freq = memory.update(t_us, az_rad, el_rad, spectra, window_confidence)  # a window
 
 At 1-1.5 km one 100 ms window holds a few hundred propeller events, and the four rotors'
@@ -40,19 +41,22 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from er_core.chg.scoring import reference_matrix
+from er_core.config import Defaults
 from er_core.pose import angular_distances_rad
 
 TAIL_Q = 0.01  # survival beyond which the null's tails are exponential fits
 
 
 @dataclass(frozen=True)
-class IntegrationConfig:
-    windows: int = 16  # spectra pooled per bearing cell (1: off, the paper's per-window scores)
-    gate_deg: float = 0.1  # candidate-to-cell association gate [deg]
-    hold_us: int = 5_000_000  # a cell not updated this long is forgotten [us]
-    null_rois: int = 4000  # white Poisson ROIs of the null calibration [-]
-    null_groups: int = 20000  # random m-groups per m in the null [-]
-    seed: int = 0  # seed of the null calibration [-]
+class IntegrationConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/pipeline/default.yaml", "pipeline.integration")
+
+    windows: int  # spectra pooled per bearing cell (1: off, the paper's per-window scores)
+    gate_deg: float  # candidate-to-cell association gate [deg]
+    hold_us: int  # a cell not updated this long is forgotten [us]
+    null_rois: int  # white Poisson ROIs of the null calibration [-]
+    null_groups: int  # random m-groups per m in the null [-]
+    seed: int  # seed of the null calibration [-]
 
     def __post_init__(self) -> None:
         if not 1 <= self.windows <= 32:

@@ -32,7 +32,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
@@ -40,7 +40,7 @@ import numpy as np
 
 from er_core.camera import CameraModel
 from er_core.chg import HarmonicVerifier
-from er_core.config import load_section
+from er_core.config import Defaults, load_section
 from er_core.events import iter_windows
 from er_core.evidence import EvidenceMemory, IntegrationConfig
 from er_core.pose import PoseTrack
@@ -60,15 +60,17 @@ class Verifier(Protocol):
 
 
 @dataclass(frozen=True)
-class PipelineConfig:
-    window_us: int = 100_000  # decision window [us]
-    max_verified: int = 32  # candidates verified per window (SAGE ranks by support)
-    threshold: float | None = None  # accept confidence >= this; None: the verifier's own
-    frequency_gate_hz: tuple[float, float] | None = None  # ablation only: drop off-band
-    proposal: Literal["adaptive", "frame", "tile"] = "adaptive"  # ablation: proposal stage
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+class PipelineConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/pipeline/default.yaml", "pipeline")
+
+    window_us: int  # decision window [us]
+    max_verified: int  # candidates verified per window (SAGE ranks by support)
+    threshold: float | None  # accept confidence >= this; None: the verifier's own
+    frequency_gate_hz: tuple[float, float] | None  # ablation only: drop off-band
+    proposal: Literal["adaptive", "frame", "tile"]  # ablation: proposal stage
+    tracker: TrackerConfig
     # harmonic evidence pooled across windows per bearing (er_core.evidence); windows: 1 = off
-    integration: IntegrationConfig = field(default_factory=IntegrationConfig)
+    integration: IntegrationConfig
 
     @classmethod
     def from_yaml(cls, path: str | Path, section: str = "pipeline") -> PipelineConfig:
@@ -139,7 +141,7 @@ class EventRadar:
         verifier: Verifier | None = None,
     ) -> None:
         self.camera = camera
-        self.cfg = config or PipelineConfig()
+        self.cfg = config or PipelineConfig.default()
         if self.cfg.proposal not in PROPOSERS:
             raise ValueError(
                 f"unknown proposal {self.cfg.proposal!r} (valid: {', '.join(PROPOSERS)})"

@@ -22,18 +22,21 @@ from typing import Any
 
 import numpy as np
 
+from er_core.config import Defaults
 from er_core.pose import angular_distances_rad
 
 
 @dataclass(frozen=True)
-class TrackerConfig:
-    confirm_m: int = 3  # accepted windows needed ...
-    confirm_n: int = 5  # ... among the last N windows of a track
-    gate_deg: float = 0.15  # bearing consistency gate between consecutive hits [deg]
-    freq_tol: float = 0.03  # M hits' fundamentals within this fraction of one another; 0: off
-    timeout_us: int = 1_000_000  # a track not hit for this long is dropped [us]
-    protect_radius_px: float = 12.0  # protected memory disc around a confirmed track [px]
-    protect_hold_us: int = 2_000_000  # protection lasts this long past the last hit [us]
+class TrackerConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/pipeline/default.yaml", "pipeline.tracker")
+
+    confirm_m: int  # accepted windows needed ...
+    confirm_n: int  # ... among the last N windows of a track
+    gate_deg: float  # bearing consistency gate between consecutive hits [deg]
+    freq_tol: float  # M hits' fundamentals within this fraction of one another; 0: off
+    timeout_us: int  # a track not hit for this long is dropped [us]
+    protect_radius_px: float  # protected memory disc around a confirmed track [px]
+    protect_hold_us: int  # protection lasts this long past the last hit [us]
 
     def __post_init__(self) -> None:
         if not 1 <= self.confirm_m <= self.confirm_n:
@@ -100,7 +103,7 @@ class Tracker:
     ``freq_tol`` > 0, frequency consistency of the M hits."""
 
     def __init__(self, config: TrackerConfig | None = None) -> None:
-        self.cfg = config or TrackerConfig()
+        self.cfg = config or TrackerConfig.default()
         self.reset()
 
     def reset(self) -> None:

@@ -112,7 +112,7 @@ class SyntheticBackend:
     ) -> None:
         cfg = scenario if isinstance(scenario, ScenarioConfig) else load_scenario(scenario)
         self.scenario = _binned(cfg, binning)
-        self.intruders = intruders or IntruderConfig(count=0)
+        self.intruders = intruders or IntruderConfig.default().replace(count=0)
         self.world = SyntheticWorld(self.scenario, rng=0)
         self.camera = self.world.camera
         g = self.scenario.gimbal

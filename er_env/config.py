@@ -1,8 +1,7 @@
-"""Environment configuration: frozen dataclasses loaded from ``configs/env/*.yaml``.
+"""Environment configuration: frozen dataclasses loaded from ``er_env/configs/*.yaml``.
 
-The defaults here equal ``configs/env/scan.yaml`` (a test keeps them in step).
-
-An env file either lists every key (``configs/env/scan.yaml``) or names a base with
+The defaults are ``er_env/configs/scan.yaml`` (``EnvConfig.default()``; the dataclasses
+carry none). An env file either lists every key (like ``scan.yaml``) or names a base with
 ``inherit: <name>`` and overrides a few keys (mappings merge recursively, lists are
 replaced), like the scenario files. An unknown or missing key fails with its dotted path
 (``scan.reward.breach: missing key``). Degrees and seconds appear only here; the env
@@ -13,18 +12,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Literal
 
-from er_core.config import load_named, packaged
+from er_core.config import Defaults, load_named, packaged
 
 ENV_CONFIG_DIR = packaged("er_env", "configs")
 """The shipped env configs (``er_env/configs/<name>.yaml``)."""
 
 
 @dataclass(frozen=True)
-class FieldConfig:
-    az_deg: tuple[float, float] = (-47.0, 47.0)  # field of regard, azimuth [deg]
-    el_deg: tuple[float, float] = (-2.0, 18.0)  # field of regard, elevation [deg]
-    cell_deg: float = 1.0  # polar memory (observation) cell [deg]
+class FieldConfig(Defaults):
+    DEFAULTS = ("er_env", "configs/scan.yaml", "field")
+
+    az_deg: tuple[float, float]  # field of regard, azimuth [deg]
+    el_deg: tuple[float, float]  # field of regard, elevation [deg]
+    cell_deg: float  # polar memory (observation) cell [deg]
 
     def __post_init__(self) -> None:
         if not (self.az_deg[0] < self.az_deg[1] <= self.az_deg[0] + 360):
@@ -50,13 +52,15 @@ class SectorConfig:
 
 
 @dataclass(frozen=True)
-class IntruderConfig:
-    count: int = 2  # drones spawned per episode, beyond detection range [-]
-    models: tuple[str, ...] = ("m30t", "mavic3")  # airframes, drawn uniformly
-    az_deg: tuple[float, float] = (-40.0, 40.0)  # spawn bearing, uniform [deg]
-    range_m: tuple[float, float] = (1800.0, 2300.0)  # spawn slant range, uniform [m]
-    alt_m: tuple[float, float] = (40.0, 150.0)  # height above the camera, uniform [m]
-    speed_m_s: tuple[float, float] = (15.0, 25.0)  # approach speed, uniform [m/s]
+class IntruderConfig(Defaults):
+    DEFAULTS = ("er_env", "configs/scan.yaml", "task.intruders")
+
+    count: int  # drones spawned per episode, beyond detection range [-]
+    models: tuple[str, ...]  # airframes, drawn uniformly
+    az_deg: tuple[float, float]  # spawn bearing, uniform [deg]
+    range_m: tuple[float, float]  # spawn slant range, uniform [m]
+    alt_m: tuple[float, float]  # height above the camera, uniform [m]
+    speed_m_s: tuple[float, float]  # approach speed, uniform [m/s]
 
     def __post_init__(self) -> None:
         if self.count < 0 or not self.models:
@@ -68,17 +72,15 @@ class IntruderConfig:
 
 
 @dataclass(frozen=True)
-class TaskConfig:
-    sectors: tuple[SectorConfig, ...] = (
-        SectorConfig("runway", (-10.0, 10.0), (0.0, 15.0), 1.0),
-        SectorConfig("west", (-45.0, -10.0), (0.0, 15.0), 0.5),
-        SectorConfig("east", (10.0, 45.0), (0.0, 15.0), 0.5),
-    )
-    watch_range_m: float = 1500.0  # a target in a sector and nearer than this is "watched" [m]
-    perimeter_m: float = 500.0  # crossing this range undetected is a breach [m]
-    match_deg: float = 0.5  # a confirmed track this close to a drone detects it [deg]
-    unsectored_priority: float = 0.25  # priority of a target outside every sector [-]
-    intruders: IntruderConfig = IntruderConfig()
+class TaskConfig(Defaults):
+    DEFAULTS = ("er_env", "configs/scan.yaml", "task")
+
+    sectors: tuple[SectorConfig, ...]
+    watch_range_m: float  # a target in a sector and nearer than this is "watched" [m]
+    perimeter_m: float  # crossing this range undetected is a breach [m]
+    match_deg: float  # a confirmed track this close to a drone detects it [deg]
+    unsectored_priority: float  # priority of a target outside every sector [-]
+    intruders: IntruderConfig
 
     def __post_init__(self) -> None:
         if not self.sectors:
@@ -91,64 +93,79 @@ class TaskConfig:
 
 
 @dataclass(frozen=True)
-class BackendConfig:
-    type: str = "synthetic"  # registry in er_env.backends.BACKENDS
-    scenario: str = "scan_site"  # configs/scenarios/<name>.yaml (synthetic backend)
-    binning: int = 0  # camera binning override: 0 = the scenario's; 4 = the -Fast variants
+class BackendConfig(Defaults):
+    DEFAULTS = ("er_env", "configs/scan.yaml", "backend")
+
+    type: Literal["synthetic", "replay", "gimbal"]  # er_env.backends.BACKENDS
+    scenario: str  # er_core/configs/scenarios/<name>.yaml (synthetic backend)
+    binning: int  # camera binning override: 0 = the scenario's; 4 = the -Fast variants
 
 
 @dataclass(frozen=True)
-class DetectorConfig:
-    pipeline: str = "default"  # configs/pipeline/<name>.yaml (its sage section)
-    cell_deg: float = 0.03  # SAGE fine cell at binning 1; scaled with the binning [deg]
-    threshold: float | None = 1.2  # per-window acceptance; None: the verifier's own [-]
-    freq_tol: float = 0.03  # confirmation: M hits' fundamentals agree to this fraction [-]
+class DetectorConfig(Defaults):
+    """The env's detector: a pipeline file with some of its keys overridden by dotted path
+    (``pipeline.threshold: 1.2``, ``sage.proposal.min_support: 20``); the env then sets
+    what it owns (window, field of regard, readout cell) and scales SAGE's fine cell with
+    the camera binning."""
+
+    DEFAULTS = ("er_env", "configs/scan.yaml", "detector")
+
+    pipeline: str  # er_core/configs/pipeline/<name>.yaml, or a YAML path of that layout
     # CHG-LISTA weights (er_core/chg/weights/<name> or a path); v0 pins v1, see docs/env.md
-    weights: str = "chg_lista_v1.npz"
+    weights: str
+    overrides: dict[str, Any]  # dotted key of the pipeline file -> value
 
 
 @dataclass(frozen=True)
-class ActionConfig:
-    type: str = "discrete_grid"  # continuous | discrete_grid | sector
-    mode: str = "absolute"  # continuous: absolute | relative
-    max_step_deg: float = 12.0  # continuous relative: the largest step per axis [deg]
-    dwell_steps: int = 3  # sector: windows per tile of the built-in sweep [-]
+class ActionConfig(Defaults):
+    DEFAULTS = ("er_env", "configs/scan.yaml", "action")
+
+    type: Literal["discrete_grid", "continuous", "sector"]  # er_env.actions.ACTIONS
+    mode: Literal["absolute", "relative"]  # continuous: absolute | relative
+    max_step_deg: float  # continuous relative: the largest step per axis [deg]
+    dwell_steps: int  # sector: windows per tile of the built-in sweep [-]
 
 
 @dataclass(frozen=True)
-class ObservationConfig:
-    type: str = "dict"  # dict | flat
-    top_k: int = 8  # rows of the candidate table [-]
-    since_cap_s: float = 30.0  # time-since-observed saturates here [s]
-    rate_scale: float = 2000.0  # events/s/cell mapped to 0.5 by x / (x + scale) [1/s]
-    confidence_tau_s: float = 2.0  # decay of the candidate-confidence channel [s]
-    max_freq_hz: float = 800.0  # frequency normalisation [Hz]
-    max_age_s: float = 10.0  # track age and dwell-channel normalisation [s]
+class ObservationConfig(Defaults):
+    DEFAULTS = ("er_env", "configs/scan.yaml", "observation")
+
+    type: Literal["dict", "flat"]  # er_env.observations.OBSERVATIONS
+    top_k: int  # rows of the candidate table [-]
+    since_cap_s: float  # time-since-observed saturates here [s]
+    rate_scale: float  # events/s/cell mapped to 0.5 by x / (x + scale) [1/s]
+    confidence_tau_s: float  # decay of the candidate-confidence channel [s]
+    max_freq_hz: float  # frequency normalisation [Hz]
+    max_age_s: float  # track age and dwell-channel normalisation [s]
 
 
 @dataclass(frozen=True)
-class RewardConfig:
-    type: str = "weighted"  # registry in er_env.rewards.REWARDS
-    first_detection: float = 1.0  # x priority x exp(-latency / latency_tau_s)
-    latency_tau_s: float = 30.0  # [s]
-    false_track: float = 0.2  # per false confirmed track
-    breach: float = 1.0  # x priority, per breach
-    slew: float = 0.0001  # per degree of commanded slew [1/deg]
+class RewardConfig(Defaults):
+    DEFAULTS = ("er_env", "configs/scan.yaml", "reward")
+
+    type: Literal["weighted"]  # er_env.rewards.REWARDS
+    first_detection: float  # x priority x exp(-latency / latency_tau_s)
+    latency_tau_s: float  # [s]
+    false_track: float  # per false confirmed track
+    breach: float  # x priority, per breach
+    slew: float  # per degree of commanded slew [1/deg]
 
 
 @dataclass(frozen=True)
-class EnvConfig:
-    name: str = "scan"
-    description: str = "two intruders approaching a site with three protected sectors, by day"
-    window_us: int = 100_000  # one step = one decision window [us]
-    max_episode_steps: int = 1200  # TimeLimit of the registered ids [steps]
-    field: FieldConfig = FieldConfig()
-    task: TaskConfig = TaskConfig()
-    backend: BackendConfig = BackendConfig()
-    detector: DetectorConfig = DetectorConfig()
-    action: ActionConfig = ActionConfig()
-    observation: ObservationConfig = ObservationConfig()
-    reward: RewardConfig = RewardConfig()
+class EnvConfig(Defaults):
+    DEFAULTS = ("er_env", "configs/scan.yaml", "")
+
+    name: str
+    description: str
+    window_us: int  # one step = one decision window [us]
+    max_episode_steps: int  # TimeLimit of the registered ids [steps]
+    field: FieldConfig
+    task: TaskConfig
+    backend: BackendConfig
+    detector: DetectorConfig
+    action: ActionConfig
+    observation: ObservationConfig
+    reward: RewardConfig
 
     def __post_init__(self) -> None:
         if self.window_us <= 0 or self.max_episode_steps <= 0:
@@ -156,5 +173,5 @@ class EnvConfig:
 
 
 def load_env_config(path_or_name: str | Path = "scan") -> EnvConfig:
-    """Load an env YAML (a path, or a name in ``configs/env``), ``inherit`` resolved."""
+    """Load an env YAML (a path, or a name in ``er_env/configs``), ``inherit`` resolved."""
     return load_named(EnvConfig, path_or_name, ENV_CONFIG_DIR, "env config")

@@ -13,9 +13,10 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from er_core.camera import CameraModel
 from er_core.chg import HarmonicVerifier
 from er_core.chg.verifier import default_weights_path
-from er_core.config import ConfigError, packaged
+from er_core.config import ConfigError, from_mapping, load_yaml, packaged, set_dotted
 from er_core.pipeline import Detection, EventRadar, PipelineConfig
 from er_core.sage import SageConfig
 from er_env.actions import ACTIONS, PointingRange
@@ -70,6 +71,35 @@ def shared_verifier(weights: str = "chg_lista_v1.npz") -> HarmonicVerifier:
     if not path.is_absolute() and path.parent == Path("."):
         path = default_weights_path().parent / path
     return HarmonicVerifier.pretrained(weights=path)
+
+
+def build_detector(cfg: EnvConfig, camera: CameraModel) -> EventRadar:
+    """The env's detector: the pipeline file ``cfg.detector.pipeline`` with the dotted
+    ``cfg.detector.overrides`` applied, then what the env owns (the decision window, the
+    field of regard and its readout cell), SAGE's fine cell scaled with the binning (it is
+    specified at the full 1280 px width), and the pinned CHG-LISTA weights."""
+    det = cfg.detector
+    path: Any = Path(det.pipeline)
+    if path.suffix not in (".yaml", ".yml"):
+        path = PIPELINE_DIR / f"{det.pipeline}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such pipeline config")
+    data = set_dotted(load_yaml(path), det.overrides, f"{cfg.name}.detector.overrides")
+    factor = max(1, round(_FULL_WIDTH / camera.width))
+    owned = {
+        "pipeline.window_us": cfg.window_us,
+        "sage.grid.cell_deg": data["sage"]["grid"]["cell_deg"] * factor,
+        "sage.grid.field_az_deg": list(cfg.field.az_deg),
+        "sage.grid.field_el_deg": list(cfg.field.el_deg),
+        "sage.grid.coarse_deg": cfg.field.cell_deg,
+    }
+    data = set_dotted(data, owned, f"{cfg.name}.detector")
+    return EventRadar(
+        camera,
+        from_mapping(PipelineConfig, data["pipeline"], f"{cfg.name}.detector.pipeline"),
+        sage=from_mapping(SageConfig, data["sage"], f"{cfg.name}.detector.sage"),
+        verifier=shared_verifier(det.weights),
+    )
 
 
 class ScanEnv(gym.Env):
@@ -146,7 +176,7 @@ class ScanEnv(gym.Env):
              observation="dict", binning=None, backend=None, **backend_kwargs)
     ```
 
-    * ``config``: an :class:`EnvConfig`, a name in ``configs/env`` or a YAML path.
+    * ``config``: an :class:`EnvConfig`, a name in ``er_env/configs`` or a YAML path.
     * ``backend``, ``detector``, ``action``, ``observation``, ``reward``: an instance to
       inject, or a ``type`` name overriding the config (``backend="replay"`` raises
       ``NotImplementedError`` until its issue is built).
@@ -215,7 +245,7 @@ class ScanEnv(gym.Env):
             else self._make_backend(cfg, backend_kwargs)
         )
         cam = self.backend.camera
-        self.detector = detector if detector is not None else self._make_detector(cfg, cam)
+        self.detector = detector if detector is not None else build_detector(cfg, cam)
         self.task = TaskBook(cfg.task)
         pointing = PointingRange.of(cfg.field, cam.hfov_rad, cam.vfov_rad)
         self.action = (
@@ -245,7 +275,7 @@ class ScanEnv(gym.Env):
     # ----------------------------------------------------------------- construction
     @classmethod
     def from_config(cls, path: str | Path, **kwargs: Any) -> ScanEnv:
-        """The env of a YAML file (``configs/env`` layout); kwargs as for the constructor."""
+        """The env of a YAML file (``er_env/configs`` layout); kwargs as for the constructor."""
         return cls(load_env_config(path), **kwargs)
 
     @staticmethod
@@ -258,36 +288,6 @@ class ScanEnv(gym.Env):
                 cfg.backend.scenario, intruders=cfg.task.intruders, binning=cfg.backend.binning
             )
         return make(**kwargs)
-
-    @staticmethod
-    def _make_detector(cfg: EnvConfig, camera) -> EventRadar:
-        path = PIPELINE_DIR / f"{cfg.detector.pipeline}.yaml"
-        if not path.is_file():
-            raise ConfigError(f"{path}: no such pipeline config")
-        sage = SageConfig.from_yaml(path)
-        factor = max(1, round(_FULL_WIDTH / camera.width))
-        grid = dataclasses.replace(
-            sage.grid,
-            cell_deg=cfg.detector.cell_deg * factor,
-            field_az_deg=cfg.field.az_deg,
-            field_el_deg=cfg.field.el_deg,
-            coarse_deg=cfg.field.cell_deg,
-        )
-        base = PipelineConfig()
-        pipe = dataclasses.replace(
-            base,
-            window_us=cfg.window_us,
-            threshold=cfg.detector.threshold,
-            tracker=dataclasses.replace(base.tracker, freq_tol=cfg.detector.freq_tol),
-            # v0's operating point was measured on per-window confidences
-            integration=dataclasses.replace(base.integration, windows=1),
-        )
-        return EventRadar(
-            camera,
-            pipe,
-            sage=dataclasses.replace(sage, grid=grid),
-            verifier=shared_verifier(cfg.detector.weights),
-        )
 
     # ----------------------------------------------------------------- episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -25,7 +25,7 @@ def _run_detector(args, adjust: Callable | None = None):
     from er_core.sage import SageConfig
 
     rec = read_recording(args.recording)
-    pipe, sage = PipelineConfig(), SageConfig()
+    pipe, sage = PipelineConfig.default(), SageConfig.default()
     if args.config:
         pipe = PipelineConfig.from_yaml(args.config)
         sage = SageConfig.from_yaml(args.config)

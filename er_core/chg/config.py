@@ -1,40 +1,43 @@
 """CHG-LISTA configuration: one frozen dataclass, loaded from the ``chg:`` YAML section.
 
-The defaults below equal ``configs/pipeline/default.yaml`` section ``chg`` (a test checks it).
+The defaults are section ``chg`` of ``er_core/configs/pipeline/default.yaml``
+(``ChgConfig.default()``; the dataclasses carry none).
 Units are in the field names; derived quantities (bin width, grid, FLOPs) are properties.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from er_core.config import from_mapping, load_section, packaged
+from er_core.config import Defaults, from_mapping, load_section, packaged
 
 DEFAULT_YAML = packaged("er_core", "configs", "pipeline", "default.yaml")
 
 
 @dataclass(frozen=True)
-class ChgTrainConfig:
+class ChgTrainConfig(Defaults):
     """Training hyper-parameters (synthetic + weak labels, see :mod:`er_core.chg.train`)."""
 
-    seed: int = 0
-    steps: int = 300
-    batch: int = 96
-    validate_every: int = 25
-    lr: float = 0.01
-    lr_dict: float = 0.0005
-    negative_fraction: float = 0.4
-    softmax_temperature: float = 0.25
-    lambda_det: float = 0.3
-    false_positive_rate: float = 0.01  # shipped thresholds: this FP rate on validation
-    neutral_harmonics: bool = False
-    lambda_data: float = 0.001
-    lambda_sparse: float = 0.01
-    label_tolerance_bins: int = 1
+    DEFAULTS = ("er_core", "configs/pipeline/default.yaml", "chg.train")
+
+    seed: int
+    steps: int
+    batch: int
+    validate_every: int
+    lr: float
+    lr_dict: float
+    negative_fraction: float
+    softmax_temperature: float
+    lambda_det: float
+    false_positive_rate: float  # shipped thresholds: this FP rate on validation
+    neutral_harmonics: bool
+    lambda_data: float
+    lambda_sparse: float
+    label_tolerance_bins: int
 
     def __post_init__(self) -> None:
         if self.steps < 1 or self.batch < 1:
@@ -47,40 +50,42 @@ REFERENCES = ("own", "dense")  # local-ratio references (ChgConfig.reference)
 
 
 @dataclass(frozen=True)
-class ChgConfig:
+class ChgConfig(Defaults):
     """All CHG-LISTA parameters (signal, dictionary, sketch, LISTA, scoring, decision)."""
 
-    window_us: int = 100_000  # default ROI window [us]
-    n_bins: int = 640  # N samples per window (156.25 us bins at 100 ms: Nyquist 3.2 kHz)
-    poly_degree: int = 1  # q: nuisance polynomial degree projected out
-    mad_eps: float = 1e-6  # added to the robust scale [counts]
-    min_events: int = 8  # fewer ROI events -> zero confidence
-    f_min_hz: float = 40.0  # lowest searched fundamental [Hz]
-    f_max_hz: float = 800.0  # highest searched fundamental [Hz]
-    f_step_hz: float = 4.0  # grid spacing [Hz] (100 ms resolves ~10 Hz)
-    harmonics: tuple[int, ...] = (1, 2, 3)  # H
-    harmonic_weight_power: float = 1.0  # w_h = h ** -power in the group score (1/h)
-    m_sketch: int = 400  # M rows of the sparse binary sketch Phi
-    sketch_ones_per_column: int = 1  # non-zeros per column of Phi (balanced rows)
-    sketch_seed: int = 0
-    n_layers: int = 6  # K unfolded LISTA layers
-    group_eps: float = 1e-6  # epsilon in the group shrinkage denominator
-    guard_bins: int = 5  # guard half-width around j excluded from the reference [bins]
-    reference_bins: int = 8  # reference bins on each side beyond the guard [bins]
-    score_eps: float = 0.5  # local-ratio floor in units of the white-noise reference level
+    DEFAULTS = ("er_core", "configs/pipeline/default.yaml", "chg")
+
+    window_us: int  # default ROI window [us]
+    n_bins: int  # N samples per window (156.25 us bins at 100 ms: Nyquist 3.2 kHz)
+    poly_degree: int  # q: nuisance polynomial degree projected out
+    mad_eps: float  # added to the robust scale [counts]
+    min_events: int  # fewer ROI events -> zero confidence
+    f_min_hz: float  # lowest searched fundamental [Hz]
+    f_max_hz: float  # highest searched fundamental [Hz]
+    f_step_hz: float  # grid spacing [Hz] (100 ms resolves ~10 Hz)
+    harmonics: tuple[int, ...]  # H
+    harmonic_weight_power: float  # w_h = h ** -power in the group score (1/h)
+    m_sketch: int  # M rows of the sparse binary sketch Phi
+    sketch_ones_per_column: int  # non-zeros per column of Phi (balanced rows)
+    sketch_seed: int
+    n_layers: int  # K unfolded LISTA layers
+    group_eps: float  # epsilon in the group shrinkage denominator
+    guard_bins: int  # guard half-width around j excluded from the reference [bins]
+    reference_bins: int  # reference bins on each side beyond the guard [bins]
+    score_eps: float  # local-ratio floor in units of the white-noise reference level
     # reference bins of the local ratio: "own" = the recovered group spectrum r itself,
     # "dense" = the Hann-DFT spectrum d (v1 weights; see er_core/chg/scoring.py)
-    reference: str = "own"
-    octave_ratio: float = 0.2  # odd-line evidence needed to report f* / 2 (scoring.py)
-    third_ratio: float = 0.4  # non-multiple-line evidence needed to report f* / 3
-    octave_snr: float = 2.0  # contrary lines must also exceed this x the noise level
-    octave_line_ratio: float = 1.3  # and f* / m must be a dense line (its d local ratio)
-    mains_hz: tuple[float, ...] = (100.0, 120.0)  # mains flicker fundamentals (non-rotor)
-    mains_tol_hz: float = 2.0  # |f - mains| within this -> confidence x mains_gain [Hz]
-    mains_gain: float = 0.0  # confidence factor of a mains-locked fundamental
-    threshold: float = 2.0  # uncalibrated decision threshold (rotor-like if >=): ~p97 of
+    reference: str
+    octave_ratio: float  # odd-line evidence needed to report f* / 2 (scoring.py)
+    third_ratio: float  # non-multiple-line evidence needed to report f* / 3
+    octave_snr: float  # contrary lines must also exceed this x the noise level
+    octave_line_ratio: float  # and f* / m must be a dense line (its d local ratio)
+    mains_hz: tuple[float, ...]  # mains flicker fundamentals (non-rotor)
+    mains_tol_hz: float  # |f - mains| within this -> confidence x mains_gain [Hz]
+    mains_gain: float  # confidence factor of a mains-locked fundamental
+    threshold: float  # uncalibrated decision threshold (rotor-like if >=): ~p97 of
     # white Poisson noise windows under the own reference (shipped weights carry their own)
-    train: ChgTrainConfig = field(default_factory=ChgTrainConfig)
+    train: ChgTrainConfig
 
     def __post_init__(self) -> None:
         if self.window_us <= 0:

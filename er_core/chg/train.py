@@ -440,7 +440,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    cfg = load_config(args.config) if args.config else ChgConfig()
+    cfg = load_config(args.config) if args.config else ChgConfig.default()
     if args.steps is not None:
         cfg = cfg.replace(
             train=cfg.train.__class__(**{**to_mapping(cfg.train), "steps": args.steps})

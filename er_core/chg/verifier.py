@@ -71,7 +71,7 @@ def make_scorer(name: str, cfg: ChgConfig | None = None, model: ChgLista | None 
     """
     if name not in SCORERS:
         raise ValueError(f"unknown scorer {name!r} (valid: {', '.join(SCORERS)})")
-    return SCORERS[name](cfg or ChgConfig(), model)
+    return SCORERS[name](cfg or ChgConfig.default(), model)
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ class HarmonicVerifier:
         thresholds: dict[str, float] | None = None,
     ) -> None:
         self.scorer_name = scorer
-        self.config = config or (model.cfg if model is not None else ChgConfig())
+        self.config = config or (model.cfg if model is not None else ChgConfig.default())
         self._model = model
         self._scorers: dict[int, Scorer] = {
             self.config.window_us: make_scorer(scorer, self.config, model)

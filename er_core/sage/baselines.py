@@ -32,7 +32,7 @@ class _Stateless:
 
     def __init__(self, camera: CameraModel, config: SageConfig | None = None) -> None:
         self.camera = camera
-        self.cfg = config or SageConfig()
+        self.cfg = config or SageConfig.default()
         self.t_us: int | None = None
 
     def reset(self) -> None:

@@ -70,7 +70,7 @@ class HotPixelMap:
 
     def __init__(self, width: int, height: int, config: HotPixelConfig | None = None) -> None:
         self.width, self.height = width, height
-        self.cfg = config or HotPixelConfig()
+        self.cfg = config or HotPixelConfig.default()
         self.score = np.zeros(width * height, np.float32)  # (H*W,) EMA of the spike indicator
         self.mask = np.zeros(width * height, bool)  # (H*W,) hot pixels
         self._counts = np.zeros(width * height, np.int32)  # scratch, all zero between calls

@@ -152,12 +152,12 @@ class SceneMemory:
 
     Args:
         camera: the calibrated camera.
-        config: SAGE parameters (defaults: ``configs/pipeline/default.yaml``).
+        config: SAGE parameters (default: ``SageConfig.default()``, the packaged YAML).
     """
 
     def __init__(self, camera: CameraModel, config: SageConfig | None = None) -> None:
         self.camera = camera
-        self.cfg = config or SageConfig()
+        self.cfg = config or SageConfig.default()
         g = self.cfg.grid
         az = tuple(math.radians(a) for a in g.field_az_deg)
         el = tuple(math.radians(e) for e in g.field_el_deg)

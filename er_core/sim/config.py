@@ -1,6 +1,9 @@
 """Scenario configuration of the synthetic world: frozen dataclasses loaded from YAML.
 
-A scenario file either lists every key (``configs/scenarios/default.yaml``) or names a base
+The defaults are ``er_core/configs/scenarios/default.yaml`` (``ScenarioConfig.default()``;
+the section dataclasses carry none; list items such as targets keep field defaults, as no
+file has a section for them). A scenario file either lists every key (``default.yaml``) or
+names a base
 with ``inherit: <name>`` and overrides a few keys (mappings merge recursively, lists are
 replaced). The merged mapping goes through :func:`er_core.config.from_mapping`, so an unknown
 or missing key fails with its dotted path (``default.sensor.ba_rate_hz: missing key``).
@@ -13,16 +16,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from er_core.config import load_named, packaged
+from er_core.config import Defaults, load_named, packaged
 
 SCENARIO_DIR = packaged("er_core", "configs", "scenarios")
 """The shipped scenarios (``er_core/configs/scenarios/<name>.yaml``)."""
 
 
 @dataclass(frozen=True)
-class CameraSection:
-    focal_mm: float = 30.0  # lens focal length [mm] (EVK4 HD, 4.86 um pixels)
-    binning: int = 1  # 1: 1280x720; 2: 640x360 with the same field of view
+class CameraSection(Defaults):
+    DEFAULTS = ("er_core", "configs/scenarios/default.yaml", "camera")
+
+    focal_mm: float  # lens focal length [mm] (EVK4 HD, 4.86 um pixels)
+    binning: int  # 1: 1280x720; 2: 640x360 with the same field of view
 
     def __post_init__(self) -> None:
         if self.focal_mm <= 0 or self.binning not in (1, 2, 4):
@@ -30,22 +35,24 @@ class CameraSection:
 
 
 @dataclass(frozen=True)
-class SensorConfig:
-    contrast_on: float = 0.25  # mean ON threshold [log_e]
-    contrast_off: float = 0.25  # mean OFF threshold [log_e]
-    contrast_sigma: float = 0.03  # per-pixel threshold spread (fixed pattern) [log_e]
-    refractory_us: int = 100  # dead time after an event [us]
-    ba_rate_hz: float = 0.1  # median background activity per pixel (day) [Hz]
-    ba_spread_decades: float = 0.2  # log-normal spread of the per-pixel BA rate [decades]
-    ba_on_fraction: float = 0.6  # ON share of BA events [0..1]
-    hot_pixel_fraction: float = 0.0002  # share of pixels that are hot [0..1]
-    hot_rate_hz: float = 100.0  # median hot-pixel rate [Hz]
-    hot_spread_decades: float = 0.5  # log-normal spread of hot-pixel rates [decades]
-    psf_sigma_px: float = 0.6  # optical blur (Gaussian sigma) [px]
-    jitter_us: float = 30.0  # timestamp jitter of signal events (day) [us]
-    rate_limit_ev_s: float = 0.0  # event-rate controller cap; 0 = off [events/s]
-    rate_limit_slice_us: int = 1000  # the controller's time slice [us]
-    fpn_seed: int = 7  # fixed-pattern seed: thresholds and hot pixels belong to the sensor
+class SensorConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/scenarios/default.yaml", "sensor")
+
+    contrast_on: float  # mean ON threshold [log_e]
+    contrast_off: float  # mean OFF threshold [log_e]
+    contrast_sigma: float  # per-pixel threshold spread (fixed pattern) [log_e]
+    refractory_us: int  # dead time after an event [us]
+    ba_rate_hz: float  # median background activity per pixel (day) [Hz]
+    ba_spread_decades: float  # log-normal spread of the per-pixel BA rate [decades]
+    ba_on_fraction: float  # ON share of BA events [0..1]
+    hot_pixel_fraction: float  # share of pixels that are hot [0..1]
+    hot_rate_hz: float  # median hot-pixel rate [Hz]
+    hot_spread_decades: float  # log-normal spread of hot-pixel rates [decades]
+    psf_sigma_px: float  # optical blur (Gaussian sigma) [px]
+    jitter_us: float  # timestamp jitter of signal events (day) [us]
+    rate_limit_ev_s: float  # event-rate controller cap; 0 = off [events/s]
+    rate_limit_slice_us: int  # the controller's time slice [us]
+    fpn_seed: int  # fixed-pattern seed: thresholds and hot pixels belong to the sensor
 
     def __post_init__(self) -> None:
         if min(self.contrast_on, self.contrast_off) <= 0.02 or self.contrast_sigma < 0:
@@ -59,18 +66,20 @@ class SensorConfig:
 
 
 @dataclass(frozen=True)
-class GimbalConfig:
-    yaw_limits_deg: tuple[float, float] = (-170.0, 170.0)  # joint limits [deg]
-    pitch_limits_deg: tuple[float, float] = (-20.0, 60.0)  # joint limits [deg]
-    max_rate_deg_s: float = 180.0  # slew rate limit [deg/s]
-    max_accel_deg_s2: float = 720.0  # acceleration limit [deg/s^2]
-    settle_hz: float = 25.0  # natural frequency of the settling response [Hz]
-    settle_damping: float = 0.7  # damping ratio of the settling response [-]
-    encoder_noise_urad: float = 15.0  # feedback noise (1 sigma) [urad]
-    encoder_bits: int = 20  # encoder resolution per turn [bits]
-    feedback_hz: float = 1000.0  # pose feedback rate [Hz]
-    initial_yaw_deg: float = 0.0  # start attitude [deg]
-    initial_pitch_deg: float = 1.0  # start attitude [deg]
+class GimbalConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/scenarios/default.yaml", "gimbal")
+
+    yaw_limits_deg: tuple[float, float]  # joint limits [deg]
+    pitch_limits_deg: tuple[float, float]  # joint limits [deg]
+    max_rate_deg_s: float  # slew rate limit [deg/s]
+    max_accel_deg_s2: float  # acceleration limit [deg/s^2]
+    settle_hz: float  # natural frequency of the settling response [Hz]
+    settle_damping: float  # damping ratio of the settling response [-]
+    encoder_noise_urad: float  # feedback noise (1 sigma) [urad]
+    encoder_bits: int  # encoder resolution per turn [bits]
+    feedback_hz: float  # pose feedback rate [Hz]
+    initial_yaw_deg: float  # start attitude [deg]
+    initial_pitch_deg: float  # start attitude [deg]
 
     def __post_init__(self) -> None:
         if self.max_rate_deg_s <= 0 or self.max_accel_deg_s2 <= 0 or self.settle_hz <= 0:
@@ -84,24 +93,26 @@ class GimbalConfig:
 
 
 @dataclass(frozen=True)
-class SceneConfig:
-    layout_seed: int = 3  # the site is fixed: its own seed, not the episode's
-    field_az_deg: tuple[float, float] = (-45.0, 45.0)  # azimuth span of the site [deg]
-    horizon_el_deg: float = -0.3  # mean horizon elevation [deg]
-    horizon_relief_deg: float = 0.25  # terrain undulation amplitude [deg]
-    horizon_contrast: float = 0.9  # log(sky / ground) [log_e]
-    n_buildings: int = 18  # buildings on the horizon [-]
-    building_height_deg: tuple[float, float] = (0.1, 0.8)  # [deg]
-    building_width_deg: tuple[float, float] = (0.2, 1.5)  # [deg]
-    building_contrast: tuple[float, float] = (0.3, 1.2)  # against the sky [log_e]
-    n_trees: int = 30  # tree crowns (foliage texture) [-]
-    tree_size_deg: tuple[float, float] = (0.15, 0.6)  # crown diameter [deg]
-    n_masts: int = 3  # thin lattice masts [-]
-    n_clouds: int = 6  # soft cloud outlines [-]
-    cloud_contrast: float = 0.08  # [log_e]
-    cloud_blur_px: float = 6.0  # soft edge width (sigma) [px]
-    cloud_drift_deg_s: float = 0.05  # drift in azimuth [deg/s]
-    sky_gradient_per_deg: float = 0.03  # sky log-brightness gradient in elevation [1/deg]
+class SceneConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/scenarios/default.yaml", "scene")
+
+    layout_seed: int  # the site is fixed: its own seed, not the episode's
+    field_az_deg: tuple[float, float]  # azimuth span of the site [deg]
+    horizon_el_deg: float  # mean horizon elevation [deg]
+    horizon_relief_deg: float  # terrain undulation amplitude [deg]
+    horizon_contrast: float  # log(sky / ground) [log_e]
+    n_buildings: int  # buildings on the horizon [-]
+    building_height_deg: tuple[float, float]  # [deg]
+    building_width_deg: tuple[float, float]  # [deg]
+    building_contrast: tuple[float, float]  # against the sky [log_e]
+    n_trees: int  # tree crowns (foliage texture) [-]
+    tree_size_deg: tuple[float, float]  # crown diameter [deg]
+    n_masts: int  # thin lattice masts [-]
+    n_clouds: int  # soft cloud outlines [-]
+    cloud_contrast: float  # [log_e]
+    cloud_blur_px: float  # soft edge width (sigma) [px]
+    cloud_drift_deg_s: float  # drift in azimuth [deg/s]
+    sky_gradient_per_deg: float  # sky log-brightness gradient in elevation [1/deg]
 
     def __post_init__(self) -> None:
         if not self.field_az_deg[0] < self.field_az_deg[1]:
@@ -111,13 +122,15 @@ class SceneConfig:
 
 
 @dataclass(frozen=True)
-class ScanConfig:
-    pattern: Literal["sweep", "raster", "stare"] = "sweep"  # the CLI's scan policy
-    az_range_deg: tuple[float, float] = (-15.0, 15.0)  # sweep / raster span [deg]
-    el_deg: tuple[float, ...] = (1.5,)  # raster rows (the sweep uses the first) [deg]
-    rate_deg_s: float = 60.0  # sweep rate [deg/s]
-    step_deg: float = 8.0  # raster step between dwells [deg]
-    dwell_ms: float = 300.0  # raster dwell [ms]
+class ScanConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/scenarios/default.yaml", "scan")
+
+    pattern: Literal["sweep", "raster", "stare"]  # the CLI's scan policy
+    az_range_deg: tuple[float, float]  # sweep / raster span [deg]
+    el_deg: tuple[float, ...]  # raster rows (the sweep uses the first) [deg]
+    rate_deg_s: float  # sweep rate [deg/s]
+    step_deg: float  # raster step between dwells [deg]
+    dwell_ms: float  # raster dwell [ms]
 
     def __post_init__(self) -> None:
         if not self.az_range_deg[0] <= self.az_range_deg[1] or not self.el_deg:
@@ -149,14 +162,16 @@ class TargetConfig:
 
 
 @dataclass(frozen=True)
-class RandomTargetsConfig:
-    count: int = 0  # targets drawn at every reset from the episode seed [-]
-    range_m: tuple[float, float] = (500.0, 2500.0)  # uniform [m]
-    az_deg: tuple[float, float] = (-20.0, 20.0)  # uniform [deg]
-    alt_m: tuple[float, float] = (30.0, 200.0)  # uniform [m]
-    speed_m_s: tuple[float, float] = (3.0, 15.0)  # uniform, for moving states [m/s]
-    models: tuple[str, ...] = ("m30t", "mavic3")  # drawn uniformly
-    states: tuple[str, ...] = ("hover", "approach", "translate", "spin")  # drawn uniformly
+class RandomTargetsConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/scenarios/default.yaml", "random_targets")
+
+    count: int  # targets drawn at every reset from the episode seed [-]
+    range_m: tuple[float, float]  # uniform [m]
+    az_deg: tuple[float, float]  # uniform [deg]
+    alt_m: tuple[float, float]  # uniform [m]
+    speed_m_s: tuple[float, float]  # uniform, for moving states [m/s]
+    models: tuple[str, ...]  # drawn uniformly
+    states: tuple[str, ...]  # drawn uniformly
 
     def __post_init__(self) -> None:
         if self.count < 0 or not self.models or not self.states:
@@ -176,38 +191,42 @@ class DistractorConfig:
 
 
 @dataclass(frozen=True)
-class InsectConfig:
-    rate_hz: float = 0.0  # fly-bys per second [1/s]
-    size_px: tuple[float, float] = (20.0, 80.0)  # defocused blob diameter [px]
-    speed_px_s: tuple[float, float] = (1500.0, 6000.0)  # image speed [px/s]
-    contrast: float = -0.15  # defocused, so weak [-]
-    wingbeat_hz: tuple[float, float] = (150.0, 400.0)  # [Hz]
+class InsectConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/scenarios/default.yaml", "insects")
+
+    rate_hz: float  # fly-bys per second [1/s]
+    size_px: tuple[float, float]  # defocused blob diameter [px]
+    speed_px_s: tuple[float, float]  # image speed [px/s]
+    contrast: float  # defocused, so weak [-]
+    wingbeat_hz: tuple[float, float]  # [Hz]
 
 
 @dataclass(frozen=True)
-class ScenarioConfig:
-    name: str = "default"
-    description: str = ""
-    lighting: Literal["day", "dusk", "night"] = "day"  # presets in sensor.LIGHTING
-    visibility_m: float = 15000.0  # meteorological visibility (contrast attenuation) [m]
+class ScenarioConfig(Defaults):
+    DEFAULTS = ("er_core", "configs/scenarios/default.yaml", "")
+
+    name: str
+    description: str
+    lighting: Literal["day", "dusk", "night"]  # presets in sensor.LIGHTING
+    visibility_m: float  # meteorological visibility (contrast attenuation) [m]
     # x the propeller model's events per blade pass (er_core.sim.movers): its one factor no
     # public recording calibrates (bench/yield_sensitivity.py measures what it moves)
-    propeller_gain: float = 1.0
-    window_us: int = 100_000  # ground-truth / step window [us]
-    substep_us: int = 1000  # finest linearisation step while the camera moves [us]
+    propeller_gain: float
+    window_us: int  # ground-truth / step window [us]
+    substep_us: int  # finest linearisation step while the camera moves [us]
     # times of the sky's events while the camera pitches: "independent" of the row;
     # "sweep" (the env's v0 ids) ties them to the row, so every sky patch fires at a fixed
     # phase of each linear sub-step: a comb at the sub-step rate (bench/clutter_spectrum.py)
-    sky_timing: Literal["independent", "sweep"] = "independent"
-    camera: CameraSection = CameraSection()
-    sensor: SensorConfig = SensorConfig()
-    gimbal: GimbalConfig = GimbalConfig()
-    scene: SceneConfig = SceneConfig()
-    scan: ScanConfig = ScanConfig()
-    targets: tuple[TargetConfig, ...] = (TargetConfig(),)
-    random_targets: RandomTargetsConfig = RandomTargetsConfig()
-    distractors: tuple[DistractorConfig, ...] = ()
-    insects: InsectConfig = InsectConfig()
+    sky_timing: Literal["independent", "sweep"]
+    camera: CameraSection
+    sensor: SensorConfig
+    gimbal: GimbalConfig
+    scene: SceneConfig
+    scan: ScanConfig
+    targets: tuple[TargetConfig, ...]
+    random_targets: RandomTargetsConfig
+    distractors: tuple[DistractorConfig, ...]
+    insects: InsectConfig
 
     def __post_init__(self) -> None:
         if self.window_us <= 0 or self.substep_us <= 0 or self.window_us % self.substep_us:
@@ -222,6 +241,6 @@ class ScenarioConfig:
 
 
 def load_scenario(path_or_name: str | Path = "default") -> ScenarioConfig:
-    """Load a scenario YAML (a path, or a name in ``configs/scenarios``), ``inherit``
+    """Load a scenario YAML (a path, or a name in ``er_core/configs/scenarios``), ``inherit``
     chain resolved."""
     return load_named(ScenarioConfig, path_or_name, SCENARIO_DIR, "scenario")

@@ -33,14 +33,15 @@ backend:
   binning: 0                   # 0 = the scenario's camera; 4 = 320x180 (-Fast ids)
 
 detector:
-  pipeline: default            # configs/pipeline/<name>.yaml (sage section)
-  cell_deg: 0.03               # SAGE fine cell at 1280x720, scaled with binning [deg]
-  threshold: 1.2               # per-window acceptance (the verifier's single-window 1 % FPR
-                               # point is 3.62); a track is confirmed by 3 of 5 windows inside
-                               # a 0.15 deg gate whose fundamentals agree to freq_tol, which
-                               # keeps false tracks rare at 1.2 (see docs/env.md) [-]
-  freq_tol: 0.03               # relative agreement of the confirming hits' frequencies [-]
+  pipeline: default            # er_core/configs/pipeline/<name>.yaml (or a path)
   weights: chg_lista_v1.npz    # CHG-LISTA weights v1 (v2's operating point confirms 4/12 drones, see docs/env.md)
+  overrides:                   # keys of the pipeline file, by dotted path
+    # per-window acceptance (the verifier's single-window 1 % FPR point is 3.62); a track
+    # is confirmed by 3 of 5 windows inside a 0.15 deg gate whose fundamentals agree to
+    # pipeline.tracker.freq_tol (0.03), which keeps false tracks rare at 1.2 (docs/env.md)
+    pipeline.threshold: 1.2
+    # v0's operating point was measured on per-window confidences (no evidence pooling)
+    pipeline.integration.windows: 1
 
 action:
   type: discrete_grid          # discrete_grid | continuous | sector

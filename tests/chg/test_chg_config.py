@@ -1,22 +1,17 @@
-"""ChgConfig: YAML section equals the dataclass defaults; validation messages."""
+"""ChgConfig: validation messages and the default geometry."""
 
 from pathlib import Path
 
 import pytest
 
-from er_core.chg.config import ChgConfig, load_config
-from er_core.config import ConfigError, from_mapping, load_section, to_mapping
+from er_core.chg.config import ChgConfig
+from er_core.config import ConfigError, from_mapping, to_mapping
 
 YAML = Path(__file__).resolve().parents[2] / "er_core" / "configs" / "pipeline" / "default.yaml"
 
 
-def test_yaml_section_equals_defaults():
-    assert load_section(ChgConfig, YAML, "chg") == ChgConfig()
-    assert load_config() == ChgConfig()
-
-
 def test_unknown_key_names_dotted_path():
-    data = to_mapping(ChgConfig())
+    data = to_mapping(ChgConfig.default())
     data["train"]["stepz"] = 3
     with pytest.raises(ConfigError, match=r"chg\.train\.stepz: unknown key"):
         from_mapping(ChgConfig, data, "chg")
@@ -24,11 +19,11 @@ def test_unknown_key_names_dotted_path():
 
 def test_nyquist_guard():
     with pytest.raises(ValueError, match=r"highest harmonic 2400 Hz must stay below 0.9 x Nyquist"):
-        ChgConfig(n_bins=480)
+        ChgConfig.default().replace(n_bins=480)
 
 
 def test_default_geometry_and_flops():
-    cfg = ChgConfig()
+    cfg = ChgConfig.default()
     assert (cfg.n_bins, cfg.m_sketch, cfg.n_layers, cfg.f_step_hz) == (640, 400, 6, 4.0)
     assert cfg.freqs_hz[0] == 40.0 and cfg.freqs_hz[-1] == 800.0
     assert cfg.n_freqs == 191 and cfg.n_atoms == cfg.n_freqs * 6
@@ -41,4 +36,4 @@ def test_default_geometry_and_flops():
 
 def test_score_eps_must_be_positive():
     with pytest.raises(ValueError, match=r"self.score_eps=0.0 must be > 0"):
-        ChgConfig(score_eps=0.0)
+        ChgConfig.default().replace(score_eps=0.0)

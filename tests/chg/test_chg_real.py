@@ -100,7 +100,7 @@ def test_beacon_3125hz_with_custom_grid():
     from er_core.chg.config import ChgConfig
 
     # 3 x 4 kHz needs fs > 26.7 kHz: 20 ms in 1000 bins gives 50 kHz
-    cfg = ChgConfig(
+    cfg = ChgConfig.default().replace(
         window_us=20_000,
         n_bins=1000,
         m_sketch=500,

@@ -61,11 +61,13 @@ def test_lista_numpy_reference_equals_torch_module():
 
 
 def test_readout_numpy_equals_torch():
-    model = ChgLista(ChgConfig())
+    model = ChgLista(ChgConfig.default())
     tab = model.tables
     rng = np.random.default_rng(5)
     b = 6
-    x = rng.normal(size=(b, ChgConfig().n_atoms)) * (rng.random((b, ChgConfig().n_atoms)) > 0.97)
+    x = rng.normal(size=(b, ChgConfig.default().n_atoms)) * (
+        rng.random((b, ChgConfig.default().n_atoms)) > 0.97
+    )
     x[0] = 0.0  # a row without evidence
     z = rng.normal(size=(b, N_BINS))
     lines = line_energies_np(x, tab)
@@ -112,7 +114,7 @@ def test_local_ratio_reference_is_the_recovered_spectrum_or_the_dense_one():
 
     from er_core.chg.scoring import Readout, local_ratio_np
 
-    model = ChgLista(ChgConfig())
+    model = ChgLista(ChgConfig.default())
     tab = model.tables
     assert tab.own_reference
     f = tab.freqs_hz.size
@@ -135,7 +137,7 @@ def test_weights_v1_keep_their_dense_read_out_and_v2_recalibrates_the_same_layer
     from er_core.chg.config import config_from_mapping
     from er_core.config import to_mapping
 
-    legacy = {k: v for k, v in to_mapping(ChgConfig()).items() if k != "reference"}
+    legacy = {k: v for k, v in to_mapping(ChgConfig.default()).items() if k != "reference"}
     assert config_from_mapping(legacy).reference == "dense"
     weights = default_weights_path()
     v1, _ = ChgLista.load(weights.parent / "chg_lista_v1.npz")

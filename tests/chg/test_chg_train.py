@@ -62,7 +62,7 @@ def test_target_mask_marks_label_bins():
 
 
 def test_loss_is_finite_and_backpropagates():
-    cfg = ChgConfig()
+    cfg = ChgConfig.default()
     model = ChgLista(cfg)
     rng = np.random.default_rng(1)
     counts = rng.poisson(2.0, size=(4, cfg.n_bins)).astype(np.float32)
@@ -104,7 +104,7 @@ def test_neutral_mask_marks_octave_and_subharmonics():
 
 
 def test_save_load_roundtrip(tmp_path):
-    cfg = ChgConfig()
+    cfg = ChgConfig.default()
     model = ChgLista(cfg)
     with torch.no_grad():
         model.theta_raw += 0.3

@@ -204,7 +204,7 @@ def test_readout_reports_the_fundamental_of_the_recovered_lines():
     from er_core.chg import ChgConfig
     from er_core.chg.lista import ChgLista
 
-    model = ChgLista(ChgConfig())
+    model = ChgLista(ChgConfig.default())
     tab, ro = model.tables, model.readout
     n_f = tab.freqs_hz.size
 

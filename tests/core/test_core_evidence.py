@@ -42,7 +42,7 @@ def test_suffix_lengths_are_dyadic_and_end_at_the_pool_size():
 
 
 def test_one_window_leaves_the_confidences_unchanged(verifier):
-    mem = EvidenceMemory(verifier, IntegrationConfig(windows=1), WINDOW)
+    mem = EvidenceMemory(verifier, IntegrationConfig.default().replace(windows=1), WINDOW)
     assert mem.null is None
     rng = np.random.default_rng(0)
     spec, conf = window_of(verifier, [pulse_train(rng), pulse_train(rng)])
@@ -55,7 +55,7 @@ def test_one_window_leaves_the_confidences_unchanged(verifier):
 def test_pooled_white_noise_keeps_the_single_window_false_alarm_rate(verifier):
     """The mapping is a calibration: m pooled white-noise windows exceed the single-window
     null's 99th percentile about as often as one window does (1 %)."""
-    cfg = IntegrationConfig(windows=4)
+    cfg = IntegrationConfig.default().replace(windows=4)
     null = evidence_null(verifier, WINDOW, cfg)
     p99 = float(np.quantile(null.conf, 0.99))
     rng = np.random.default_rng(123)  # not the calibration's seed
@@ -70,7 +70,7 @@ def test_pooled_white_noise_keeps_the_single_window_false_alarm_rate(verifier):
 
 def test_a_weak_rotor_at_one_bearing_gains_confidence_window_by_window(verifier):
     rng = np.random.default_rng(5)
-    mem = EvidenceMemory(verifier, IntegrationConfig(windows=8), WINDOW)
+    mem = EvidenceMemory(verifier, IntegrationConfig.default().replace(windows=8), WINDOW)
     singles, pooled = [], []
     for k in range(8):
         spec, conf = window_of(verifier, [pulse_train(rng)])
@@ -88,7 +88,9 @@ def test_a_weak_rotor_at_one_bearing_gains_confidence_window_by_window(verifier)
 
 def test_trains_at_distinct_bearings_are_not_pooled(verifier):
     rng = np.random.default_rng(5)
-    mem = EvidenceMemory(verifier, IntegrationConfig(windows=8, gate_deg=0.1), WINDOW)
+    mem = EvidenceMemory(
+        verifier, IntegrationConfig.default().replace(windows=8, gate_deg=0.1), WINDOW
+    )
     for k in range(6):
         spec, conf = window_of(verifier, [pulse_train(rng)])
         az = np.array([math.radians(0.5 * k)])  # a new bearing every window
@@ -99,7 +101,7 @@ def test_trains_at_distinct_bearings_are_not_pooled(verifier):
 
 def test_a_second_support_of_one_target_is_not_counted_twice(verifier):
     rng = np.random.default_rng(7)
-    mem = EvidenceMemory(verifier, IntegrationConfig(windows=8), WINDOW)
+    mem = EvidenceMemory(verifier, IntegrationConfig.default().replace(windows=8), WINDOW)
     bearing = np.zeros(2)
     for k in range(4):
         spec, conf = window_of(verifier, [pulse_train(rng), pulse_train(rng)])
@@ -111,7 +113,7 @@ def test_a_second_support_of_one_target_is_not_counted_twice(verifier):
 
 def test_cells_expire_after_the_hold_time(verifier):
     rng = np.random.default_rng(9)
-    cfg = IntegrationConfig(windows=4, hold_us=300_000)
+    cfg = IntegrationConfig.default().replace(windows=4, hold_us=300_000)
     mem = EvidenceMemory(verifier, cfg, WINDOW)
     spec, conf = window_of(verifier, [pulse_train(rng)])
     mem.update(0, np.zeros(1), np.zeros(1), spec, conf)
@@ -123,14 +125,18 @@ def test_cells_expire_after_the_hold_time(verifier):
 
 def test_a_scorer_without_a_spectrum_cannot_be_pooled():
     with pytest.raises(ValueError, match="'count' has no spectrum to pool"):
-        EvidenceMemory(HarmonicVerifier.pretrained(scorer="count"), IntegrationConfig(), WINDOW)
+        EvidenceMemory(
+            HarmonicVerifier.pretrained(scorer="count"), IntegrationConfig.default(), WINDOW
+        )
     # a sparse spectrum (OMP: 3 groups, white-noise median 0) pools on its mean level
-    cs = EvidenceMemory(HarmonicVerifier.pretrained(scorer="cs"), IntegrationConfig(), WINDOW)
+    cs = EvidenceMemory(
+        HarmonicVerifier.pretrained(scorer="cs"), IntegrationConfig.default(), WINDOW
+    )
     assert cs.null.floor > 0
 
 
 def test_integration_config_is_checked():
     with pytest.raises(ValueError, match=r"integration\.windows=0"):
-        IntegrationConfig(windows=0)
+        IntegrationConfig.default().replace(windows=0)
     with pytest.raises(ValueError, match="gate_deg"):
-        IntegrationConfig(gate_deg=0.0)
+        IntegrationConfig.default().replace(gate_deg=0.0)

@@ -21,7 +21,7 @@ def test_angular_distance_closed_form():
 
 
 def test_m_of_n_confirmation_time_and_ids():
-    tr = Tracker(TrackerConfig(confirm_m=3, confirm_n=5, gate_deg=0.15))
+    tr = Tracker(TrackerConfig.default().replace(confirm_m=3, confirm_n=5, gate_deg=0.15))
     seq = [[det(1.0)], [], [det(1.05)], [det(1.1)], [det(1.12)]]
     confirmed_at = []
     for k, dets in enumerate(seq):
@@ -34,14 +34,16 @@ def test_m_of_n_confirmation_time_and_ids():
 
 
 def test_bearing_jumps_beyond_the_gate_start_new_tracks():
-    tr = Tracker(TrackerConfig(confirm_m=2, confirm_n=3, gate_deg=0.1))
+    tr = Tracker(TrackerConfig.default().replace(confirm_m=2, confirm_n=3, gate_deg=0.1))
     for k, az in enumerate([1.0, 1.3, 1.6, 1.9]):
         assert tr.update(k * 100_000, [det(az)]) == []
     assert len(tr.all_tracks()) == 4 and not any(t.confirmed for t in tr.all_tracks())
 
 
 def test_two_targets_one_window_and_timeout():
-    tr = Tracker(TrackerConfig(confirm_m=2, confirm_n=2, gate_deg=0.15, timeout_us=250_000))
+    tr = Tracker(
+        TrackerConfig.default().replace(confirm_m=2, confirm_n=2, gate_deg=0.15, timeout_us=250_000)
+    )
     tr.update(0, [det(1.0), det(3.0)])
     newly = tr.update(100_000, [det(1.01), det(3.02)])
     assert sorted(t.track_id for t in newly) == [1, 2]
@@ -52,14 +54,16 @@ def test_two_targets_one_window_and_timeout():
 
 def test_tracker_config_is_checked():
     with pytest.raises(ValueError, match="need 1 <= confirm_m <= confirm_n"):
-        TrackerConfig(confirm_m=4, confirm_n=3)
+        TrackerConfig.default().replace(confirm_m=4, confirm_n=3)
     with pytest.raises(ValueError, match=r"freq_tol=1\.5 must be in"):
-        TrackerConfig(freq_tol=1.5)
+        TrackerConfig.default().replace(freq_tol=1.5)
 
 
 def confirm_window(freqs, tol):
     """Window index at which one bearing-consistent hit sequence confirms (None: never)."""
-    tr = Tracker(TrackerConfig(confirm_m=3, confirm_n=5, gate_deg=0.15, freq_tol=tol))
+    tr = Tracker(
+        TrackerConfig.default().replace(confirm_m=3, confirm_n=5, gate_deg=0.15, freq_tol=tol)
+    )
     for k, f in enumerate(freqs):
         if tr.update(k * 100_000, [det(1.0, freq=f)]):
             return k
@@ -78,7 +82,9 @@ def test_frequency_consistency_confirms_on_agreeing_fundamentals_only():
 
 
 def test_confirmed_track_reports_the_agreeing_frequency_and_follows_its_line():
-    tr = Tracker(TrackerConfig(confirm_m=3, confirm_n=5, gate_deg=0.15, freq_tol=0.03))
+    tr = Tracker(
+        TrackerConfig.default().replace(confirm_m=3, confirm_n=5, gate_deg=0.15, freq_tol=0.03)
+    )
     for k, f in enumerate([190.0, 560.0, 192.0, 188.0]):
         tr.update(k * 100_000, [det(1.0, freq=f)])
     (track,) = tr.all_tracks()
@@ -90,7 +96,7 @@ def test_confirmed_track_reports_the_agreeing_frequency_and_follows_its_line():
 
 
 def test_regression_split_support_in_one_window_does_not_start_a_duplicate_track():
-    tr = Tracker(TrackerConfig(confirm_m=2, confirm_n=3, gate_deg=0.15))
+    tr = Tracker(TrackerConfig.default().replace(confirm_m=2, confirm_n=3, gate_deg=0.15))
     tr.update(0, [det(1.0, conf=9.0), det(1.03, conf=5.0)])
     tr.update(100_000, [det(1.01, conf=9.0), det(1.04, conf=5.0)])
     (track,) = tr.all_tracks()

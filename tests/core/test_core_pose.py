@@ -92,7 +92,7 @@ def test_fast_path_error_stays_under_one_pixel_at_maximum_slew():
     y = rng.integers(0, cam.height, n)
     rays = cam.pixel_to_ray(x, y)
     exact = poses.rays_to_world(rays, t_ev)
-    err_px = SageConfig().max_rotation_err_px
+    err_px = SageConfig.default().max_rotation_err_px
     fast = poses.rays_to_world(rays, t_ev, max_err_rad=err_px * cam.ifov_rad)
     err = angle_between(exact, fast) / cam.ifov_rad
     assert err.max() <= err_px + 1e-6

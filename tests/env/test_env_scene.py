@@ -104,9 +104,9 @@ def test_a_drone_confirmed_before_it_is_watched_has_zero_latency():
 
 
 def test_discrete_grid_tiles_cover_the_field_and_dwell_on_the_current_tile():
-    field = FieldConfig()
+    field = FieldConfig.default()
     p = PointingRange.of(field, math.radians(11.84), math.radians(6.68))
-    act = DiscreteGridAction(ActionConfig(), p, [])
+    act = DiscreteGridAction(ActionConfig.default(), p, [])
     assert act.shape == (3, 8) and act.space.n == 24
     half = math.radians(11.84) / 2
     assert act.az[0] - half == pytest.approx(math.radians(-47.0))
@@ -142,12 +142,6 @@ def test_intruders_spawn_beyond_the_watch_range_and_approach():
         _, _, _, _, info = env.step(0)
     assert np.all(info["truth"]["range_m"] < r0)  # closing in (15-25 m/s)
     assert "truth" not in env.observation_space.spaces
-
-
-def test_config_defaults_equal_the_default_task_file():
-    from er_env.config import EnvConfig
-
-    assert EnvConfig() == load_env_config("scan")
 
 
 def test_from_config_builds_the_env_of_a_yaml_file():

@@ -110,7 +110,9 @@ def test_pooling_a_bearings_windows_confirms_a_far_drone_that_single_windows_mis
     windows = list(world_windows(world, 30))
     runs = {}
     for k in (1, 16):
-        pipe = PipelineConfig(integration=IntegrationConfig(windows=k))
+        pipe = PipelineConfig.default().replace(
+            integration=IntegrationConfig.default().replace(windows=k)
+        )
         runs[k] = detect_windows(EventRadar(world.camera, pipe, verifier=verifier), windows)
     per_window = [d for ds in runs[1].detections for d in ds]
     assert all(d.confidence == d.window_confidence for d in per_window)

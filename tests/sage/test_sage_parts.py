@@ -2,10 +2,9 @@ import math
 
 import numpy as np
 import pytest
-from tests_paths import REPO
 
 from er_core.camera import CameraModel
-from er_core.config import ConfigError, from_mapping, load_yaml, to_mapping
+from er_core.config import ConfigError, from_mapping, to_mapping
 from er_core.events import make_events
 from er_core.pose import PoseTrack
 from er_core.sage import SageConfig, SceneMemory
@@ -81,7 +80,7 @@ def test_compiled_rotation_equals_numpy_reference(dist):
 
 def test_hot_pixel_map_learns_isolated_spikes_only():
     w, h = 64, 48
-    hp = HotPixelMap(w, h, HotPixelConfig())
+    hp = HotPixelMap(w, h, HotPixelConfig.default())
     rng = np.random.default_rng(2)
     for _ in range(10):
         noise = rng.integers(0, w * h, 300)
@@ -93,27 +92,20 @@ def test_hot_pixel_map_learns_isolated_spikes_only():
     assert hp.n_hot == 1
 
 
-def test_default_yaml_equals_dataclass_defaults():
-    cfg = SageConfig.from_yaml(REPO / "er_core" / "configs" / "pipeline" / "default.yaml")
-    assert cfg == SageConfig()
-    data = load_yaml(REPO / "er_core" / "configs" / "pipeline" / "default.yaml")["sage"]
-    assert to_mapping(cfg) == data
-
-
 def test_config_errors_name_the_dotted_path():
-    data = to_mapping(SageConfig())
+    data = to_mapping(SageConfig.default())
     data["grid"]["cel_deg"] = 0.1
     with pytest.raises(ConfigError, match=r"sage\.grid\.cel_deg: unknown key"):
         from_mapping(SageConfig, data, "sage")
-    data = to_mapping(SageConfig())
+    data = to_mapping(SageConfig.default())
     del data["proposal"]["min_support"]
     with pytest.raises(ConfigError, match=r"sage\.proposal\.min_support: missing key"):
         from_mapping(SageConfig, data, "sage")
-    data = to_mapping(SageConfig())
+    data = to_mapping(SageConfig.default())
     data["persistence"]["bin_us"] = "10ms"
     with pytest.raises(ConfigError, match=r"sage\.persistence\.bin_us: expected an integer"):
         from_mapping(SageConfig, data, "sage")
-    data = to_mapping(SageConfig())
+    data = to_mapping(SageConfig.default())
     data["persistence"]["n_bins"] = 40
     with pytest.raises(ConfigError, match=r"n_bins=40 must be in \[1, 32\]"):
         from_mapping(SageConfig, data, "sage")
@@ -123,7 +115,7 @@ def test_memory_uses_its_config():
     cfg = from_mapping(
         SageConfig,
         {
-            **to_mapping(SageConfig()),
+            **to_mapping(SageConfig.default()),
             "grid": {
                 "cell_deg": 0.1,
                 "field_az_deg": [-10.0, 10.0],
@@ -210,7 +202,7 @@ def test_regression_noise_in_the_support_does_not_grow_a_tiny_targets_box():
     noise = np.stack([rng.integers(596, 607, 8), rng.integers(296, 306, 8)])
     far = np.stack([rng.integers(0, 1280, 500), rng.integers(0, 720, 500)])
     uv = np.concatenate([target, noise, far], axis=1).astype(np.float32)
-    (comp,) = find_components(uv, 1280, 720, ProposalConfig())
+    (comp,) = find_components(uv, 1280, 720, ProposalConfig.default())
     assert comp.bbox == (600, 300, 603, 302)
 
 

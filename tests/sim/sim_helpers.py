@@ -13,11 +13,11 @@ from er_core.sim.config import (
     load_scenario,
 )
 
-EMPTY_SCENE = SceneConfig(
+EMPTY_SCENE = SceneConfig.default().replace(
     n_buildings=0, n_trees=0, n_masts=0, n_clouds=0, horizon_contrast=0.0,
     sky_gradient_per_deg=0.0,
 )  # fmt: skip
-QUIET_SENSOR = SensorConfig(ba_rate_hz=0.0, hot_pixel_fraction=0.0)
+QUIET_SENSOR = SensorConfig.default().replace(ba_rate_hz=0.0, hot_pixel_fraction=0.0)
 
 
 def replace(cfg, **kw):

@@ -167,7 +167,9 @@ def test_counting_sort_and_dead_time_match_references():
 
 # ----------------------------------------------------------------------------- gimbal
 def test_gimbal_respects_rate_and_acceleration_and_settles():
-    cfg = GimbalConfig(initial_yaw_deg=0.0, initial_pitch_deg=0.0, encoder_noise_urad=0.0)
+    cfg = GimbalConfig.default().replace(
+        initial_yaw_deg=0.0, initial_pitch_deg=0.0, encoder_noise_urad=0.0
+    )
     g = GimbalModel(cfg, np.random.default_rng(0))
     g.command(deg(60.0), deg(-5.0))
     ang = g.advance(1000)  # 1 s at 1 kHz
@@ -194,7 +196,9 @@ def test_gimbal_kernel_matches_its_python_reference():
 
 
 def test_encoder_noise_and_feedback_rate():
-    cfg = GimbalConfig(encoder_noise_urad=50.0, encoder_bits=24)
+    cfg = GimbalConfig.default().replace(
+        encoder_noise_urad=50.0, encoder_bits=24, initial_yaw_deg=0.0, initial_pitch_deg=1.0
+    )
     w = SyntheticWorld(replace(load_scenario("default"), gimbal=cfg, scene=EMPTY_SCENE), seed=0)
     _, poses, truth = w.step()
     assert np.all(np.diff(poses.t_us) == 1000) and len(poses) == 101

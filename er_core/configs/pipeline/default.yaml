@@ -1,5 +1,29 @@
-# EventRadar detector defaults. Units are in the key names (_us, _deg, _px, ...).
-# Every key is required; an unknown or missing key fails with its dotted path.
+# EventRadar detector defaults: the one place they are set (the dataclasses carry none).
+# Units are in the key names (_us, _deg, _px, ...). Every key is required; an unknown or
+# missing key fails with its dotted path. `eventradar detect --config F` reads a file of
+# this layout; env configs override single keys by dotted path (er_env/configs/scan.yaml).
+
+pipeline:  # the detector around SAGE and CHG-LISTA (er_core.pipeline.PipelineConfig)
+  window_us: 100000             # decision window [us]
+  max_verified: 32              # candidates verified per window (SAGE ranks by support) [-]
+  threshold: null               # accept confidence >= this; null: the verifier's own [-]
+  frequency_gate_hz: null       # ablation only: drop detections outside [lo, hi] [Hz]
+  proposal: adaptive            # adaptive (SAGE) | frame | tile (the ablation's baselines)
+  tracker:                      # M-of-N confirmation (er_core.tracker.TrackerConfig)
+    confirm_m: 3                # accepted windows needed ...
+    confirm_n: 5                # ... among the last N windows of a track
+    gate_deg: 0.15              # bearing consistency gate between consecutive hits [deg]
+    freq_tol: 0.03              # M hits' fundamentals within this fraction of one another; 0: off [-]
+    timeout_us: 1000000         # a track not hit for this long is dropped [us]
+    protect_radius_px: 12.0     # protected memory disc around a confirmed track [px]
+    protect_hold_us: 2000000    # protection lasts this long past the last hit [us]
+  integration:                  # evidence pooled per bearing (er_core.evidence.IntegrationConfig)
+    windows: 16                 # spectra pooled per bearing cell; 1: off, the paper's per-window scores [-]
+    gate_deg: 0.1               # candidate-to-cell association gate [deg]
+    hold_us: 5000000            # a cell not updated this long is forgotten [us]
+    null_rois: 4000             # white Poisson ROIs of the null calibration [-]
+    null_groups: 20000          # random m-groups per m in the null [-]
+    seed: 0                     # seed of the null calibration [-]
 
 sage:
   max_rotation_err_px: 0.75     # fast-path pose error bound (one rotation per sub-window) [px]
