@@ -108,6 +108,14 @@ class DictObservation:
     ) -> dict[str, np.ndarray]:
         """The observation of the detector's state ``view`` after a window of ``window_s``
         [s] ending at the attitude ``gimbal``; the memory channels keep their state."""
+        self._update_memory(view, window_s)
+        return {
+            "memory": self.memory.copy(),
+            "candidates": self._candidate_table(view).copy(),
+            "gimbal": self._gimbal_vector(gimbal),
+        }
+
+    def _update_memory(self, view: DetectorSnapshot, window_s: float) -> None:
         cfg, m = self.cfg, self.memory
         events, transient = view.channel("events"), view.channel("transient")
         since_s = np.minimum(view.channel("since_observed_s"), np.float32(cfg.since_cap_s))
@@ -120,17 +128,15 @@ class DictObservation:
         self._dwell_s = np.where(in_view, self._dwell_s + np.float32(window_s), np.float32(0))
         np.multiply(self._dwell_s, np.float32(1.0 / cfg.max_age_s), out=m[6])
         self._conf *= np.float32(math.exp(-window_s / cfg.confidence_tau_s))
-        detections = view.detections
-        if detections:
-            az = np.array([d.az_rad for d in detections])
-            el = np.array([d.el_rad for d in detections])
-            cn = np.array([self._conf_norm(d.confidence) for d in detections], np.float32)
+        if view.detections:
+            az = np.array([d.az_rad for d in view.detections])
+            el = np.array([d.el_rad for d in view.detections])
+            cn = np.array([self._conf_norm(d.confidence) for d in view.detections], np.float32)
             idx = self.grid.index(az, el)
             ok = idx >= 0
             np.maximum.at(self._conf, idx[ok], cn[ok])
         m[4] = self._conf.reshape(m[4].shape)
         m[5] = 0.0
-        tracks = {t.track_id: t for t in view.tracks}
         live = view.confirmed
         if live:
             idx = self.grid.index(
@@ -140,10 +146,13 @@ class DictObservation:
         np.clip(m, 0.0, 1.0, out=m)
         np.nan_to_num(m, copy=False, nan=0.0)
 
-        cand = self._cand
+    def _candidate_table(self, view: DetectorSnapshot) -> np.ndarray:
+        cfg, cand = self.cfg, self._cand
         cand[:] = 0.0
+        tracks = {t.track_id: t for t in view.tracks}
         now = view.t_us or 0
-        for r, d in enumerate(sorted(detections, key=lambda d: -d.confidence)[: cfg.top_k]):
+        ranked = sorted(view.detections, key=lambda d: -d.confidence)[: cfg.top_k]
+        for r, d in enumerate(ranked):
             tr = tracks.get(d.track_id)
             f = d.freq_hz if math.isfinite(d.freq_hz) else 0.0
             cand[r] = (
@@ -158,6 +167,9 @@ class DictObservation:
             )
         np.nan_to_num(cand, copy=False, nan=0.0)
         np.clip(cand, _CAND_LOW, 1.0, out=cand)
+        return cand
+
+    def _gimbal_vector(self, gimbal: GimbalState) -> np.ndarray:
         g = np.array(
             [
                 self.unit_az(gimbal.yaw_rad),
@@ -168,7 +180,7 @@ class DictObservation:
             np.float32,
         )
         np.clip(np.nan_to_num(g, nan=0.0), -1.0, 1.0, out=g)
-        return {"memory": m.copy(), "candidates": cand.copy(), "gimbal": g}
+        return g
 
 
 class FlatObservation(DictObservation):
