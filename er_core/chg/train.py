@@ -72,6 +72,7 @@ from er_core.chg.synth import (
     synth_special_counts,
 )
 from er_core.config import to_mapping
+from er_core.runrecord import run_record
 
 REASONS = ("weak_evidence", "harmonic_ambiguity", "background_dominated", "unstable")
 
@@ -449,18 +450,10 @@ def main(argv: list[str] | None = None) -> int:
     model, record = recalibrate(args.layers_from, cfg) if args.layers_from else train(cfg)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    record["command"] = "python -m er_core.chg.train " + " ".join(
-        argv if argv is not None else sys.argv[1:]
-    )
     record["total_seconds"] = round(time.perf_counter() - t0, 1)
     model.save(out, extra={"thresholds": record["thresholds"], "seed": cfg.train.seed})
-    sidecar = {
-        **record,
-        "config": to_mapping(cfg),
-        "weights": out.name,
-        "torch": torch.__version__,
-        "numpy": np.__version__,
-    }
+    command = ["python", "-m", "er_core.chg.train", *(argv if argv is not None else sys.argv[1:])]
+    sidecar = run_record(command, config=to_mapping(cfg), weights=out.name, **record)
     out.with_suffix(".json").write_text(json.dumps(sidecar, indent=1))
     print(
         f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and {out.with_suffix('.json').name} "
