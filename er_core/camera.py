@@ -10,6 +10,11 @@ Conventions (declared once here, used everywhere):
   bearing. ``R_WC`` maps camera rays to world rays.
 * Bearings of a world ray ``p``: azimuth ``az = atan2(p_x, p_z)`` (positive to the right),
   elevation ``el = asin(-p_y)`` (positive up), both in radians.
+* Pinhole projection of a camera-frame point ``(x, y, z)``, ``z > 0``, through the upper
+  triangle ``(fx, skew, cx, fy, cy)`` of ``K`` (:attr:`CameraModel.intrinsics`):
+  ``u = fx x/z + skew y/z + cx``, ``v = fy y/z + cy`` [px]. :func:`pinhole_pixels` is its one
+  implementation (numpy and, as :func:`pinhole_pixels_jit`, inlined into numba kernels) and
+  :func:`pinhole_normalised` its inverse; distortion goes through OpenCV instead.
 
 Design notes: the hot path (SAGE) never undistorts per event; it gathers from a float32
 ``(height, width, 3)`` table of unit rays built once with ``cv2.undistortPoints`` under
@@ -26,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import numba
 import numpy as np
 
 EVK4_WIDTH = 1280
@@ -39,6 +45,30 @@ HFOV 11.8 deg, VFOV 6.7 deg."""
 # Stopping criteria for iterative undistortion: converge to 1e-12 in normalised coordinates
 # (about 6e-9 px at f = 6000 px) or stop after 100 iterations.
 UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+
+
+def pinhole_pixels(x, y, w, fx, skew, cx, fy, cy):
+    """Pixel coordinates ``(u, v)`` of the undistorted pinhole model (numpy arrays or scalars).
+
+    ``u = fx * x * w + skew * y * w + cx``, ``v = fy * y * w + cy``, evaluated in exactly this
+    order and in the arguments' dtype: ``w = 1 / z`` for a camera-frame point ``(x, y, z)``,
+    or ``w = 1`` for normalised coordinates ``(x/z, y/z)``. The order is part of the
+    contract: ``(fx * x) * w``, ``fx * (x * w)`` and ``(fx * x) / z`` round differently, and
+    SAGE floors float32 pixels of millions of events, so the compiled passes
+    (:func:`pinhole_pixels_jit`, the same code) and their numpy references must agree bit
+    for bit.
+    """
+    return fx * x * w + skew * y * w + cx, fy * y * w + cy
+
+
+pinhole_pixels_jit = numba.njit(cache=True, nogil=True, inline="always")(pinhole_pixels)
+""":func:`pinhole_pixels` compiled for numba kernels (inlined into the caller)."""
+
+
+def pinhole_normalised(u, v, fx, skew, cx, fy, cy):
+    """Inverse of :func:`pinhole_pixels` at ``w = 1``: normalised ``(x/z, y/z)`` of pixels."""
+    yn = (v - cy) / fy
+    return (u - cx - skew * yn) / fx, yn
 
 
 def _as_K(K: Any) -> np.ndarray:
@@ -177,6 +207,13 @@ class CameraModel:
         return bool(np.any(self.dist != 0))
 
     @property
+    def intrinsics(self) -> tuple[float, float, float, float, float]:
+        """``(fx, skew, cx, fy, cy)`` [px]: the upper triangle of :attr:`K`, the arguments of
+        :func:`pinhole_pixels` and :func:`pinhole_normalised`."""
+        K = self.K
+        return float(K[0, 0]), float(K[0, 1]), float(K[0, 2]), float(K[1, 1]), float(K[1, 2])
+
+    @property
     def focal_px(self) -> float:
         """Mean focal length [px]."""
         return float(0.5 * (self.K[0, 0] + self.K[1, 1]))
@@ -220,10 +257,7 @@ class CameraModel:
             und = cv2.undistortPoints(pts, self.K, self.dist, criteria=UNDISTORT_CRITERIA)
             xn, yn = und[:, 0, 0], und[:, 0, 1]
         else:
-            fx, s, cx = self.K[0]
-            fy, cy = self.K[1, 1], self.K[1, 2]
-            yn = (y - cy) / fy
-            xn = (x - cx - s * yn) / fx
+            xn, yn = pinhole_normalised(x, y, *self.intrinsics)
         rays = np.stack([xn, yn, np.ones_like(xn)], axis=-1)
         rays /= np.linalg.norm(rays, axis=1, keepdims=True)
         return rays
@@ -268,12 +302,15 @@ class CameraModel:
         return flat[y.astype(np.intp) * self.width + x]
 
     @cached_property
-    def _separable(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Per-column x/z and per-row y/z of an undistorted, skew-free camera."""
+    def separable(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Per-column x/z (width,) and per-row y/z (height,) float32 of an undistorted,
+        skew-free camera, whose directions they factor into; ``None`` for any other camera."""
         if self.has_distortion or self.K[0, 1] != 0:
             return None
-        xn = (np.arange(self.width) - self.K[0, 2]) / self.K[0, 0]
-        yn = (np.arange(self.height) - self.K[1, 2]) / self.K[1, 1]
+        intr = self.intrinsics
+        _, _, cx, _, cy = intr
+        xn, _ = pinhole_normalised(np.arange(self.width), cy, *intr)  # along the row y = cy
+        _, yn = pinhole_normalised(cx, np.arange(self.height), *intr)
         return xn.astype(np.float32), yn.astype(np.float32)
 
     def directions_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -283,7 +320,7 @@ class CameraModel:
         (cache-resident, ~2x faster than the full table); otherwise the unit ray from
         :attr:`ray_table`. Bearings (``er_core.pose.bearing_of``) do not depend on the norm.
         """
-        sep = self._separable
+        sep = self.separable
         if sep is None:
             return np.take(self.ray_table.reshape(-1, 3), y.astype(np.int32) * self.width + x, 0)
         out = np.empty((x.shape[0], 3), np.float32)

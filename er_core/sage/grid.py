@@ -39,10 +39,11 @@ class SphereGrid:
         self.row_cells = self.row_cells.astype(np.int64)  # (n_rows,)
         self.row_offset = np.concatenate([[0], np.cumsum(self.row_cells)])  # (n_rows + 1,)
         self.size = int(self.row_offset[-1])
-        # float32 copies for the hot path
-        self._scale32 = (self.row_cells / self.span_az).astype(np.float32)
-        self._off32 = self.row_offset[:-1].astype(np.int64)
-        self._span_in = np.float32(self.span_az * (1 - 1e-6))
+        # hot-path copies (here and in the compiled ``er_core.sage.cells.bearing_cells``)
+        self.row_scale32 = (self.row_cells / self.span_az).astype(np.float32)  # (n_rows,) [1/rad]
+        self.row_start = self.row_offset[:-1].astype(np.int64)  # (n_rows,) first cell of a row
+        # float32 azimuth span [rad], shrunk by a few ulps so that rounding never gives col == n_row
+        self.span_in32 = np.float32(self.span_az * (1 - 1e-6))
 
     def index(self, az_rad: np.ndarray, el_rad: np.ndarray) -> np.ndarray:
         """Flat cell index (n,) int64 of each bearing; -1 outside the field."""
@@ -50,11 +51,10 @@ class SphereGrid:
         el = np.asarray(el_rad, dtype=np.float32)
         daz = _rel_az(az, self.az0, self.span_az)
         rowf = (el - np.float32(self.el0)) * np.float32(1.0 / self.cell_rad)
-        # the span is shrunk by a few ulps so that float rounding never yields col == n_row
-        inside = (rowf >= 0) & (rowf < self.n_rows) & (daz >= 0) & (daz < self._span_in)
+        inside = (rowf >= 0) & (rowf < self.n_rows) & (daz >= 0) & (daz < self.span_in32)
         row = rowf.astype(np.int32)
         np.clip(row, 0, self.n_rows - 1, out=row)
-        idx = self._off32[row] + (daz * self._scale32[row]).astype(np.int64)
+        idx = self.row_start[row] + (daz * self.row_scale32[row]).astype(np.int64)
         idx[~inside] = -1
         return idx
 

@@ -118,7 +118,7 @@ def world_directions(camera, events: np.ndarray, edges_us: np.ndarray, R_WC: np.
             camera.directions_at(events["x"], events["y"]), events["t"], edges, R
         )
     out = np.empty((3, n), np.float32)
-    sep = camera._separable
+    sep = camera.separable
     if sep is not None:
         _world_directions_jit(events["x"], events["y"], events["t"], sep[0], sep[1], edges, R, out)
     else:
@@ -503,7 +503,7 @@ def bearing_cells(grid, polar, az: np.ndarray, el: np.ndarray) -> tuple[np.ndarr
     wrap_c = polar.az0 < -math.pi or polar.az0 + polar.span_az > math.pi
     _bearing_cells_jit(
         az, el, np.float32(grid.az0), np.float32(grid.el0), np.float32(1.0 / grid.cell_rad),
-        grid.n_rows, grid._span_in, grid._scale32, grid._off32,
+        grid.n_rows, grid.span_in32, grid.row_scale32, grid.row_start,
         np.float32(polar.az0), np.float32(polar.el1), np.float32(1.0 / polar.d_az),
         np.float32(1.0 / polar.d_el), polar.n_az, polar.n_el, wrap_f, wrap_c, cells, coarse,
     )  # fmt: skip
