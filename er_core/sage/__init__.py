@@ -7,7 +7,8 @@ from er_core.sage.config import (
     ProposalConfig,
     SageConfig,
 )
-from er_core.sage.memory import READOUT_CHANNELS, Candidate, SceneMemory
+from er_core.sage.memory import Candidate, SceneMemory
+from er_core.sage.readout import READOUT_CHANNELS
 
 __all__ = [
     "READOUT_CHANNELS",

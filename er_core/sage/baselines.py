@@ -21,8 +21,8 @@ import numpy as np
 from er_core.camera import CameraModel
 from er_core.events import validate_events
 from er_core.pose import PoseTrack, bearing_of, sub_window_us
+from er_core.sage.clustering import Scratch
 from er_core.sage.config import ProposalConfig, SageConfig
-from er_core.sage.kernels import Scratch
 from er_core.sage.memory import Candidate
 from er_core.sage.proposal import find_components
 

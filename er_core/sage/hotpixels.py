@@ -12,7 +12,7 @@ import numba
 import numpy as np
 
 from er_core.sage.config import HotPixelConfig
-from er_core.sage.kernels import tally
+from er_core.sage.counting import tally
 
 
 @numba.njit(cache=True, nogil=True)

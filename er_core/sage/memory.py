@@ -26,7 +26,7 @@ is not protected. Consequences:
 
 Cost per event: a direction lookup and one rotation per sub-window (error bound in
 ``er_core.pose``), two vectorised arctan2, and one compiled pass each for the explanation
-and the memory write (``er_core.sage.kernels``, each with a numpy reference); no per-event
+and the memory write (``er_core.sage.cells``, each with a numpy reference); no per-event
 Python and no per-event slerp.
 """
 
@@ -41,41 +41,24 @@ import numpy as np
 from er_core.camera import CameraModel
 from er_core.events import searchsorted_left, validate_events
 from er_core.pose import PoseTrack, bearing_of, ray_of_bearing, sub_window_us
+from er_core.sage.anchoring import world_directions
+from er_core.sage.canvas import canvas_cells_projected
+from er_core.sage.cells import (
+    NEVER,
+    absorb_events,
+    aligned_bits,
+    bearing_cells,
+    explain_events,
+    pack_state,
+    persistence_ratio,
+    unpack_state,
+)
+from er_core.sage.clustering import Scratch
 from er_core.sage.config import SageConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
-from er_core.sage.kernels import (
-    OFFSET,
-    Scratch,
-    absorb_events,
-    bearing_cells,
-    canvas_cells_projected,
-    explain_events,
-    readout_add,
-    world_directions,
-)
 from er_core.sage.proposal import components_on_canvas
-
-READOUT_CHANNELS = ("events", "persistence", "transient", "since_observed_s", "observed")
-"""Polar readout channels: decayed event rate [events/s/cell], fraction of those events that
-the memory explained as background (0..1), decayed candidate (transient) support
-[events/s/cell], time since the cell was last in view [s] (capped), and whether it has ever
-been in view (0/1)."""
-
-_NEVER = np.int32(-OFFSET)  # "never" as a bin: encodes as 0 in the packed state
-_OFFSET = np.int64(OFFSET)
-_LOW = np.uint64(0xFFFFFFFF)
-
-
-def _pack(last_bin: np.ndarray, fired: np.ndarray) -> np.ndarray:
-    return ((np.asarray(last_bin, np.int64) + _OFFSET).astype(np.uint64) << np.uint64(32)) | (
-        np.asarray(fired).astype(np.uint64)
-    )
-
-
-def _unpack(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(last_bin int64, fired uint32) of packed cell states."""
-    return (state >> np.uint64(32)).astype(np.int64) - _OFFSET, (state & _LOW).astype(np.uint32)
+from er_core.sage.readout import READOUT_CHANNELS, readout_add
 
 
 @dataclass
@@ -96,15 +79,6 @@ class Candidate:
     def center_px(self) -> tuple[float, float]:
         x0, y0, x1, y1 = self.bbox
         return (0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1))
-
-
-def _aligned(bits: np.ndarray, lag: np.ndarray) -> np.ndarray:
-    """Shift bin bitmasks by ``lag`` bins (bit k = k bins before the reference bin); bins that
-    fall out of the 32-bin ring drop off."""
-    lag = np.asarray(lag)
-    out = np.left_shift(bits, np.clip(lag, 0, 31).astype(np.uint32))
-    out[np.broadcast_to(lag >= 32, out.shape)] = 0
-    return out
 
 
 @dataclass
@@ -174,12 +148,12 @@ class SceneMemory:
         # (cells,) uint64 per cell, one memory access per event: the low 32 bits are the bins
         # in which the cell fired (bit k = k bins before the newest), the high 32 bits that
         # newest bin (offset by 2**31).
-        self._state = np.zeros(n, np.uint64)  # == _pack(_NEVER, 0): zero pages until touched
+        self._state = np.zeros(n, np.uint64)  # == pack_state(NEVER, 0): zero pages until touched
         # (cells,) event count scaled by exp(+t/tau) from _count_ref_us: decay costs nothing
         # per event (a scalar-weight add.at), and reading multiplies by exp(-t/tau).
         self._count = np.zeros(n, np.float32)
         self._count_ref_us: int | None = None
-        # (cells,) bin until which the cell stays out of the background, stored minus _NEVER
+        # (cells,) bin until which the cell stays out of the background, stored minus NEVER
         # so that 0 = never protected (a first proposal may protect it)
         self._protect = np.zeros(n, np.int32)
         # (coarse,) bins observed while moving, packed like the cell state (bit k = k bins
@@ -273,7 +247,7 @@ class SceneMemory:
         if candidates:
             cc = cells[in_cand & in_field]
             fresh = cc[self._protect[cc] == 0]
-            self._protect[fresh] = b_last + hold - _NEVER
+            self._protect[fresh] = b_last + hold - NEVER
         self._update_cells(cells, w.bounds, b_first, b_last, hot)
         self._book_coverage(poses, b_first, b_last, moving_bins)
         self._update_readout(w.t1_us, coarse, explained, in_cand, hot)
@@ -378,20 +352,6 @@ class SceneMemory:
         tr0 = np.clip((np.einsum("ij,nij->n", R[0], R) - 1) / 2, -1.0, 1.0)
         return rate, float(np.arccos(tr0).max())
 
-    def _persistence(
-        self, cells: np.ndarray, coarse: np.ndarray, b_now: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Prior persistence ratio (n,) float32 and trust flag (n,) bool at bin ``b_now``."""
-        pc = self.cfg.persistence
-        last_bin, fired = _unpack(self._state[cells])
-        fired = _aligned(fired, b_now - last_bin)
-        last_obs, obs = _unpack(self._obs[coarse])
-        obs = _aligned(obs, b_now - last_obs)
-        obs &= np.uint32((1 << pc.n_bins) - 1)
-        n_obs = np.bitwise_count(obs)
-        p = np.bitwise_count(fired & obs).astype(np.float32) / np.maximum(n_obs, 1)
-        return p, n_obs >= pc.min_observed_bins
-
     def _update_cells(
         self, cells: np.ndarray, bounds: np.ndarray, b_first: int, b_last: int, hot: np.ndarray
     ) -> None:
@@ -450,8 +410,10 @@ class SceneMemory:
                 seen = near[vis]
             self._last_observed_us[seen] = int(mids[i])
             if moving_bins[b - b_first]:
-                last_obs, bits = _unpack(self._obs[seen])
-                self._obs[seen] = _pack(np.full(1, b), _aligned(bits, b - last_obs) | np.uint32(1))
+                last_obs, bits = unpack_state(self._obs[seen])
+                self._obs[seen] = pack_state(
+                    np.full(1, b), aligned_bits(bits, b - last_obs) | np.uint32(1)
+                )
         self._bin_done = b_last
 
     def _update_readout(
@@ -491,7 +453,7 @@ class SceneMemory:
         idx = self.grid.index(az_rad + daz[inside], el_rad + del_[inside])
         idx = np.unique(idx[idx >= 0])
         until = np.int32(self._bin(until_us))
-        self._protect[idx] = np.maximum(self._protect[idx], until - _NEVER)
+        self._protect[idx] = np.maximum(self._protect[idx], until - NEVER)
 
     def release(self, candidate: Candidate) -> None:
         """Let a rejected candidate's cells be absorbed as background from now on."""
@@ -517,7 +479,11 @@ class SceneMemory:
         ok = (cells >= 0) & (coarse >= 0)
         if self._bin_done is None or not ok.any():
             return np.where(ok, 0.0, np.nan).astype(np.float32)
-        p, _ = self._persistence(cells[ok], coarse[ok], self._bin_done)
+        pc = self.cfg.persistence
+        p, _ = persistence_ratio(
+            self._state, self._obs, cells[ok], coarse[ok], self._bin_done, pc.n_bins,
+            pc.min_observed_bins,
+        )  # fmt: skip
         out[ok] = p
         return out
 
@@ -533,10 +499,10 @@ class SceneMemory:
     def last_seen_us_at(self, az_rad, el_rad) -> np.ndarray:
         """Time [us] of the newest bin in which the cells fired (int64; -1 if never)."""
         cells = self.grid.index(np.atleast_1d(az_rad), np.atleast_1d(el_rad))
-        lb, _ = _unpack(self._state[np.maximum(cells, 0)])
+        lb, _ = unpack_state(self._state[np.maximum(cells, 0)])
         origin = self._t_origin_us or 0
         t = origin + lb * self.cfg.persistence.bin_us
-        return np.where((cells >= 0) & (lb > _NEVER), t, -1)
+        return np.where((cells >= 0) & (lb > NEVER), t, -1)
 
     def readout(
         self,

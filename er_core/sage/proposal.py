@@ -17,8 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from er_core.sage.canvas import canvas_cells
+from er_core.sage.clustering import Scratch, cluster_cells
 from er_core.sage.config import ProposalConfig
-from er_core.sage.kernels import Scratch, canvas_cells, cluster_cells
 
 
 @dataclass(frozen=True)
@@ -41,21 +42,6 @@ def _trimmed_span(v: np.ndarray, trim: float) -> tuple[int, int]:
     k_lo, k_hi = max(0, math.ceil(trim * n) - 1), max(0, math.ceil((1.0 - trim) * n) - 1)
     part = np.partition(v, (k_lo, k_hi))
     return int(part[k_lo]), int(part[k_hi]) + 1
-
-
-def project_pinhole(dirs_W: np.ndarray, R_WC: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """(2, n) float32 undistorted pixel coordinates of (3, n) world directions seen by a
-    camera at attitude ``R_WC``; directions behind the camera get NaN."""
-    R = R_WC.astype(np.float32)
-    x, y, z = dirs_W
-    xc = R[0, 0] * x + R[1, 0] * y + R[2, 0] * z  # R_WC.T @ d, component-wise
-    yc = R[0, 1] * x + R[1, 1] * y + R[2, 1] * z
-    zc = R[0, 2] * x + R[1, 2] * y + R[2, 2] * z
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(zc > 0, np.float32(1) / zc, np.float32(np.nan))
-    u = np.float32(K[0, 0]) * xc * inv + np.float32(K[0, 1]) * yc * inv + np.float32(K[0, 2])
-    v = np.float32(K[1, 1]) * yc * inv + np.float32(K[1, 2])
-    return np.stack([u, v])
 
 
 def find_components(
@@ -81,7 +67,7 @@ def find_components(
 
 def components_on_canvas(canvas, cfg: ProposalConfig, scratch: Scratch | None = None):
     """:func:`find_components` from the integer pixels and raster cells of
-    :func:`~er_core.sage.kernels.canvas_cells` (``None``: nothing on the canvas)."""
+    :func:`~er_core.sage.canvas.canvas_cells` (``None``: nothing on the canvas)."""
     if canvas is None:
         return []
     ui, vi, inside, lin_in, (_, _, cw, ch) = canvas

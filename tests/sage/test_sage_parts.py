@@ -9,14 +9,11 @@ from er_core.config import ConfigError, from_mapping, load_yaml, to_mapping
 from er_core.events import make_events
 from er_core.pose import PoseTrack
 from er_core.sage import SageConfig, SceneMemory
+from er_core.sage.anchoring import world_directions, world_directions_numpy
+from er_core.sage.cells import OFFSET
 from er_core.sage.config import HotPixelConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
-from er_core.sage.kernels import (
-    OFFSET,
-    world_directions,
-    world_directions_numpy,
-)
 
 
 def test_sphere_cells_have_equal_solid_angle():
@@ -138,7 +135,7 @@ def test_memory_uses_its_config():
 
 
 def test_compiled_clustering_matches_box_filter_dilate_and_connected_components():
-    from er_core.sage.kernels import Scratch, cluster_cells, cluster_cells_numpy
+    from er_core.sage.clustering import Scratch, cluster_cells, cluster_cells_numpy
 
     rng = np.random.default_rng(7)
     cw, ch = 120, 70
@@ -167,7 +164,7 @@ def test_cells_near_equals_brute_force():
 
 
 def test_compiled_explain_and_absorb_equal_numpy_references():
-    from er_core.sage.kernels import (
+    from er_core.sage.cells import (
         absorb_events,
         absorb_events_numpy,
         explain_events,
@@ -216,7 +213,7 @@ def test_regression_noise_in_the_support_does_not_grow_a_tiny_targets_box():
 
 @pytest.mark.parametrize("field_deg", [(-180.0, 180.0), (150.0, 210.0), (-45.0, 45.0)])
 def test_compiled_bearing_cells_equal_the_grids(field_deg):
-    from er_core.sage.kernels import bearing_cells
+    from er_core.sage.cells import bearing_cells
 
     fa = tuple(math.radians(v) for v in field_deg)
     fe = (math.radians(-10), math.radians(30))
@@ -229,7 +226,7 @@ def test_compiled_bearing_cells_equal_the_grids(field_deg):
 
 
 def test_compiled_readout_add_equals_numpy_reference():
-    from er_core.sage.kernels import readout_add, readout_add_numpy
+    from er_core.sage.readout import readout_add, readout_add_numpy
 
     rng = np.random.default_rng(12)
     n, m = 5000, 300
@@ -243,8 +240,7 @@ def test_compiled_readout_add_equals_numpy_reference():
 
 
 def test_compiled_projection_equals_numpy_reference():
-    from er_core.sage.kernels import project_selected
-    from er_core.sage.proposal import project_pinhole
+    from er_core.sage.canvas import project_pinhole, project_selected
 
     rng = np.random.default_rng(13)
     dirs = rng.normal(size=(3, 3000)).astype(np.float32)
@@ -257,7 +253,7 @@ def test_compiled_projection_equals_numpy_reference():
     assert np.array_equal(np.isnan(a), np.isnan(b))
     assert np.allclose(np.nan_to_num(a), np.nan_to_num(b), rtol=1e-6, atol=1e-3)
     # projection and pixel rounding fused: exactly the two passes composed
-    from er_core.sage.kernels import canvas_cells, canvas_cells_projected
+    from er_core.sage.canvas import canvas_cells, canvas_cells_projected
 
     fused = canvas_cells_projected(dirs, idx, R, K, 1280, 720, 2, 4096)
     apart = canvas_cells(a, 1280, 720, 2, 4096)
@@ -283,7 +279,7 @@ def test_trimmed_span_is_the_inverted_cdf_quantile_pair():
 
 @pytest.mark.parametrize("cell_px", [2, 3])
 def test_compiled_canvas_cells_equal_numpy_reference(cell_px):
-    from er_core.sage.kernels import canvas_cells, canvas_cells_numpy
+    from er_core.sage.canvas import canvas_cells, canvas_cells_numpy
 
     rng = np.random.default_rng(21)
     n = 20_000

@@ -1,0 +1,81 @@
+"""Anchoring: event pixels to world directions, one camera-to-world rotation per sub-window.
+
+The compiled pass reads each event's direction from the camera's per-axis tables (an
+undistorted, skew-free camera) or its per-pixel ray table, and rotates it by the rotation of
+the sub-window the event falls in; :func:`world_directions_numpy` is the reference.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from er_core.camera import CameraModel
+
+
+def world_directions_numpy(
+    dirs_C: np.ndarray, t_us: np.ndarray, edges_us: np.ndarray, R_WC: np.ndarray
+) -> np.ndarray:
+    """Reference: rotate (n, 3) camera directions by the rotation of their sub-window.
+
+    Args:
+        dirs_C: (n, 3) float32 camera-frame directions.
+        t_us: (n,) sorted event times; edges_us: (k + 1,) sub-window edges; R_WC: (k, 3, 3).
+
+    Returns:
+        (3, n) float32 world directions (component-major, for fast vector math after).
+    """
+    out = np.empty((3, dirs_C.shape[0]), np.float32)
+    bounds = np.searchsorted(t_us, edges_us, side="left")
+    R = R_WC.astype(np.float32)
+    for k in np.flatnonzero(bounds[1:] > bounds[:-1]):
+        s, e = bounds[k], bounds[k + 1]
+        out[:, s:e] = R[k] @ dirs_C[s:e].T
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _world_directions_jit(x, y, t, xn, yn, edges, R, out):  # pragma: no cover
+    k = 0
+    last = R.shape[0] - 1
+    for i in range(x.shape[0]):
+        while k < last and t[i] >= edges[k + 1]:
+            k += 1
+        dx = xn[x[i]]
+        dy = yn[y[i]]
+        out[0, i] = R[k, 0, 0] * dx + R[k, 0, 1] * dy + R[k, 0, 2]
+        out[1, i] = R[k, 1, 0] * dx + R[k, 1, 1] * dy + R[k, 1, 2]
+        out[2, i] = R[k, 2, 0] * dx + R[k, 2, 1] * dy + R[k, 2, 2]
+
+
+@numba.njit(cache=True, nogil=True)
+def _world_directions_table_jit(pix, t, table, edges, R, out):  # pragma: no cover
+    k = 0
+    last = R.shape[0] - 1
+    for i in range(pix.shape[0]):
+        while k < last and t[i] >= edges[k + 1]:
+            k += 1
+        p = pix[i]
+        dx, dy, dz = table[p, 0], table[p, 1], table[p, 2]
+        out[0, i] = R[k, 0, 0] * dx + R[k, 0, 1] * dy + R[k, 0, 2] * dz
+        out[1, i] = R[k, 1, 0] * dx + R[k, 1, 1] * dy + R[k, 1, 2] * dz
+        out[2, i] = R[k, 2, 0] * dx + R[k, 2, 1] * dy + R[k, 2, 2] * dz
+
+
+def world_directions(
+    camera: CameraModel, events: np.ndarray, edges_us: np.ndarray, R_WC: np.ndarray
+) -> np.ndarray:
+    """(3, n) float32 world directions of an event packet, in one compiled pass; equal to
+    :func:`world_directions_numpy` of ``camera.directions_at`` (tested)."""
+    n = events.shape[0]
+    R = np.ascontiguousarray(R_WC, dtype=np.float32)
+    edges = np.asarray(edges_us, np.int64)
+    out = np.empty((3, n), np.float32)
+    sep = camera.separable
+    if sep is not None:
+        _world_directions_jit(events["x"], events["y"], events["t"], sep[0], sep[1], edges, R, out)
+    else:
+        pix = events["y"].astype(np.int64) * camera.width + events["x"]
+        table = camera.ray_table.reshape(-1, 3)
+        _world_directions_table_jit(pix, events["t"], table, edges, R, out)
+    return out
