@@ -12,46 +12,58 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from er_core.camera import pinhole_pixels, pinhole_pixels_jit
 
-def project_pinhole(dirs_W: np.ndarray, R_WC: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """(2, n) float32 undistorted pixel coordinates of (3, n) world directions seen by a
-    camera at attitude ``R_WC``; directions behind the camera get NaN."""
-    R = R_WC.astype(np.float32)
-    x, y, z = dirs_W
-    xc = R[0, 0] * x + R[1, 0] * y + R[2, 0] * z  # R_WC.T @ d, component-wise
-    yc = R[0, 1] * x + R[1, 1] * y + R[2, 1] * z
-    zc = R[0, 2] * x + R[1, 2] * y + R[2, 2] * z
+
+def camera_coordinates(R_WC, x, y, z):
+    """``R_WC.T @ (x, y, z)`` component by component: the camera-frame coordinates of world
+    directions (numpy arrays or scalars; float32 in, float32 out)."""
+    return (
+        R_WC[0, 0] * x + R_WC[1, 0] * y + R_WC[2, 0] * z,
+        R_WC[0, 1] * x + R_WC[1, 1] * y + R_WC[2, 1] * z,
+        R_WC[0, 2] * x + R_WC[1, 2] * y + R_WC[2, 2] * z,
+    )
+
+
+_camera_coordinates_jit = numba.njit(cache=True, nogil=True, inline="always")(camera_coordinates)
+
+
+def _float32_intrinsics(intrinsics) -> tuple[np.float32, ...]:
+    return tuple(np.float32(v) for v in intrinsics)
+
+
+def project_pinhole(dirs_W: np.ndarray, R_WC: np.ndarray, intrinsics) -> np.ndarray:
+    """(2, n) float32 undistorted pixel coordinates of (3, n) float32 world directions seen
+    by a camera at attitude ``R_WC`` with ``intrinsics`` (``CameraModel.intrinsics``);
+    directions behind the camera get NaN."""
+    xc, yc, zc = camera_coordinates(R_WC.astype(np.float32), *dirs_W)
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = np.where(zc > 0, np.float32(1) / zc, np.float32(np.nan))
-    u = np.float32(K[0, 0]) * xc * inv + np.float32(K[0, 1]) * yc * inv + np.float32(K[0, 2])
-    v = np.float32(K[1, 1]) * yc * inv + np.float32(K[1, 2])
-    return np.stack([u, v])
+    return np.stack(pinhole_pixels(xc, yc, inv, *_float32_intrinsics(intrinsics)))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _project_one(dirs, i, R, fx, skew, cx, fy, cy):  # pragma: no cover
+    """float32 pixel (u, v) of direction ``dirs[:, i]``; NaN behind the camera."""
+    xc, yc, zc = _camera_coordinates_jit(R, dirs[0, i], dirs[1, i], dirs[2, i])
+    if zc > 0:
+        return pinhole_pixels_jit(xc, yc, np.float32(1.0) / zc, fx, skew, cx, fy, cy)
+    nan = np.float32(np.nan)
+    return nan, nan
 
 
 @numba.njit(cache=True, nogil=True)
 def _project_jit(dirs, idx, R, fx, skew, cx, fy, cy, out):  # pragma: no cover
-    nan = np.float32(np.nan)
     for j in range(idx.shape[0]):
-        i = idx[j]
-        x, y, z = dirs[0, i], dirs[1, i], dirs[2, i]
-        xc = R[0, 0] * x + R[1, 0] * y + R[2, 0] * z
-        yc = R[0, 1] * x + R[1, 1] * y + R[2, 1] * z
-        zc = R[0, 2] * x + R[1, 2] * y + R[2, 2] * z
-        if zc > 0:
-            inv = np.float32(1.0) / zc
-            out[0, j] = fx * xc * inv + skew * yc * inv + cx
-            out[1, j] = fy * yc * inv + cy
-        else:
-            out[0, j] = nan
-            out[1, j] = nan
+        out[0, j], out[1, j] = _project_one(dirs, idx[j], R, fx, skew, cx, fy, cy)
 
 
-def project_selected(dirs_W: np.ndarray, idx: np.ndarray, R_WC: np.ndarray, K: np.ndarray):
-    """``project_pinhole(dirs_W[:, idx], R_WC, K)`` in one compiled pass (no gather copy)."""
+def project_selected(dirs_W: np.ndarray, idx: np.ndarray, R_WC: np.ndarray, intrinsics):
+    """``project_pinhole(dirs_W[:, idx], R_WC, intrinsics)`` in one compiled pass (no
+    gather copy)."""
     out = np.empty((2, idx.size), np.float32)
-    f = np.float32
-    _project_jit(dirs_W, idx.astype(np.int64), R_WC.astype(np.float32), f(K[0, 0]),
-                 f(K[0, 1]), f(K[0, 2]), f(K[1, 1]), f(K[1, 2]), out)  # fmt: skip
+    R = R_WC.astype(np.float32)
+    _project_jit(dirs_W, idx.astype(np.int64), R, *_float32_intrinsics(intrinsics), out)
     return out
 
 
@@ -144,20 +156,10 @@ def _canvas_lin_jit(ui, vi, x_lo, x_hi, y_lo, y_hi, c, cw, inside):  # pragma: n
 def _project_round_jit(dirs, idx, R, fx, skew, cx, fy, cy, ui, vi):  # pragma: no cover
     """:func:`_project_jit` then :func:`_round_pixels_jit` in one pass (same values)."""
     half = np.float32(0.5)
-    nan = np.float32(np.nan)
     n, x0, x1, y0, y1 = 0, np.int64(0), np.int64(0), np.int64(0), np.int64(0)
     for j in range(idx.shape[0]):
-        i = idx[j]
-        x, y, z = dirs[0, i], dirs[1, i], dirs[2, i]
-        xc = R[0, 0] * x + R[1, 0] * y + R[2, 0] * z
-        yc = R[0, 1] * x + R[1, 1] * y + R[2, 1] * z
-        zc = R[0, 2] * x + R[1, 2] * y + R[2, 2] * z
-        if zc > 0:
-            inv = np.float32(1.0) / zc
-            fu = np.floor(fx * xc * inv + skew * yc * inv + cx + half)
-            fv = np.floor(fy * yc * inv + cy + half)
-        else:  # behind the camera
-            fu = fv = nan
+        u, v = _project_one(dirs, idx[j], R, fx, skew, cx, fy, cy)
+        fu, fv = np.floor(u + half), np.floor(v + half)  # NaN behind the camera
         n, x0, x1, y0, y1 = _keep_pixel(fu, fv, j, ui, vi, n, x0, x1, y0, y1)
     return n, x0, x1, y0, y1
 
@@ -187,14 +189,13 @@ def canvas_cells(uv, width, height, cell_px, max_canvas_px):
     return _finish_canvas(ui, vi, extent, width, height, cell_px, max_canvas_px)
 
 
-def canvas_cells_projected(dirs_W, idx, R_WC, K, width, height, cell_px, max_canvas_px):
-    """``canvas_cells(project_selected(dirs_W, idx, R_WC, K), ...)`` without writing
-    the float coordinates (the projection and the rounding share one pass)."""
+def canvas_cells_projected(dirs_W, idx, R_WC, intrinsics, width, height, cell_px, max_canvas_px):
+    """``canvas_cells(project_selected(dirs_W, idx, R_WC, intrinsics), ...)`` without
+    writing the float coordinates (the projection and the rounding share one pass)."""
     n = idx.size
     ui, vi = np.empty(n, np.int64), np.empty(n, np.int64)
-    f = np.float32
+    R = R_WC.astype(np.float32)
     extent = _project_round_jit(
-        dirs_W, idx.astype(np.int64), R_WC.astype(np.float32), f(K[0, 0]), f(K[0, 1]),
-        f(K[0, 2]), f(K[1, 1]), f(K[1, 2]), ui, vi,
-    )  # fmt: skip
+        dirs_W, idx.astype(np.int64), R, *_float32_intrinsics(intrinsics), ui, vi
+    )
     return _finish_canvas(ui, vi, extent, width, height, cell_px, max_canvas_px)

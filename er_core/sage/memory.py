@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from er_core.camera import CameraModel
+from er_core.camera import CameraModel, pinhole_pixels
 from er_core.events import searchsorted_left, validate_events
 from er_core.pose import PoseTrack, bearing_of, ray_of_bearing, sub_window_us
 from er_core.sage.anchoring import world_directions
@@ -217,7 +217,14 @@ class SceneMemory:
         # --- proposal on a motion-compensated image
         pc_ = self.cfg.proposal
         canvas = canvas_cells_projected(
-            w.dirs_W, prop, R_ref, cam.K, cam.width, cam.height, pc_.cell_px, pc_.max_canvas_px
+            w.dirs_W,
+            prop,
+            R_ref,
+            cam.intrinsics,
+            cam.width,
+            cam.height,
+            pc_.cell_px,
+            pc_.max_canvas_px,
         )
         comps = components_on_canvas(canvas, pc_, self._scratch)
         candidates: list[Candidate] = []
@@ -392,7 +399,6 @@ class SceneMemory:
         margin = 1.5 * (self.coarse.d_az + self.coarse.d_el)
         near = self.coarse.cells_near(axis, self._half_diag_rad + spread + margin)
         rays = self.coarse.rays_W[near]
-        K = cam.K
         # a coarse cell counts as in view when any part of it is (centre within half a cell)
         pad = -0.5 * self.coarse.d_az * cam.focal_px
         tol = 0.02 * self.coarse.d_el
@@ -403,8 +409,7 @@ class SceneMemory:
                 rc = rays @ R[i]
                 z = rc[:, 2]
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    u = K[0, 0] * rc[:, 0] / z + K[0, 2]
-                    v = K[1, 1] * rc[:, 1] / z + K[1, 2]
+                    u, v = pinhole_pixels(rc[:, 0], rc[:, 1], 1.0 / z, *cam.intrinsics)
                 vis = (z > 0) & (u >= pad) & (u <= cam.width - 1 - pad)
                 vis &= (v >= pad) & (v <= cam.height - 1 - pad)
                 seen = near[vis]

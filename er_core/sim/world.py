@@ -54,7 +54,14 @@ from pathlib import Path
 
 import numpy as np
 
-from er_core.camera import EVK4_HEIGHT, EVK4_PIXEL_UM, EVK4_WIDTH, CameraModel
+from er_core.camera import (
+    EVK4_HEIGHT,
+    EVK4_PIXEL_UM,
+    EVK4_WIDTH,
+    CameraModel,
+    pinhole_normalised,
+    pinhole_pixels,
+)
 from er_core.events import EVENTS_DTYPE
 from er_core.io.labels import LABELS_DTYPE
 from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC, ray_of_bearing
@@ -230,9 +237,10 @@ class SyntheticWorld:
         z = rays_C[..., 2]
         front = z > 1e-9
         zs = np.where(front, z, 1.0)
+        # normalised coordinates first (w = 1): the simulator's rounding order
         xn, yn = rays_C[..., 0] / zs, rays_C[..., 1] / zs
-        px = np.stack([self._fx * xn + self._s * yn + self._cx, self._fy * yn + self._cy], -1)
-        return px, front
+        u, v = pinhole_pixels(xn, yn, 1.0, self._fx, self._s, self._cx, self._fy, self._cy)
+        return np.stack([u, v], -1), front
 
     def _edge_jobs(self, P, front, dL, bright_img, blur_px, t_rel):
         """Jobs for segments whose end points are P (K+1, S, 2, 2) at the boundaries."""
@@ -582,8 +590,9 @@ class SyntheticWorld:
         # bearings: world objects from their positions, image-plane ones through the pose
         a_mid = ang[j] * (1 - f) + ang[j + 1] * f
         R_mid = gimbal_R_WC(a_mid[0], a_mid[1])[0]
-        yn = (c[:, 1] - self._cy) / self._fy
-        xn = (c[:, 0] - self._cx - self._s * yn) / self._fx
+        xn, yn = pinhole_normalised(
+            c[:, 0], c[:, 1], self._fx, self._s, self._cx, self._fy, self._cy
+        )
         rays = np.stack([xn, yn, np.ones_like(xn)], 1) @ R_mid.T  # (n, 3)
         world, P = P_world
         if world:

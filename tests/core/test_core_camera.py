@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from er_core.camera import CameraModel
+from er_core.camera import CameraModel, pinhole_normalised, pinhole_pixels, pinhole_pixels_jit
 from er_core.pose import bearing_of
 
 EPS = np.finfo(np.float64).eps
@@ -76,6 +76,54 @@ def test_ray_table_and_directions_match_exact_rays():
         az_d, el_d = bearing_of(cam.directions_at(x, y).astype(np.float64))
         az_e, el_e = bearing_of(exact)
         assert np.abs(az_d - az_e).max() < 1e-6 and np.abs(el_d - el_e).max() < 1e-6
+
+
+def skewed_camera():
+    K = CameraModel.default().K.copy()
+    K[0, 1] = 3.5  # a non-zero skew, so that every term of the projection is exercised
+    return CameraModel(1280, 720, K)
+
+
+def test_pinhole_projection_is_K_times_the_point_and_inverts():
+    for cam in (CameraModel.default(), skewed_camera()):
+        rng = np.random.default_rng(4)
+        pts = np.stack([rng.uniform(-0.1, 0.1, 400), rng.uniform(-0.06, 0.06, 400)], 1)
+        pts = np.concatenate([pts, np.ones((400, 1))], 1) * rng.uniform(0.5, 9.0, (400, 1))
+        hom = pts @ cam.K.T
+        u, v = pinhole_pixels(pts[:, 0], pts[:, 1], 1.0 / pts[:, 2], *cam.intrinsics)
+        assert np.allclose(u, hom[:, 0] / hom[:, 2], rtol=0, atol=1e-9)
+        assert np.allclose(v, hom[:, 1] / hom[:, 2], rtol=0, atol=1e-9)
+        xn, yn = pinhole_normalised(u, v, *cam.intrinsics)
+        assert np.allclose(xn, pts[:, 0] / pts[:, 2], rtol=0, atol=1e3 * EPS)
+        assert np.allclose(yn, pts[:, 1] / pts[:, 2], rtol=0, atol=1e3 * EPS)
+    cam = CameraModel.default()  # and OpenCV's projection (which has no skew term)
+    x, y, _ = cam.ray_to_pixel(pts)
+    u, v = pinhole_pixels(pts[:, 0], pts[:, 1], 1.0 / pts[:, 2], *cam.intrinsics)
+    assert np.allclose(u, x, rtol=0, atol=1e-9) and np.allclose(v, y, rtol=0, atol=1e-9)
+
+
+def test_compiled_pinhole_rounds_as_the_numpy_one_in_float32():
+    rng = np.random.default_rng(5)
+    x, y = rng.uniform(-0.1, 0.1, (2, 20_000)).astype(np.float32)
+    w = rng.uniform(0.2, 2.0, 20_000).astype(np.float32)
+    intr = tuple(np.float32(v) for v in skewed_camera().intrinsics)
+    u, v = pinhole_pixels(x, y, w, *intr)
+    assert u.dtype == v.dtype == np.float32
+    u_jit, v_jit = pinhole_pixels_jit(x, y, w, *intr)
+    assert np.array_equal(u, u_jit) and np.array_equal(v, v_jit)
+    # the contract's order: (fx * x) * w differs from fx * (x * w) somewhere in float32
+    fx = intr[0]
+    assert np.any(fx * x * w != fx * (x * w))
+
+
+def test_separable_tables_are_the_normalised_pixel_grid():
+    cam = CameraModel.default()
+    xn, yn = cam.separable
+    fx, _, cx, fy, cy = cam.intrinsics
+    assert np.array_equal(xn, ((np.arange(cam.width) - cx) / fx).astype(np.float32))
+    assert np.array_equal(yn, ((np.arange(cam.height) - cy) / fy).astype(np.float32))
+    assert skewed_camera().separable is None
+    assert CameraModel.evk4(dist=[-0.3, 0.1, 0, 0, 0]).separable is None
 
 
 def test_ray_to_pixel_flags_rays_behind_or_off_the_sensor():

@@ -248,14 +248,14 @@ def test_compiled_projection_equals_numpy_reference():
     dirs[2, :50] = -1.0  # behind the camera
     idx = np.sort(rng.choice(3000, 1200, replace=False))
     R = PoseTrack.from_gimbal([0, 1], [0.1, 0.1], [0.05, 0.05]).at([0])[0]
-    K = CameraModel.default().K
-    a, b = project_selected(dirs, idx, R, K), project_pinhole(dirs[:, idx], R, K)
-    assert np.array_equal(np.isnan(a), np.isnan(b))
-    assert np.allclose(np.nan_to_num(a), np.nan_to_num(b), rtol=1e-6, atol=1e-3)
+    intr = CameraModel.default().intrinsics
+    a, b = project_selected(dirs, idx, R, intr), project_pinhole(dirs[:, idx], R, intr)
+    assert np.isnan(a[:, idx < 50]).all() and (idx < 50).any()
+    assert np.array_equal(a, b, equal_nan=True)  # one formula, one rounding order
     # projection and pixel rounding fused: exactly the two passes composed
     from er_core.sage.canvas import canvas_cells, canvas_cells_projected
 
-    fused = canvas_cells_projected(dirs, idx, R, K, 1280, 720, 2, 4096)
+    fused = canvas_cells_projected(dirs, idx, R, intr, 1280, 720, 2, 4096)
     apart = canvas_cells(a, 1280, 720, 2, 4096)
     for x, y in zip(fused[:4], apart[:4], strict=True):
         assert np.array_equal(x, y)
