@@ -1,4 +1,5 @@
-"""Anchoring: event pixels to world directions, one camera-to-world rotation per sub-window.
+"""Anchoring: event pixels to world directions (one camera-to-world rotation per sub-window)
+and their bearings.
 
 The compiled pass reads each event's direction from the camera's per-axis tables (an
 undistorted, skew-free camera) or its per-pixel ray table, and rotates it by the rotation of
@@ -79,3 +80,10 @@ def world_directions(
         table = camera.ray_table.reshape(-1, 3)
         _world_directions_table_jit(pix, events["t"], table, edges, R, out)
     return out
+
+
+def bearings_of_directions(dirs_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Azimuth ``atan2(x, z)`` and elevation ``atan2(-y, sqrt(x^2 + z^2))`` [rad], (n,)
+    float32 each, of (3, n) float32 world directions of any norm."""
+    x, y, z = dirs_W
+    return np.arctan2(x, z), np.arctan2(-y, np.sqrt(x * x + z * z))

@@ -38,27 +38,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from er_core.camera import CameraModel, pinhole_pixels
+from er_core.camera import CameraModel
 from er_core.events import searchsorted_left, validate_events
 from er_core.pose import PoseTrack, bearing_of, ray_of_bearing, sub_window_us
-from er_core.sage.anchoring import world_directions
+from er_core.sage.anchoring import bearings_of_directions, world_directions
 from er_core.sage.canvas import canvas_cells_projected
 from er_core.sage.cells import (
     NEVER,
     absorb_events,
-    aligned_bits,
     bearing_cells,
     explain_events,
-    pack_state,
     persistence_ratio,
     unpack_state,
 )
 from er_core.sage.clustering import Scratch
 from er_core.sage.config import SageConfig
+from er_core.sage.coverage import Coverage
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
 from er_core.sage.proposal import components_on_canvas
-from er_core.sage.readout import READOUT_CHANNELS, readout_add
+from er_core.sage.readout import READOUT_CHANNELS, PolarReadout
 
 
 @dataclass
@@ -120,6 +119,23 @@ class WindowStats:
     proposal_s: float = 0.0  # motion-compensated image, clustering, candidates
     update_s: float = 0.0  # memory, coverage, readout, hot pixels
 
+    @classmethod
+    def of(cls, w: _Anchored, hot, explained, prop, stage_s: np.ndarray) -> WindowStats:
+        """Counts of an anchored window, and the (4,) wall times [s] of its stages."""
+        return cls(
+            n_events=int(w.t.size),
+            n_in_field=int((w.cells >= 0).sum()),
+            n_hot=int(hot.sum()),
+            n_explained=int(explained.sum()),
+            n_proposal=int(prop.size),
+            sub_us=w.sub_us,
+            rate_rad_s=w.rate,
+            anchor_s=float(stage_s[0]),
+            explain_s=float(stage_s[1]),
+            proposal_s=float(stage_s[2]),
+            update_s=float(stage_s[3]),
+        )
+
 
 class SceneMemory:
     """Bearing-indexed scene memory over a field of regard, and SAGE candidate proposal.
@@ -132,19 +148,20 @@ class SceneMemory:
     def __init__(self, camera: CameraModel, config: SageConfig | None = None) -> None:
         self.camera = camera
         self.cfg = config or SageConfig()
-        g = self.cfg.grid
+        g, pc = self.cfg.grid, self.cfg.persistence
         az = tuple(math.radians(a) for a in g.field_az_deg)
         el = tuple(math.radians(e) for e in g.field_el_deg)
         self.grid = SphereGrid(az, el, math.radians(g.cell_deg))
         self.coarse = PolarGrid(az, el, math.radians(g.coarse_deg))
-        self._half_diag_rad = 0.5 * math.hypot(camera.hfov_rad, camera.vfov_rad)
+        self.coverage = Coverage(camera, self.coarse, pc.bin_us)
+        self.readout_sums = PolarReadout(self.coarse.size, pc.readout_tau_s)
         self._scratch = Scratch()
         self.reset()
 
     # ----------------------------------------------------------------- state
     def reset(self) -> None:
         """Forget everything (a new episode)."""
-        n, nc = self.grid.size, self.coarse.size
+        n = self.grid.size
         # (cells,) uint64 per cell, one memory access per event: the low 32 bits are the bins
         # in which the cell fired (bit k = k bins before the newest), the high 32 bits that
         # newest bin (offset by 2**31).
@@ -156,17 +173,9 @@ class SceneMemory:
         # (cells,) bin until which the cell stays out of the background, stored minus NEVER
         # so that 0 = never protected (a first proposal may protect it)
         self._protect = np.zeros(n, np.int32)
-        # (coarse,) bins observed while moving, packed like the cell state (bit k = k bins
-        # before the cell's newest observed bin); only cells in view are touched per bin
-        self._obs = np.zeros(nc, np.uint64)
-        self._last_observed_us = np.full(nc, np.iinfo(np.int64).min, np.int64)  # (coarse,)
-        self._rd_events = np.zeros(nc, np.float32)
-        self._rd_background = np.zeros(nc, np.float32)
-        self._rd_transient = np.zeros(nc, np.float32)
-        self._rd_t_us: int | None = None  # newest window booked in the readout
-        self._rd_ref_us: int | None = None  # reference time of the readout sums' scaling
+        self.coverage.reset()
+        self.readout_sums.reset()
         self._t_origin_us: int | None = None
-        self._bin_done: int | None = None  # newest bin whose coverage is booked
         self.hot = HotPixelMap(self.camera.width, self.camera.height, self.cfg.hot_pixels)
         self.stats = WindowStats()
         self.t_us: int | None = None
@@ -194,85 +203,24 @@ class SceneMemory:
         Returns:
             Candidates ranked by support (largest first).
         """
-        cam, pc = self.camera, self.cfg.persistence
         clock = [time.perf_counter()]
         w = self._anchor(events, poses, t0_us, t1_us)
         clock.append(time.perf_counter())
-        t, pix, cells = w.t, w.pix, w.cells
-        coarse = w.coarse
-        b_first, b_last, t_ref = w.b_first, w.b_last, w.t_ref
-        R_ref = poses.at([min(max(t_ref, poses.t0_us), poses.t1_us)])[0]
-
-        # --- explanation by the prior memory
-        in_field = cells >= 0
-        hot = self.hot.is_hot(pix)
-        moving_bins = w.moving_bins  # (nb,) bool
-        p_prior, known, explained = explain_events(
-            cells, coarse, w.bounds, self._state, self._obs, self._protect, moving_bins, hot,
-            b_first, pc.n_bins, pc.background_ratio, pc.min_observed_bins,
-        )  # fmt: skip
-        prop = np.flatnonzero(~explained & ~hot)
-
+        hot = self.hot.is_hot(w.pix)
+        p_prior, known, explained = self._explain(w, hot)
+        prop = np.flatnonzero(~explained & ~hot)  # events left to the proposal
         clock.append(time.perf_counter())
-        # --- proposal on a motion-compensated image
-        pc_ = self.cfg.proposal
-        canvas = canvas_cells_projected(
-            w.dirs_W,
-            prop,
-            R_ref,
-            cam.intrinsics,
-            cam.width,
-            cam.height,
-            pc_.cell_px,
-            pc_.max_canvas_px,
-        )
-        comps = components_on_canvas(canvas, pc_, self._scratch)
-        candidates: list[Candidate] = []
-        in_cand = np.zeros(events.size, bool)
-        for comp in comps:
-            idx = prop[comp.members]
-            in_cand[idx] = True
-            ray = w.dirs_W[:, idx].astype(np.float64).sum(axis=1)
-            c_az, c_el = bearing_of(ray / np.linalg.norm(ray))
-            candidates.append(
-                Candidate(
-                    bbox=comp.bbox,
-                    az_rad=float(c_az),
-                    el_rad=float(c_el),
-                    t_us=t_ref,
-                    support=int(idx.size),
-                    persistence=float(np.mean(np.where(known[idx], p_prior[idx], 0.0))),
-                    roi_t_us=t[idx].copy(),
-                    event_index=idx,
-                    extent_px=comp.extent_px,
-                )
-            )
-
+        candidates, in_cand = self._propose(w, poses, prop, p_prior, known)
         clock.append(time.perf_counter())
-        # --- memory update (candidate and protected events stay out of the background)
-        hold = max(1, self.cfg.proposal.protect_hold_us // pc.bin_us)
-        if candidates:
-            cc = cells[in_cand & in_field]
-            fresh = cc[self._protect[cc] == 0]
-            self._protect[fresh] = b_last + hold - NEVER
-        self._update_cells(cells, w.bounds, b_first, b_last, hot)
-        self._book_coverage(poses, b_first, b_last, moving_bins)
-        self._update_readout(w.t1_us, coarse, explained, in_cand, hot)
-        if w.shift_rad >= self.cfg.hot_pixels.min_motion_px * cam.ifov_rad:
-            self.hot.update(pix)
-        self.stats = WindowStats(
-            n_events=int(events.size),
-            n_in_field=int(in_field.sum()),
-            n_hot=int(hot.sum()),
-            n_explained=int(explained.sum()),
-            n_proposal=int(prop.size),
-            sub_us=w.sub_us,
-            rate_rad_s=w.rate,
-        )
+        # candidate and protected events stay out of the background
+        self._protect_candidates(w, in_cand)
+        self._update_cells(w.cells, w.bounds, w.b_first, w.b_last, hot)
+        self.coverage.book(poses, self._t_origin_us, w.b_first, w.b_last, w.moving_bins)
+        self.readout_sums.add(w.t1_us, w.coarse, explained, in_cand, hot)
+        if w.shift_rad >= self.cfg.hot_pixels.min_motion_px * self.camera.ifov_rad:
+            self.hot.update(w.pix)
         clock.append(time.perf_counter())
-        d = np.diff(clock)
-        self.stats.anchor_s, self.stats.explain_s = float(d[0]), float(d[1])
-        self.stats.proposal_s, self.stats.update_s = float(d[2]), float(d[3])
+        self.stats = WindowStats.of(w, hot, explained, prop, np.diff(clock))
         return candidates
 
     def integrate(
@@ -287,13 +235,15 @@ class SceneMemory:
         (e.g. to pre-load the background from a recorded sweep)."""
         w = self._anchor(events, poses, t0_us, t1_us)
         self._update_cells(w.cells, w.bounds, w.b_first, w.b_last, self.hot.is_hot(w.pix))
-        self._book_coverage(poses, w.b_first, w.b_last, w.moving_bins)
+        self.coverage.book(poses, self._t_origin_us, w.b_first, w.b_last, w.moving_bins)
 
-    def _anchor(
+    # ----------------------------------------------------------------- stages
+    def _window_span(
         self, events: np.ndarray, poses: PoseTrack, t0_us: int | None, t1_us: int | None
-    ) -> _Anchored:
-        """Pixel -> ray (table) -> world (one rotation per sub-window) -> bearing cells."""
-        cam, pc = self.camera, self.cfg.persistence
+    ) -> tuple[int, int]:
+        """Validated window bounds [t0_us, t1_us) (defaults: the events' span, else the
+        poses'); the first window sets the bins' time origin."""
+        cam = self.camera
         validate_events(events, cam.width, cam.height)
         if t0_us is None:
             t0_us = int(events["t"][0]) if events.size else poses.t0_us
@@ -306,7 +256,16 @@ class SceneMemory:
                 f"window [{t0_us}, {t1_us}) us"
             )
         if self._t_origin_us is None:
-            self._t_origin_us = t0_us - t0_us % pc.bin_us
+            bin_us = self.cfg.persistence.bin_us
+            self._t_origin_us = t0_us - t0_us % bin_us
+        return t0_us, t1_us
+
+    def _anchor(
+        self, events: np.ndarray, poses: PoseTrack, t0_us: int | None, t1_us: int | None
+    ) -> _Anchored:
+        """Pixel -> ray (table) -> world (one rotation per sub-window) -> bearing cells."""
+        cam, pc = self.camera, self.cfg.persistence
+        t0_us, t1_us = self._window_span(events, poses, t0_us, t1_us)
         self.t_us = t_ref = (t0_us + t1_us) // 2
         b_first, b_last = int(self._bin(t0_us)), int(self._bin(t1_us - 1))
         bin_rate, shift = self._bin_motion(poses, b_first, b_last)
@@ -316,33 +275,16 @@ class SceneMemory:
         pix = events["y"].astype(np.int32) * np.int32(cam.width) + events["x"]
         sub_edges, R_sub = poses.sub_window_rotations(t0_us, t1_us, sub_us)
         dirs_W = world_directions(cam, events, sub_edges, R_sub)  # (3, n) float32
-        x, y, z = dirs_W
-        az = np.arctan2(x, z)
-        el = np.arctan2(-y, np.sqrt(x * x + z * z))
+        az, el = bearings_of_directions(dirs_W)
         cells, coarse = bearing_cells(self.grid, self.coarse, az, el)
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
-        bounds = searchsorted_left(t, edges)
         return _Anchored(
-            t=t,
-            pix=pix,
-            dirs_W=dirs_W,
-            cells=cells,
-            coarse=coarse,
-            az=az,
-            el=el,
-            bounds=bounds,
-            b_first=b_first,
-            b_last=b_last,
-            t0_us=t0_us,
-            t1_us=t1_us,
-            t_ref=t_ref,
-            rate=rate,
-            sub_us=int(sub_us),
-            moving_bins=bin_rate >= math.radians(pc.moving_rate_deg_s),
-            shift_rad=shift,
-        )
+            t=t, pix=pix, dirs_W=dirs_W, cells=cells, coarse=coarse, az=az, el=el,
+            bounds=searchsorted_left(t, edges), b_first=b_first, b_last=b_last, t0_us=t0_us,
+            t1_us=t1_us, t_ref=t_ref, rate=rate, sub_us=int(sub_us),
+            moving_bins=bin_rate >= math.radians(pc.moving_rate_deg_s), shift_rad=shift,
+        )  # fmt: skip
 
-    # ----------------------------------------------------------------- internals
     def _bin_motion(self, poses: PoseTrack, b_first: int, b_last: int) -> tuple[np.ndarray, float]:
         """Per-bin mean angular rate (nb,) [rad/s], from the attitudes at the bins' edges,
         and the largest attitude change from the first edge [rad].
@@ -358,6 +300,52 @@ class SceneMemory:
         rate = np.arccos(tr) / (pc.bin_us * 1e-6)
         tr0 = np.clip((np.einsum("ij,nij->n", R[0], R) - 1) / 2, -1.0, 1.0)
         return rate, float(np.arccos(tr0).max())
+
+    def _explain(self, w: _Anchored, hot: np.ndarray):
+        """Prior persistence (n,) float32, its trust (n,) bool, and whether the memory (as of
+        the windows before this one) explains each event as background (n,) bool."""
+        pc = self.cfg.persistence
+        return explain_events(
+            w.cells, w.coarse, w.bounds, self._state, self.coverage.observed, self._protect,
+            w.moving_bins, hot, w.b_first, pc.n_bins, pc.background_ratio,
+            pc.min_observed_bins,
+        )  # fmt: skip
+
+    def _propose(self, w: _Anchored, poses: PoseTrack, prop, p_prior, known):
+        """Candidates from the ``prop`` events on the motion-compensated image at the
+        window's reference attitude, and the (n,) bool mask of their events."""
+        cam, cfg = self.camera, self.cfg.proposal
+        R_ref = poses.at([min(max(w.t_ref, poses.t0_us), poses.t1_us)])[0]
+        canvas = canvas_cells_projected(
+            w.dirs_W, prop, R_ref, cam.intrinsics, cam.width, cam.height, cfg.cell_px,
+            cfg.max_canvas_px,
+        )  # fmt: skip
+        candidates: list[Candidate] = []
+        in_cand = np.zeros(w.t.size, bool)
+        for comp in components_on_canvas(canvas, cfg, self._scratch):
+            idx = prop[comp.members]
+            in_cand[idx] = True
+            ray = w.dirs_W[:, idx].astype(np.float64).sum(axis=1)
+            c_az, c_el = bearing_of(ray / np.linalg.norm(ray))
+            candidates.append(
+                Candidate(
+                    bbox=comp.bbox, az_rad=float(c_az), el_rad=float(c_el), t_us=w.t_ref,
+                    support=int(idx.size),
+                    persistence=float(np.mean(np.where(known[idx], p_prior[idx], 0.0))),
+                    roi_t_us=w.t[idx].copy(), event_index=idx, extent_px=comp.extent_px,
+                )
+            )  # fmt: skip
+        return candidates, in_cand
+
+    def _protect_candidates(self, w: _Anchored, in_cand: np.ndarray) -> None:
+        """Protect the cells of this window's candidates for ``protect_hold_us``, once per
+        cell (a cell protected before keeps its protection, or its release)."""
+        if not in_cand.any():
+            return
+        hold = max(1, self.cfg.proposal.protect_hold_us // self.cfg.persistence.bin_us)
+        cc = w.cells[in_cand & (w.cells >= 0)]
+        fresh = cc[self._protect[cc] == 0]
+        self._protect[fresh] = w.b_last + hold - NEVER
 
     def _update_cells(
         self, cells: np.ndarray, bounds: np.ndarray, b_first: int, b_last: int, hot: np.ndarray
@@ -378,72 +366,6 @@ class SceneMemory:
             self._state, self._count, cells, bounds, self._protect, hot, b_first, b_last,
             math.exp(gain),
         )  # fmt: skip
-
-    def _book_coverage(
-        self, poses: PoseTrack, b_first: int, b_last: int, moving_bins: np.ndarray
-    ) -> None:
-        """Mark the coarse cells in view during each bin (any part of the cell inside the image)
-        as observed, and as observed-while-moving in moving bins. Visibility is recomputed
-        only when the attitude changed by more than 2% of a coarse cell since the last bin
-        (so a dwell costs one projection per window, not one per bin)."""
-        pc, cam = self.cfg.persistence, self.camera
-        start = b_first if self._bin_done is None else max(b_first, self._bin_done + 1)
-        if start > b_last:
-            return
-        mids = self._t_origin_us + pc.bin_us * np.arange(start, b_last + 1) + pc.bin_us // 2
-        mids = np.clip(mids, poses.t0_us, poses.t1_us)
-        R = poses.at(mids)  # (nb, 3, 3)
-        axis = R[:, :, 2].mean(axis=0)
-        axis /= np.linalg.norm(axis)
-        spread = float(np.arccos(np.clip(R[:, :, 2] @ axis, -1, 1)).max())
-        margin = 1.5 * (self.coarse.d_az + self.coarse.d_el)
-        near = self.coarse.cells_near(axis, self._half_diag_rad + spread + margin)
-        rays = self.coarse.rays_W[near]
-        # a coarse cell counts as in view when any part of it is (centre within half a cell)
-        pad = -0.5 * self.coarse.d_az * cam.focal_px
-        tol = 0.02 * self.coarse.d_el
-        R_seen, seen = None, near[:0]
-        for i, b in enumerate(range(start, b_last + 1)):
-            if R_seen is None or np.abs(R[i] - R_seen).max() > tol:
-                R_seen = R[i]
-                rc = rays @ R[i]
-                z = rc[:, 2]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    u, v = pinhole_pixels(rc[:, 0], rc[:, 1], 1.0 / z, *cam.intrinsics)
-                vis = (z > 0) & (u >= pad) & (u <= cam.width - 1 - pad)
-                vis &= (v >= pad) & (v <= cam.height - 1 - pad)
-                seen = near[vis]
-            self._last_observed_us[seen] = int(mids[i])
-            if moving_bins[b - b_first]:
-                last_obs, bits = unpack_state(self._obs[seen])
-                self._obs[seen] = pack_state(
-                    np.full(1, b), aligned_bits(bits, b - last_obs) | np.uint32(1)
-                )
-        self._bin_done = b_last
-
-    def _update_readout(
-        self,
-        t_us: int,
-        coarse: np.ndarray,
-        explained: np.ndarray,
-        in_cand: np.ndarray,
-        hot: np.ndarray,
-    ) -> None:
-        """Add this window's events (hot pixels left out) to the readout's decayed sums.
-        The sums are kept scaled by exp(+t/tau) from ``_rd_ref_us`` (as the cell counts
-        are), so a window costs only its own events, not a pass over the field of regard."""
-        tau = self.cfg.persistence.readout_tau_s
-        if self._rd_ref_us is None:
-            self._rd_ref_us = t_us
-        g = (t_us - self._rd_ref_us) * 1e-6 / tau
-        if g > 40.0:  # renormalise before float32 overflows
-            for arr in (self._rd_events, self._rd_background, self._rd_transient):
-                arr *= np.float32(math.exp(-g))
-            self._rd_ref_us, g = t_us, 0.0
-        w = np.float32(math.exp(g) / tau)  # decayed event sums become rates [events/s]
-        readout_add(coarse, explained, in_cand, hot, w, self._rd_events, self._rd_background,
-                    self._rd_transient)  # fmt: skip
-        self._rd_t_us = t_us
 
     # ----------------------------------------------------------------- feedback and queries
     def protect(self, az_rad: float, el_rad: float, radius_rad: float, until_us: int) -> None:
@@ -482,11 +404,12 @@ class SceneMemory:
         coarse = self.coarse.index(az, el)
         out = np.full(az.shape, np.nan, np.float32)
         ok = (cells >= 0) & (coarse >= 0)
-        if self._bin_done is None or not ok.any():
+        b_now = self.coverage.bin_done
+        if b_now is None or not ok.any():
             return np.where(ok, 0.0, np.nan).astype(np.float32)
         pc = self.cfg.persistence
         p, _ = persistence_ratio(
-            self._state, self._obs, cells[ok], coarse[ok], self._bin_done, pc.n_bins,
+            self._state, self.coverage.observed, cells[ok], coarse[ok], b_now, pc.n_bins,
             pc.min_observed_bins,
         )  # fmt: skip
         out[ok] = p
@@ -521,32 +444,12 @@ class SceneMemory:
         :attr:`coarse` (``grid.coarse_deg`` cells). Channels: see :data:`READOUT_CHANNELS`.
         """
         shape = self.coarse.shape
+        now = self.t_us if self.t_us is not None else 0
+        seen_us = self.coverage.last_observed_us
         out = np.empty((len(channels), *shape), np.float32)
         for i, name in enumerate(channels):
-            out[i] = self._channel(name, since_cap_s).reshape(shape)
+            out[i] = self.readout_sums.channel(name, seen_us, now, since_cap_s).reshape(shape)
         return out
-
-    def _channel(self, name: str, since_cap_s: float) -> np.ndarray:
-        scale = np.float32(0.0)
-        if self._rd_ref_us is not None and self._rd_t_us is not None:
-            tau = self.cfg.persistence.readout_tau_s
-            scale = np.float32(math.exp(-(self._rd_t_us - self._rd_ref_us) * 1e-6 / tau))
-        if name == "events":
-            return self._rd_events * scale
-        if name == "persistence":
-            return np.where(
-                self._rd_events > 0, self._rd_background / np.maximum(self._rd_events, 1e-9), 0
-            ).astype(np.float32)
-        if name == "transient":
-            return self._rd_transient * scale
-        seen = self._last_observed_us > np.iinfo(np.int64).min
-        if name == "observed":
-            return seen.astype(np.float32)
-        if name == "since_observed_s":
-            now = self.t_us if self.t_us is not None else 0
-            dt = (now - np.where(seen, self._last_observed_us, now)) * 1e-6
-            return np.where(seen, np.minimum(dt, since_cap_s), since_cap_s).astype(np.float32)
-        raise ValueError(f"unknown readout channel {name!r} (valid: {', '.join(READOUT_CHANNELS)})")
 
     def bearing_rays(self, az_rad, el_rad) -> np.ndarray:
         """World rays of bearings (convenience for callers that protect by ray)."""
