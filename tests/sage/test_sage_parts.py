@@ -312,3 +312,42 @@ def test_compiled_spike_pixels_equal_numpy_reference_and_restore_the_scratch():
     assert np.array_equal(got, spike_pixels_numpy(pix, w, h, 8, 6.0))
     assert set(spikes) <= set(got.tolist())
     assert not counts.any()
+
+
+def test_persistence_ratio_equals_the_explanations_prior():
+    """Two formulations of the same ratio: the queries' (aligned uint32 rings) and the
+    explain pass's (packed uint64 state)."""
+    from er_core.sage.cells import explain_events_numpy, persistence_ratio
+
+    rng = np.random.default_rng(14)
+    n_cells, n_coarse, n, b_first = 3000, 200, 4000, 60
+    state = (np.uint64(OFFSET) + rng.integers(20, 60, n_cells).astype(np.uint64)) << np.uint64(32)
+    state |= rng.integers(0, 2**32, n_cells).astype(np.uint64)
+    state[:300] = 0  # never fired
+    obs = (np.uint64(OFFSET) + rng.integers(30, 60, n_coarse).astype(np.uint64)) << np.uint64(32)
+    obs |= rng.integers(0, 2**32, n_coarse).astype(np.uint64)
+    cells, coarse = rng.integers(0, n_cells, n), rng.integers(0, n_coarse, n)
+    bounds = np.array([0, n])  # one bin: the prior is read at b_first - 1
+    none = np.zeros(n_cells, np.int32)
+    for n_bins, min_obs in ((32, 3), (12, 5)):
+        p, known, _ = explain_events_numpy(
+            cells, coarse, bounds, state, obs, none, np.ones(1, bool), np.zeros(n, bool),
+            b_first, n_bins, 0.5, min_obs,
+        )  # fmt: skip
+        p2, known2 = persistence_ratio(state, obs, cells, coarse, b_first - 1, n_bins, min_obs)
+        assert np.array_equal(p, p2) and np.array_equal(known, known2)
+        assert 0 < known.mean() < 1 and 0 < p.mean() < 1
+
+
+def test_coverage_in_view_reaches_half_a_cell_past_the_image():
+    from er_core.sage.coverage import in_view
+
+    cam = CameraModel.default()
+    pad = 3.0
+    cy = cam.intrinsics[4]
+    x = np.array([640.0, -pad + 0.01, -pad - 0.01, cam.width - 1 + pad - 0.01, cam.width + pad])
+    rays = cam.pixel_to_ray(x, np.full(x.size, cy))
+    rays = np.concatenate([rays, -rays[:1]])  # and one behind the camera
+    R = PoseTrack.from_gimbal([0, 1], [0.4, 0.4], [0.1, 0.1]).at([0])[0]
+    rays_W = rays @ R.T
+    assert in_view(rays_W, R, cam, pad).tolist() == [True, True, False, True, False, False]
