@@ -8,14 +8,11 @@ from er_core.config import ConfigError, from_mapping, to_mapping
 from er_core.events import make_events
 from er_core.pose import PoseTrack
 from er_core.sage import SageConfig, SceneMemory
+from er_core.sage.anchoring import world_directions, world_directions_numpy
+from er_core.sage.cells import OFFSET
 from er_core.sage.config import HotPixelConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
-from er_core.sage.kernels import (
-    OFFSET,
-    world_directions,
-    world_directions_numpy,
-)
 
 
 def test_sphere_cells_have_equal_solid_angle():
@@ -130,7 +127,7 @@ def test_memory_uses_its_config():
 
 
 def test_compiled_clustering_matches_box_filter_dilate_and_connected_components():
-    from er_core.sage.kernels import Scratch, cluster_cells, cluster_cells_numpy
+    from er_core.sage.clustering import Scratch, cluster_cells, cluster_cells_numpy
 
     rng = np.random.default_rng(7)
     cw, ch = 120, 70
@@ -159,7 +156,7 @@ def test_cells_near_equals_brute_force():
 
 
 def test_compiled_explain_and_absorb_equal_numpy_references():
-    from er_core.sage.kernels import (
+    from er_core.sage.cells import (
         absorb_events,
         absorb_events_numpy,
         explain_events,
@@ -208,7 +205,7 @@ def test_regression_noise_in_the_support_does_not_grow_a_tiny_targets_box():
 
 @pytest.mark.parametrize("field_deg", [(-180.0, 180.0), (150.0, 210.0), (-45.0, 45.0)])
 def test_compiled_bearing_cells_equal_the_grids(field_deg):
-    from er_core.sage.kernels import bearing_cells
+    from er_core.sage.cells import bearing_cells
 
     fa = tuple(math.radians(v) for v in field_deg)
     fe = (math.radians(-10), math.radians(30))
@@ -221,7 +218,7 @@ def test_compiled_bearing_cells_equal_the_grids(field_deg):
 
 
 def test_compiled_readout_add_equals_numpy_reference():
-    from er_core.sage.kernels import readout_add, readout_add_numpy
+    from er_core.sage.readout import readout_add, readout_add_numpy
 
     rng = np.random.default_rng(12)
     n, m = 5000, 300
@@ -235,8 +232,7 @@ def test_compiled_readout_add_equals_numpy_reference():
 
 
 def test_compiled_projection_equals_numpy_reference():
-    from er_core.sage.kernels import project_selected
-    from er_core.sage.proposal import project_pinhole
+    from er_core.sage.canvas import project_pinhole, project_selected
 
     rng = np.random.default_rng(13)
     dirs = rng.normal(size=(3, 3000)).astype(np.float32)
@@ -244,14 +240,14 @@ def test_compiled_projection_equals_numpy_reference():
     dirs[2, :50] = -1.0  # behind the camera
     idx = np.sort(rng.choice(3000, 1200, replace=False))
     R = PoseTrack.from_gimbal([0, 1], [0.1, 0.1], [0.05, 0.05]).at([0])[0]
-    K = CameraModel.default().K
-    a, b = project_selected(dirs, idx, R, K), project_pinhole(dirs[:, idx], R, K)
-    assert np.array_equal(np.isnan(a), np.isnan(b))
-    assert np.allclose(np.nan_to_num(a), np.nan_to_num(b), rtol=1e-6, atol=1e-3)
+    intr = CameraModel.default().intrinsics
+    a, b = project_selected(dirs, idx, R, intr), project_pinhole(dirs[:, idx], R, intr)
+    assert np.isnan(a[:, idx < 50]).all() and (idx < 50).any()
+    assert np.array_equal(a, b, equal_nan=True)  # one formula, one rounding order
     # projection and pixel rounding fused: exactly the two passes composed
-    from er_core.sage.kernels import canvas_cells, canvas_cells_projected
+    from er_core.sage.canvas import canvas_cells, canvas_cells_projected
 
-    fused = canvas_cells_projected(dirs, idx, R, K, 1280, 720, 2, 4096)
+    fused = canvas_cells_projected(dirs, idx, R, intr, 1280, 720, 2, 4096)
     apart = canvas_cells(a, 1280, 720, 2, 4096)
     for x, y in zip(fused[:4], apart[:4], strict=True):
         assert np.array_equal(x, y)
@@ -275,7 +271,7 @@ def test_trimmed_span_is_the_inverted_cdf_quantile_pair():
 
 @pytest.mark.parametrize("cell_px", [2, 3])
 def test_compiled_canvas_cells_equal_numpy_reference(cell_px):
-    from er_core.sage.kernels import canvas_cells, canvas_cells_numpy
+    from er_core.sage.canvas import canvas_cells, canvas_cells_numpy
 
     rng = np.random.default_rng(21)
     n = 20_000
@@ -308,3 +304,42 @@ def test_compiled_spike_pixels_equal_numpy_reference_and_restore_the_scratch():
     assert np.array_equal(got, spike_pixels_numpy(pix, w, h, 8, 6.0))
     assert set(spikes) <= set(got.tolist())
     assert not counts.any()
+
+
+def test_persistence_ratio_equals_the_explanations_prior():
+    """Two formulations of the same ratio: the queries' (aligned uint32 rings) and the
+    explain pass's (packed uint64 state)."""
+    from er_core.sage.cells import explain_events_numpy, persistence_ratio
+
+    rng = np.random.default_rng(14)
+    n_cells, n_coarse, n, b_first = 3000, 200, 4000, 60
+    state = (np.uint64(OFFSET) + rng.integers(20, 60, n_cells).astype(np.uint64)) << np.uint64(32)
+    state |= rng.integers(0, 2**32, n_cells).astype(np.uint64)
+    state[:300] = 0  # never fired
+    obs = (np.uint64(OFFSET) + rng.integers(30, 60, n_coarse).astype(np.uint64)) << np.uint64(32)
+    obs |= rng.integers(0, 2**32, n_coarse).astype(np.uint64)
+    cells, coarse = rng.integers(0, n_cells, n), rng.integers(0, n_coarse, n)
+    bounds = np.array([0, n])  # one bin: the prior is read at b_first - 1
+    none = np.zeros(n_cells, np.int32)
+    for n_bins, min_obs in ((32, 3), (12, 5)):
+        p, known, _ = explain_events_numpy(
+            cells, coarse, bounds, state, obs, none, np.ones(1, bool), np.zeros(n, bool),
+            b_first, n_bins, 0.5, min_obs,
+        )  # fmt: skip
+        p2, known2 = persistence_ratio(state, obs, cells, coarse, b_first - 1, n_bins, min_obs)
+        assert np.array_equal(p, p2) and np.array_equal(known, known2)
+        assert 0 < known.mean() < 1 and 0 < p.mean() < 1
+
+
+def test_coverage_in_view_reaches_half_a_cell_past_the_image():
+    from er_core.sage.coverage import in_view
+
+    cam = CameraModel.default()
+    pad = 3.0
+    cy = cam.intrinsics[4]
+    x = np.array([640.0, -pad + 0.01, -pad - 0.01, cam.width - 1 + pad - 0.01, cam.width + pad])
+    rays = cam.pixel_to_ray(x, np.full(x.size, cy))
+    rays = np.concatenate([rays, -rays[:1]])  # and one behind the camera
+    R = PoseTrack.from_gimbal([0, 1], [0.4, 0.4], [0.1, 0.1]).at([0])[0]
+    rays_W = rays @ R.T
+    assert in_view(rays_W, R, cam, pad).tolist() == [True, True, False, True, False, False]
