@@ -8,7 +8,9 @@ returns the attitude it really had (``Frame.gimbal``); a replay ignores commands
 (``follows_commands = False``) and plays the recording; the synthetic backend runs the
 world's gimbal model, so a far target costs real slew time during which the camera sees
 scan clutter. Ground truth is optional (``Frame.truth is None`` on a real gimbal) and is
-only ever put in ``info``, never in the observation.
+only ever put in ``info``, never in the observation. The intruders come from an injected
+:class:`~er_core.sim.DroneGenerator` (the sampler of the scenario's random targets too); the
+world adds its draws at reset, with the backend's own stream.
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ import numpy as np
 
 from er_core.camera import CameraModel
 from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC
-from er_core.sim import SyntheticWorld
-from er_core.sim.config import ScenarioConfig, TargetConfig, load_scenario
+from er_core.sim import DroneGenerator, SyntheticWorld
+from er_core.sim.config import ScenarioConfig, load_scenario
 from er_core.sim.movers import Drone
 from er_env.config import IntruderConfig
 
@@ -92,12 +94,13 @@ def _binned(scenario: ScenarioConfig, binning: int) -> ScenarioConfig:
 
 
 class SyntheticBackend:
-    """:class:`er_core.sim.SyntheticWorld` plus intruders spawned per episode.
+    """:class:`er_core.sim.SyntheticWorld` plus intruders added at every reset.
 
     Args:
         scenario: scenario name or config (``configs/scenarios``).
-        intruders: drones drawn at every reset from its seed, beyond detection range,
-            flying straight at the site (the ``approach`` state).
+        intruders: the generator of the drones added at every reset from its seed, or an
+            :class:`~er_env.config.IntruderConfig` to build one from (beyond detection
+            range, flying straight at the site: the ``approach`` state).
         binning: camera binning override (0: the scenario's).
     """
 
@@ -107,12 +110,18 @@ class SyntheticBackend:
         self,
         scenario: ScenarioConfig | str = "default",
         *,
-        intruders: IntruderConfig | None = None,
+        intruders: DroneGenerator | IntruderConfig | None = None,
         binning: int = 0,
     ) -> None:
         cfg = scenario if isinstance(scenario, ScenarioConfig) else load_scenario(scenario)
         self.scenario = _binned(cfg, binning)
-        self.intruders = intruders or IntruderConfig(count=0)
+        if intruders is None or isinstance(intruders, IntruderConfig):
+            intruders = DroneGenerator.from_config(intruders or IntruderConfig(count=0))
+        if not isinstance(intruders, DroneGenerator):
+            raise TypeError(
+                f"intruders={intruders!r} must be a DroneGenerator, an IntruderConfig or None"
+            )
+        self.intruders = intruders
         self.world = SyntheticWorld(self.scenario, rng=0)
         self.camera = self.world.camera
         g = self.scenario.gimbal
@@ -121,31 +130,15 @@ class SyntheticBackend:
             tuple(math.radians(v) for v in g.pitch_limits_deg),
             math.radians(g.max_rate_deg_s),
         )
-        self._period_us = self.world.gimbal.period_us
 
     def reset(self, seed: int | None = None) -> GimbalState:
         if seed is None:
             raise ValueError("the synthetic backend needs a seed (drawn from the env's np_random)")
         g_world, g_intr = np.random.default_rng(seed).spawn(2)
-        self.world.reset(int(g_world.integers(2**63)))
-        self._spawn(g_intr)
+        world_seed = int(g_world.integers(2**63))
+        self.world.reset(world_seed, extra_targets=self.intruders(g_intr), extra_rng=g_intr)
         yaw, pitch = self.world.gimbal.angles
         return GimbalState(float(yaw), float(pitch), 0.0, 0.0)
-
-    def _spawn(self, rng: np.random.Generator) -> None:
-        ic = self.intruders
-        tid = max((o.track_id for o in self.world.objects if o.track_id < 1000), default=-1) + 1
-        for _ in range(ic.count):
-            tc = TargetConfig(
-                model=str(rng.choice(ic.models)),
-                state="approach",
-                az_deg=float(rng.uniform(*ic.az_deg)),
-                range_m=float(rng.uniform(*ic.range_m)),
-                alt_m=float(rng.uniform(*ic.alt_m)),
-                speed_m_s=float(rng.uniform(*ic.speed_m_s)),
-            )
-            self.world.objects.append(Drone(tc, tid, rng.spawn(1)[0]))
-            tid += 1
 
     def command(self, yaw_rad: float, pitch_rad: float) -> None:
         self.world.command(yaw_rad, pitch_rad)

@@ -2,6 +2,14 @@
 active scanning (scene, targets, distractors, sensor, gimbal). See :mod:`er_core.sim.world`."""
 
 from er_core.sim.config import ScenarioConfig, load_scenario
+from er_core.sim.generator import DroneGenerator
 from er_core.sim.world import SyntheticWorld, Truth, camera_for
 
-__all__ = ["ScenarioConfig", "SyntheticWorld", "Truth", "camera_for", "load_scenario"]
+__all__ = [
+    "DroneGenerator",
+    "ScenarioConfig",
+    "SyntheticWorld",
+    "Truth",
+    "camera_for",
+    "load_scenario",
+]

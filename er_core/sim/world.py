@@ -33,7 +33,9 @@ Per window (``step``):
 Randomness: one ``np.random.Generator`` per episode (``reset(seed)``), split by ``spawn``
 into the gimbal's, the objects' (one child each), the insects' and the event stream's; the
 fixed pattern of the sensor and the site layout have their own seeds in the scenario, so
-hot pixels and buildings stay put across episodes.
+hot pixels and buildings stay put across episodes. Random targets come from a
+:class:`~er_core.sim.generator.DroneGenerator`; drones added at reset (``extra_targets``,
+the env's intruders) may bring their own stream.
 
 Design notes. Counts first and timestamps second keeps the cost proportional to the
 events produced, never to the pixel count: a dwell costs the noise events plus a few
@@ -47,7 +49,7 @@ pose track differs from the truth only by encoder noise (~0.1 px).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property, partial
 from pathlib import Path
@@ -58,7 +60,8 @@ from er_core.camera import EVK4_HEIGHT, EVK4_PIXEL_UM, EVK4_WIDTH, CameraModel
 from er_core.events import EVENTS_DTYPE
 from er_core.io.labels import LABELS_DTYPE
 from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC, ray_of_bearing
-from er_core.sim.config import CameraSection, ScenarioConfig, load_scenario
+from er_core.sim.config import CameraSection, ScenarioConfig, TargetConfig, load_scenario
+from er_core.sim.generator import DroneGenerator
 from er_core.sim.gimbal import GimbalModel
 from er_core.sim.kernels import (
     TRIANGLE,
@@ -140,6 +143,9 @@ class SyntheticWorld:
         scenario: a :class:`ScenarioConfig`, or a scenario name / YAML path.
         camera: the camera (default: from ``scenario.camera``).
         rng: a Generator, or a seed; :meth:`reset` without a seed draws child streams of it.
+        seed: the first episode's seed (see :meth:`reset`).
+        generator: draws the random targets of every episode (default: from
+            ``scenario.random_targets``).
     """
 
     def __init__(
@@ -149,11 +155,15 @@ class SyntheticWorld:
         rng: np.random.Generator | int | None = None,
         *,
         seed: int | None = None,
+        generator: DroneGenerator | None = None,
     ) -> None:
         self.cfg = scenario if isinstance(scenario, ScenarioConfig) else load_scenario(scenario)
         self.camera = camera if camera is not None else camera_for(self.cfg.camera)
         if self.camera.has_distortion:
             raise ValueError("the synthetic world projects with a pinhole model: no distortion")
+        self.generator = generator or DroneGenerator.from_config(
+            self.cfg.random_targets, manoeuvres=True
+        )
         self.light = lighting(self.cfg.lighting)
         self.sensor = SensorModel(self.cfg.sensor, self.camera, self.light)
         self.scene = Scene(self.cfg.scene, self.light.contrast_scale)
@@ -177,44 +187,53 @@ class SyntheticWorld:
         self.reset(seed)
 
     # ----------------------------------------------------------------- episode
-    def reset(self, seed: int | None = None) -> None:
-        """Start an episode at t = 0 (gimbal at rest at its initial attitude)."""
+    def reset(
+        self,
+        seed: int | None = None,
+        *,
+        extra_targets: Sequence[TargetConfig] = (),
+        extra_rng: np.random.Generator | None = None,
+    ) -> None:
+        """Start an episode at t = 0 (gimbal at rest at its initial attitude).
+
+        Args:
+            seed: the episode's seed (None: a child stream of the constructor's ``rng``).
+            extra_targets: drones added after the scenario's objects, track ids following
+                theirs (the env's intruders, drawn by a :class:`DroneGenerator`).
+            extra_rng: the stream the extra drones take their own streams from, one
+                ``spawn`` each in order (default: the episode's object stream).
+        """
         rng = np.random.default_rng(seed) if seed is not None else self._root.spawn(1)[0]
         self.seed = seed
         g_gimbal, self.rng, g_obj, self._g_insect = rng.spawn(4)
         self.t_us = 0
         self.gimbal = GimbalModel(self.cfg.gimbal, g_gimbal)
         self.sensor.reset()
-        self.objects: list[WorldObject] = []
-        tid = 0
-        for tc in self.cfg.targets:
-            self.objects.append(Drone(tc, tid, g_obj.spawn(1)[0]))
-            tid += 1
-        rt = self.cfg.random_targets
-        if rt.count:
-            from er_core.sim.config import TargetConfig
-
-            g_rt = g_obj.spawn(1)[0]
-            for _ in range(rt.count):
-                state = str(g_rt.choice(rt.states))
-                tc = TargetConfig(
-                    model=str(g_rt.choice(rt.models)),
-                    state=state,
-                    az_deg=float(g_rt.uniform(*rt.az_deg)),
-                    range_m=float(g_rt.uniform(*rt.range_m)),
-                    alt_m=float(g_rt.uniform(*rt.alt_m)),
-                    speed_m_s=float(g_rt.uniform(*rt.speed_m_s)) if state != "hover" else 0.0,
-                    direction=float(g_rt.choice([-1.0, 1.0])),
-                    spin_deg_s=float(g_rt.uniform(45, 180)),
-                )
-                self.objects.append(Drone(tc, tid, g_obj.spawn(1)[0]))
-                tid += 1
-        for dc in self.cfg.distractors:
-            self.objects.append(DISTRACTORS[dc.kind](dc, tid, g_obj.spawn(1)[0]))
-            tid += 1
+        self.objects: list[WorldObject] = self._episode_objects(
+            g_obj, extra_targets, g_obj if extra_rng is None else extra_rng
+        )
         self._next_insect_id = 1000
         self._buf = _Buffer(1 << 16)
         self._hist = np.zeros(self.cfg.window_us + 1, np.int32)  # counting-sort scratch
+
+    def _episode_objects(
+        self, g_obj: np.random.Generator, extra: Sequence[TargetConfig], g_extra
+    ) -> list[WorldObject]:
+        """Targets, random targets, distractors, extra drones; track ids 0, 1, ... and one
+        child stream each (the random targets' draws have a child stream of their own)."""
+        objects: list[WorldObject] = []
+
+        def add(make, cfgs, parent: np.random.Generator) -> None:
+            for c in cfgs:
+                objects.append(make(c, len(objects), parent.spawn(1)[0]))
+
+        add(Drone, self.cfg.targets, g_obj)
+        if self.generator.count:
+            add(Drone, self.generator(g_obj.spawn(1)[0]), g_obj)
+        for dc in self.cfg.distractors:
+            add(DISTRACTORS[dc.kind], [dc], g_obj)
+        add(Drone, extra, g_extra)
+        return objects
 
     def command(self, yaw_rad: float, pitch_rad: float, rate_rad_s: float | None = None) -> None:
         """Gimbal target attitude [rad] (clipped to the joint limits), optional rate cap."""

@@ -12,10 +12,11 @@ import torch
 from env_helpers import absolute_action, drone_bearing, one_drone_config
 
 from er_core.pipeline import Track
+from er_core.sim import DroneGenerator, load_scenario
 from er_env import ScanEnv
 from er_env.actions import DiscreteGridAction, PointingRange
 from er_env.backends import GimbalState, SyntheticBackend, Truth
-from er_env.config import ActionConfig, FieldConfig, load_env_config
+from er_env.config import ActionConfig, FieldConfig, IntruderConfig, load_env_config
 from er_env.task import TaskBook
 
 torch.set_num_threads(1)
@@ -142,6 +143,24 @@ def test_intruders_spawn_beyond_the_watch_range_and_approach():
         _, _, _, _, info = env.step(0)
     assert np.all(info["truth"]["range_m"] < r0)  # closing in (15-25 m/s)
     assert "truth" not in env.observation_space.spaces
+
+
+def test_backend_adds_its_injected_intruders_after_the_scenario_objects():
+    cfg = load_scenario("kite_distractor")
+    n = len(cfg.targets) + cfg.random_targets.count + len(cfg.distractors)
+    ic = IntruderConfig(count=2)
+    truths = []
+    for intruders in (ic, DroneGenerator.from_config(ic)):
+        backend = SyntheticBackend(cfg, intruders=intruders, binning=4)
+        backend.reset(7)
+        truths.append(backend.truth_at_reset())
+    ids = truths[0].track_id
+    assert ids[-2:].tolist() == [n, n + 1]
+    assert ids.size == len(cfg.targets) + cfg.random_targets.count + 2
+    assert np.all(truths[0].range_m[-2:] > 1700.0)
+    np.testing.assert_array_equal(truths[0].az_rad, truths[1].az_rad)
+    with pytest.raises(TypeError, match="intruders=2 must be a DroneGenerator"):
+        SyntheticBackend(cfg, intruders=2)
 
 
 def test_config_defaults_equal_the_default_task_file():
