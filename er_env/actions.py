@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from er_env.backends import GimbalState
 from er_env.config import ActionConfig, FieldConfig
 from er_env.task import Sector
+from er_env.types import GimbalState
 
 
 @dataclass(frozen=True)

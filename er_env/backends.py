@@ -10,65 +10,36 @@ world's gimbal model, so a far target costs real slew time during which the came
 scan clutter. Ground truth is optional (``Frame.truth is None`` on a real gimbal) and is
 only ever put in ``info``, never in the observation. The intruders come from an injected
 :class:`~er_core.sim.DroneGenerator` (the sampler of the scenario's random targets too); the
-world adds its draws at reset, with the backend's own stream.
+world adds its draws at reset, with the backend's own stream. The value types (``Frame``,
+``GimbalState``, ``GimbalLimits``, ``Truth``) are in :mod:`er_env.types`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
 from er_core.camera import CameraModel
-from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC
+from er_core.pose import bearing_of, gimbal_R_WC
 from er_core.sim import DroneGenerator, SyntheticWorld
 from er_core.sim.config import ScenarioConfig, load_scenario
 from er_core.sim.movers import Drone
 from er_env.config import IntruderConfig
+from er_env.types import Frame, GimbalLimits, GimbalState, Truth
 
-
-@dataclass(frozen=True)
-class GimbalState:
-    """Attitude at the end of a window and its rates (from feedback)."""
-
-    yaw_rad: float
-    pitch_rad: float
-    yaw_rate_rad_s: float
-    pitch_rate_rad_s: float
-
-
-@dataclass(frozen=True)
-class GimbalLimits:
-    yaw_rad: tuple[float, float]  # joint limits [rad]
-    pitch_rad: tuple[float, float]
-    max_rate_rad_s: float  # slew rate limit [rad/s]
-
-
-@dataclass
-class Truth:
-    """The drones at the window's reference time ``t_us`` (its midpoint), one entry each."""
-
-    t_us: int
-    track_id: np.ndarray  # (n,) int64
-    az_rad: np.ndarray  # (n,) float64
-    el_rad: np.ndarray  # (n,) float64
-    range_m: np.ndarray  # (n,) float64
-    in_view: np.ndarray  # (n,) bool: inside the image at t_us
-
-
-@dataclass
-class Frame:
-    """One window from a backend."""
-
-    events: np.ndarray  # (n,) EVENTS_DTYPE, time-sorted, t in [t0_us, t1_us)
-    poses: PoseTrack  # camera-to-world attitudes covering the window
-    t0_us: int
-    t1_us: int
-    gimbal: GimbalState  # at t1_us
-    truth: Truth | None = None  # None where nobody knows (a real gimbal)
+# the value types live in er_env.types; importing them from here keeps working
+__all__ = [
+    "BACKENDS",
+    "Backend",
+    "Frame",
+    "GimbalLimits",
+    "GimbalState",
+    "SyntheticBackend",
+    "Truth",
+]
 
 
 class Backend(Protocol):
@@ -145,11 +116,7 @@ class SyntheticBackend:
 
     def read(self, window_us: int) -> Frame:
         events, poses, truth = self.world.step(window_us)
-        t_fb, fb = self.world.last_feedback
-        n = min(10, fb.shape[0] - 1)  # rate over the last 10 ms of feedback
-        dt_s = (t_fb[-1] - t_fb[-1 - n]) * 1e-6
-        rate = (fb[-1] - fb[-1 - n]) / dt_s
-        gimbal = GimbalState(float(fb[-1, 0]), float(fb[-1, 1]), float(rate[0]), float(rate[1]))
+        gimbal = GimbalState.from_feedback(*self.world.last_feedback)
         # truth at the window's reference time (its midpoint), like SAGE's and the labels'
         t_mid = (truth.t0_us + truth.t1_us) // 2
         j = int(np.searchsorted(truth.t_true_us, t_mid))

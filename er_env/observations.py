@@ -38,8 +38,8 @@ import numpy as np
 from gymnasium import spaces
 
 from er_core.pipeline import Detection, EventRadar
-from er_env.backends import GimbalLimits, GimbalState
 from er_env.config import ObservationConfig
+from er_env.types import GimbalLimits, GimbalState
 
 MEMORY_CHANNELS = (
     "activity",

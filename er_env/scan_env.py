@@ -18,11 +18,12 @@ from er_core.config import ConfigError
 from er_core.pipeline import Detection, EventRadar, PipelineConfig
 from er_core.sage import SageConfig
 from er_env.actions import ACTIONS, PointingRange
-from er_env.backends import BACKENDS, Backend, Frame
+from er_env.backends import BACKENDS, Backend
 from er_env.config import EnvConfig, load_env_config
 from er_env.observations import OBSERVATIONS
 from er_env.rewards import REWARDS
 from er_env.task import TaskBook
+from er_env.types import Frame
 
 PIPELINE_DIR = Path(__file__).resolve().parents[1] / "configs" / "pipeline"
 _FULL_WIDTH = 1280  # SAGE's fine cell is specified at the full EVK4 HD resolution

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from er_core.pipeline import Track, angular_distance_rad
-from er_env.backends import Truth
 from er_env.config import TaskConfig
+from er_env.types import Truth
 
 UNSECTORED = "unsectored"
 

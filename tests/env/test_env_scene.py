@@ -15,9 +15,10 @@ from er_core.pipeline import Track
 from er_core.sim import DroneGenerator, load_scenario
 from er_env import ScanEnv
 from er_env.actions import DiscreteGridAction, PointingRange
-from er_env.backends import GimbalState, SyntheticBackend, Truth
+from er_env.backends import SyntheticBackend
 from er_env.config import ActionConfig, FieldConfig, IntruderConfig, load_env_config
 from er_env.task import TaskBook
+from er_env.types import GimbalState, Truth
 
 torch.set_num_threads(1)
 
