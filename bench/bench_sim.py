@@ -46,11 +46,11 @@ def bench(case: str, binning: int, windows: int) -> dict:
     for _ in range(windows):
         scan(world, world.t_us)
         t = time.perf_counter()
-        _, _, truth = world.step()
+        rec = world.step().record
         times.append(time.perf_counter() - t)
-        gen.append(truth.counts["generated"])
-        emit.append(truth.counts["emitted"])
-        assert not dwell or not truth.moving
+        gen.append(rec.counts["generated"])
+        emit.append(rec.counts["emitted"])
+        assert not dwell or not rec.moving
     times, gen, emit = np.array(times), np.array(gen), np.array(emit)
     return {
         "case": case,

@@ -86,8 +86,8 @@ def world_windows(world, n_windows: int, window_us: int | None = None) -> Iterat
     scan = make_scan(world.cfg.scan)
     for _ in range(n_windows):
         scan(world, world.t_us)
-        ev, poses, truth = world.step(window_us)
-        yield Window(truth.t0_us, truth.t1_us, ev, poses, truth.labels)
+        step = world.step(window_us)
+        yield Window(step.t0_us, step.t1_us, step.events, step.poses, step.record.labels)
 
 
 @dataclass

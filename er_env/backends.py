@@ -8,10 +8,11 @@ returns the attitude it really had (``Frame.gimbal``); a replay ignores commands
 (``follows_commands = False``) and plays the recording; the synthetic backend runs the
 world's gimbal model, so a far target costs real slew time during which the camera sees
 scan clutter. Ground truth is optional (``Frame.truth is None`` on a real gimbal) and is
-only ever put in ``info``, never in the observation. The intruders come from an injected
-:class:`~er_core.sim.DroneGenerator` (the sampler of the scenario's random targets too); the
-world adds its draws at reset, with the backend's own stream. The value types (``Frame``,
-``GimbalState``, ``GimbalLimits``, ``Truth``) are in :mod:`er_env.types`.
+only ever put in ``info``, never in the observation. The synthetic world computes its truth
+(the drones at each window's midpoint) and the backend passes it on. The intruders come from
+an injected :class:`~er_core.sim.DroneGenerator` (the sampler of the scenario's random
+targets too); the world adds its draws at reset, with the backend's own stream. The value
+types (``Frame``, ``GimbalState``, ``GimbalLimits``, ``Truth``) are in :mod:`er_env.types`.
 """
 
 from __future__ import annotations
@@ -23,10 +24,8 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 from er_core.camera import CameraModel
-from er_core.pose import bearing_of, gimbal_R_WC
 from er_core.sim import DroneGenerator, SyntheticWorld
 from er_core.sim.config import ScenarioConfig, load_scenario
-from er_core.sim.movers import Drone
 from er_env.config import IntruderConfig
 from er_env.types import Frame, GimbalLimits, GimbalState, Truth
 
@@ -115,44 +114,14 @@ class SyntheticBackend:
         self.world.command(yaw_rad, pitch_rad)
 
     def read(self, window_us: int) -> Frame:
-        events, poses, truth = self.world.step(window_us)
-        gimbal = GimbalState.from_feedback(*self.world.last_feedback)
-        # truth at the window's reference time (its midpoint), like SAGE's and the labels'
-        t_mid = (truth.t0_us + truth.t1_us) // 2
-        j = int(np.searchsorted(truth.t_true_us, t_mid))
-        yaw_t, pitch_t = truth.true_angles_rad[min(j, len(truth.t_true_us) - 1)]
-        return Frame(
-            events,
-            poses,
-            truth.t0_us,
-            truth.t1_us,
-            gimbal,
-            self._truth(t_mid, yaw_t, pitch_t),
-        )
+        step = self.world.step(window_us)
+        gimbal = GimbalState.from_feedback(step.feedback_t_us, step.feedback_rad)
+        return Frame(step.events, step.poses, step.t0_us, step.t1_us, gimbal, step.truth)
 
     def truth_at_reset(self) -> Truth:
         """The drones at the episode's start (before the first window)."""
         yaw, pitch = self.world.gimbal.angles
-        return self._truth(0, float(yaw), float(pitch))
-
-    def _truth(self, t_us: int, yaw_rad: float, pitch_rad: float) -> Truth:
-        drones = [o for o in self.world.objects if isinstance(o, Drone)]
-        if not drones:
-            e = np.zeros(0)
-            return Truth(t_us, np.zeros(0, np.int64), e, e.copy(), e.copy(), np.zeros(0, bool))
-        P = np.stack([d.position_m(np.array([t_us * 1e-6]))[0] for d in drones])  # (n, 3)
-        rng_m = np.linalg.norm(P, axis=1)
-        az, el = bearing_of(P / rng_m[:, None])
-        rays_C = P @ gimbal_R_WC(yaw_rad, pitch_rad)[0]  # rows: R_WC^T p
-        _, _, valid = self.camera.ray_to_pixel(rays_C / rng_m[:, None])
-        return Truth(
-            t_us,
-            np.array([d.track_id for d in drones], np.int64),
-            np.asarray(az, float),
-            np.asarray(el, float),
-            rng_m,
-            np.asarray(valid, bool) & (rays_C[:, 2] > 0),
-        )
+        return self.world.truth_at(0, float(yaw), float(pitch))
 
     def close(self) -> None:
         pass

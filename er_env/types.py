@@ -1,4 +1,10 @@
-"""The env's public value types: what a backend hands the env, and the gimbal's state."""
+"""The env's public value types: what a backend hands the env, and the gimbal's state.
+
+``Truth`` (the drones at a window's reference time, what ``info["truth"]`` is built from) is
+the synthetic world's own :class:`er_core.sim.types.Truth`, re-exported: the world computes
+it, the synthetic backend passes it on, a replay backend builds the same class from its
+labels, and a real gimbal has none (``Frame.truth is None``).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from er_core.pose import PoseTrack
+from er_core.sim.types import Truth
 
 __all__ = ["Frame", "GimbalLimits", "GimbalState", "Truth"]
 
@@ -37,18 +44,6 @@ class GimbalLimits:
     yaw_rad: tuple[float, float]  # joint limits [rad]
     pitch_rad: tuple[float, float]
     max_rate_rad_s: float  # slew rate limit [rad/s]
-
-
-@dataclass(frozen=True)
-class Truth:
-    """The drones at the window's reference time ``t_us`` (its midpoint), one entry each."""
-
-    t_us: int
-    track_id: np.ndarray  # (n,) int64
-    az_rad: np.ndarray  # (n,) float64
-    el_rad: np.ndarray  # (n,) float64
-    range_m: np.ndarray  # (n,) float64
-    in_view: np.ndarray  # (n,) bool: inside the image at t_us
 
 
 @dataclass

@@ -183,7 +183,7 @@ def simulated_noise(lighting: str, seconds: float, seed: int = 0) -> np.ndarray:
     cfg = dataclasses.replace(base, scene=scene, targets=(), lighting=lighting)
     world = SyntheticWorld(cfg, seed=seed)
     n = round(seconds * 1e6 / cfg.window_us)
-    return np.concatenate([world.step()[0] for _ in range(n)]), world
+    return np.concatenate([world.step().events for _ in range(n)]), world
 
 
 def table(rows: list[NoiseStats]) -> str:

@@ -83,9 +83,10 @@ def simulate(
     with RecordingWriter(out, meta, events_format=events_format, extra_files=extra) as w:
         for _ in range(n_win):
             scan(world, world.t_us)
-            events, _, truth = world.step()
-            t_fb, fb = world.last_feedback
-            w.append(events, pose_rows(t_fb, fb), truth.labels)
+            step = world.step()
+            w.append(
+                step.events, pose_rows(step.feedback_t_us, step.feedback_rad), step.record.labels
+            )
     dt = time.perf_counter() - t_start
     log(
         f"wrote {out}: {w.n_events} events, {w.n_poses} poses, {w.n_labels} labels, "

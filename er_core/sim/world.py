@@ -7,28 +7,38 @@ Usage::
     world = SyntheticWorld("default", seed=0)      # scenario name/path/config, camera, rng
     world.reset(seed=1)                            # same seed -> same events, bit for bit
     world.command(yaw_rad, pitch_rad)              # gimbal target (optional rate cap)
-    events, poses, truth = world.step()            # one window (scenario.window_us)
-    # events: (n,) EVENTS_DTYPE, sorted, t in [t0, t0 + window)
-    # poses:  PoseTrack of the gimbal *feedback* (encoder noise) at feedback_hz, t0..t1
-    # truth:  Truth: labels (LABELS_DTYPE, one row per object), true angles, counts
+    step = world.step()                            # one window (scenario.window_us)
+    # step.events: (n,) EVENTS_DTYPE, sorted, t in [t0, t0 + window)
+    # step.poses:  PoseTrack of the gimbal *feedback* (encoder noise) at feedback_hz, t0..t1;
+    #              step.feedback_t_us / step.feedback_rad: the same samples as yaw, pitch
+    # step.truth:  Truth, the drones at the window's midpoint (bearing, range, in view)
+    # step.record: WindowRecord: labels (LABELS_DTYPE, one row per object), true angles,
+    #              event counts per source (types in er_core.sim.types)
 
-Per window (``step``):
+Per window, the stages of ``step`` in order (each draws from the episode's streams in this
+order, so reordering them changes every seeded result):
 
-1. the gimbal model integrates toward its command; the true joint angles at the feedback
-   instants drive the events, the noisy feedback becomes the returned pose track;
-2. if the camera moved, the window is cut into the coarsest power-of-two pieces (down to
-   ``substep_us``) over which the motion is linear within a quarter pixel and turns by at
-   most 1 deg; in a dwell it is one piece (static structure is skipped);
-3. per piece and edge (the site's segments, cloud outlines, the sky gradient), the
-   expected count is ``swept area [px^2] x |dL| / C_lo`` and a Poisson count is drawn;
-   then positions and times are sampled over the swept parallelogram
-   (``kernels.edge_events_kernel``), thinned by the per-pixel thresholds; objects'
-   outlines (ellipses) likewise, with ``kernels.silhouette_kernel``;
-4. pulse trains (propellers, wing beats, flutter: ``movers.pulse_passes`` then
-   ``kernels.pulse_kernel``) and background activity / hot pixels are added; one sort of
-   the packed events (a counting sort on integer microseconds above ~W/8 events,
-   ``np.sort`` below; ties in a deterministic order) and the pixels' dead time follow;
-   the optional rate controller comes last.
+1. **gimbal motion** (``_gimbal_motion``): the gimbal model integrates toward its command;
+   the true joint angles at the feedback instants drive the events, the noisy feedback
+   becomes the returned pose track. If the camera moved, the window is cut into the
+   coarsest power-of-two pieces (down to ``substep_us``) over which the motion is linear
+   within a quarter pixel and turns by at most 1 deg; in a dwell it is one piece;
+2. **scene edges** (``_scene_events``, only the clouds in a dwell): per piece and edge (the
+   site's segments, the sky gradient, cloud outlines) the expected count is ``swept area
+   [px^2] x |dL| / C_lo`` and a Poisson count is drawn; then positions and times are
+   sampled over the swept parallelogram (``kernels.edge_events_kernel``), thinned by the
+   per-pixel thresholds;
+3. **object views** (``_spawn_insects``, ``_object_views``): every object's image track,
+   apparent size and contrast, and its pulse trains (propellers, wing beats, flutter);
+4. **object events** (``_object_events``): the outlines (ellipses,
+   ``kernels.silhouette_kernel``), then the pulse trains (``movers.pulse_passes`` then
+   ``kernels.pulse_kernel``);
+5. **noise** (``_noise_events``): background activity and hot pixels;
+6. **emission** (``_emit``): one sort of the packed events (a counting sort on integer
+   microseconds above ~W/8 events, ``np.sort`` below; ties in a deterministic order), the
+   pixels' dead time, the optional rate controller last;
+7. **truth** (``_record``, ``truth_at``): the window's record and the drones at the
+   window's midpoint (labels and truth are built on first access).
 
 Randomness: one ``np.random.Generator`` per episode (``reset(seed)``), split by ``spawn``
 into the gimbal's, the objects' (one child each), the insects' and the event stream's; the
@@ -49,9 +59,9 @@ pose track differs from the truth only by encoder noise (~0.1 px).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from functools import cached_property, partial
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -72,9 +82,10 @@ from er_core.sim.kernels import (
     refractory_pack_kernel,
     silhouette_kernel,
 )
-from er_core.sim.movers import DISTRACTORS, Drone, Insect, WorldObject, pulse_passes
+from er_core.sim.movers import DISTRACTORS, Drone, Insect, Trains, WorldObject, pulse_passes
 from er_core.sim.scene import Scene, Segments
 from er_core.sim.sensor import SensorModel, lighting, rate_limit
+from er_core.sim.types import Truth, WindowRecord, WorldStep
 
 _MAX_SUBSTEP_RAD = math.radians(1.0)  # largest rotation per linear sub-step
 
@@ -95,25 +106,46 @@ def gimbal_quat_xyzw(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
     return np.stack([cy * sp, sy * cp, -sy * sp, cy * cp], axis=-1)
 
 
-@dataclass
-class Truth:
-    """Ground truth of one window. ``labels`` is built on first access (a step that
-    nobody asks for labels skips the formatting)."""
+def swept_outline(
+    centre_px: np.ndarray, axes_px: np.ndarray, dL: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Motion and swept contrast of translating ellipses.
 
-    t0_us: int
-    t1_us: int
-    _make_labels: Callable[[], np.ndarray] = field(repr=False)
-    t_true_us: np.ndarray  # (n + 1,) int64 feedback instants
-    true_angles_rad: np.ndarray  # (n + 1, 2) true yaw, pitch at those instants
-    moving: bool  # the camera turned during the window
-    counts: dict[str, int] = field(default_factory=dict)  # generated events per source
-    object_events: dict[int, tuple[int, int]] = field(default_factory=dict)
-    """track_id -> (silhouette, pulse) events generated in the window (before dead time)."""
+    An ellipse of semi-axes (a, b) translating by d sweeps ``|d| W`` pixels on each half of
+    its outline (``W = 2 sqrt(a^2 e_y^2 + b^2 e_x^2)`` its width across the motion
+    ``e = d / |d|``).
 
-    @cached_property
-    def labels(self) -> np.ndarray:
-        """(m,) LABELS_DTYPE, one row per object (targets, distractors, insects)."""
-        return self._make_labels()
+    Args:
+        centre_px: (m, K + 1, 2) centres at the sub-step boundaries [px].
+        axes_px: (m, 2) semi-axes [px].
+        dL: (m,) log contrast [log_e].
+
+    Returns:
+        d: (m, K, 2) motion per sub-step [px]; swept: (m, K) ``|d| W dL`` [px^2 log_e].
+    """
+    d = np.diff(centre_px, axis=1)  # (m, K, 2)
+    dist = np.sqrt((d * d).sum(-1))
+    a, b = axes_px[:, 0:1], axes_px[:, 1:2]  # (m, 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ex, ey = d[..., 0] / dist, d[..., 1] / dist
+        width = 2 * np.sqrt(a * a * ey * ey + b * b * ex * ex)
+    return d, np.where(dist > 0, dist * width, 0.0) * dL[:, None]  # (m, K)
+
+
+def silhouette_jobs(
+    centre_px: np.ndarray, d: np.ndarray, axes_px: np.ndarray, t_rel_us: np.ndarray
+) -> np.ndarray:
+    """(m * K * 2, 8) ``kernels.silhouette_kernel`` jobs: per object, sub-step and outline
+    half: start centre (2), motion (2), semi-axes (2), start time and length [us]."""
+    m_, K = d.shape[:2]
+    job = np.empty((m_, K, 2, 8))
+    job[..., 0:2] = centre_px[:, :-1, None, :]
+    job[..., 2:4] = d[:, :, None, :]
+    job[..., 4] = axes_px[:, 0:1][:, :, None]
+    job[..., 5] = axes_px[:, 1:2][:, :, None]
+    job[..., 6] = t_rel_us[None, :-1, None]
+    job[..., 7] = np.diff(t_rel_us)[None, :, None]
+    return job.reshape(-1, 8)
 
 
 class _Buffer:
@@ -134,6 +166,50 @@ class _Buffer:
 
     def commit(self, m: int) -> None:
         self.n += m
+
+
+@dataclass(frozen=True)
+class GimbalMotion:
+    """The gimbal over one window ``[t0_us, t1_us]``: stage 1 of ``SyntheticWorld.step``."""
+
+    t0_us: int
+    t1_us: int
+    t_fb_us: np.ndarray  # (k + 1,) int64 feedback instants t0_us..t1_us
+    true_rad: np.ndarray  # (k + 1, 2) true yaw, pitch there (they drive the events)
+    feedback_rad: np.ndarray  # (k + 1, 2) encoder readings (the returned pose track)
+    moving: bool  # the camera turned during the window
+    t_sub_us: np.ndarray  # (K + 1,) int64 linear sub-step boundaries
+    t_rel_us: np.ndarray  # (K + 1,) int64 the same, from t0_us
+    ang_rad: np.ndarray  # (K + 1, 2) true yaw, pitch at the boundaries
+    R_WC: np.ndarray  # (K + 1, 3, 3) camera-to-world rotations at the boundaries
+
+    @property
+    def window_us(self) -> int:
+        return self.t1_us - self.t0_us
+
+    def reference_angles(self) -> tuple[int, float, float]:
+        """The window's reference time (its midpoint) [us] and the true yaw, pitch of the
+        first feedback instant at or after it [rad]."""
+        t_mid = (self.t0_us + self.t1_us) // 2
+        j = int(np.searchsorted(self.t_fb_us, t_mid))
+        yaw, pitch = self.true_rad[min(j, len(self.t_fb_us) - 1)]
+        return t_mid, yaw, pitch
+
+
+@dataclass(frozen=True)
+class ObjectViews:
+    """Every object as the camera sees it in one window (struct of arrays, one row per
+    object in ``SyntheticWorld.objects`` order): stage 3 of ``SyntheticWorld.step``."""
+
+    centre_px: np.ndarray  # (n, K + 1, 2) at the sub-step boundaries [px]
+    axes_px: np.ndarray  # (n, 2) silhouette semi-axes incl. blur [px]
+    dL: np.ndarray  # (n,) log contrast of the silhouette step [log_e], >= 0
+    dark: np.ndarray  # (n,) bool, darker than the background
+    range_m: np.ndarray  # (n,) [m] (image-plane objects: 2 m)
+    in_front: np.ndarray  # (n,) bool, in front of the camera all window
+    trains: list[tuple[int, Trains]]  # (object index, its pulse trains this window)
+    world_idx: list[int]  # objects with world positions (not image-plane)
+    P_world_m: np.ndarray | None  # (len(world_idx), K + 1, 3) their positions [m]
 
 
 class SyntheticWorld:
@@ -243,6 +319,177 @@ class SyntheticWorld:
     def targets(self) -> list[Drone]:
         return [o for o in self.objects if isinstance(o, Drone)]
 
+    def truth_at(self, t_us: int, yaw_rad: float, pitch_rad: float) -> Truth:
+        """The drones at ``t_us`` [us] seen from the gimbal attitude (yaw, pitch) [rad]:
+        world bearing, range, and whether each lands on the sensor."""
+        return self._truth_of(self.targets, t_us, yaw_rad, pitch_rad)
+
+    def _truth_of(self, drones: list[Drone], t_us: int, yaw_rad, pitch_rad) -> Truth:
+        # a drone's track is fixed at construction, so a step's truth may be built later
+        if not drones:
+            e = np.zeros(0)
+            return Truth(t_us, np.zeros(0, np.int64), e, e.copy(), e.copy(), np.zeros(0, bool))
+        P = np.stack([d.position_m(np.array([t_us * 1e-6]))[0] for d in drones])  # (n, 3)
+        rng_m = np.linalg.norm(P, axis=1)
+        az, el = bearing_of(P / rng_m[:, None])
+        rays_C = P @ gimbal_R_WC(yaw_rad, pitch_rad)[0]  # rows: R_WC^T p
+        _, _, valid = self.camera.ray_to_pixel(rays_C / rng_m[:, None])
+        return Truth(
+            t_us,
+            np.array([d.track_id for d in drones], np.int64),
+            np.asarray(az, float),
+            np.asarray(el, float),
+            rng_m,
+            np.asarray(valid, bool) & (rays_C[:, 2] > 0),
+        )
+
+    # ----------------------------------------------------------------- step
+    def step(self, window_us: int | None = None) -> WorldStep:
+        """Advance one window; the numbered stages are the module docstring's."""
+        motion = self._gimbal_motion(self._window_length(window_us))  # 1
+        fb = motion.feedback_rad
+        poses = PoseTrack(motion.t_fb_us, gimbal_quat_xyzw(fb[:, 0], fb[:, 1]))
+        buf = self._buf
+        buf.n = 0
+        counts = self._scene_events(motion, buf)  # 2
+        counts["static"] = buf.n
+        self._spawn_insects(motion.t0_us, motion.window_us)  # 3
+        views = self._object_views(motion.t_sub_us, motion.R_WC)
+        sil, pulses = self._object_events(views, motion, buf)  # 4
+        counts["objects"] = buf.n - counts["static"]
+        counts["noise"] = self._noise_events(motion.window_us, buf)  # 5
+        events = self._emit(buf, motion.t0_us, motion.window_us)  # 6
+        counts["generated"], counts["emitted"] = buf.n, int(events.size)
+        record = self._record(motion, views, sil, pulses, counts)  # 7
+        truth = partial(self._truth_of, self.targets, *motion.reference_angles())
+        self._drop_departed_insects(views)
+        self.t_us = motion.t1_us
+        return WorldStep(
+            motion.t0_us, motion.t1_us, events, poses, motion.t_fb_us, fb, record, truth
+        )
+
+    def _window_length(self, window_us: int | None) -> int:
+        cfg = self.cfg
+        W = int(cfg.window_us if window_us is None else window_us)
+        period = self.gimbal.period_us
+        if W <= 0 or W % period or (W % cfg.substep_us and cfg.substep_us < W):
+            raise ValueError(f"window_us={W} must be a positive multiple of {period} us")
+        return W
+
+    # ----------------------------------------------------------------- 1: gimbal motion
+    def _gimbal_motion(self, window_us: int) -> GimbalMotion:
+        """Advance the gimbal over the window; feedback, true angles, linear sub-steps."""
+        period = self.gimbal.period_us
+        t0 = self.t_us
+        n_fb = window_us // period
+        true = self.gimbal.advance(n_fb)  # (n_fb + 1, 2)
+        fb = self.gimbal.feedback_samples(true)
+        t_fb = t0 + period * np.arange(n_fb + 1, dtype=np.int64)
+        moving = bool(np.abs(true - true[0]).max() > 1e-10)
+        stride = self.cfg.substep_us // period
+        idx = self._substeps(true, stride) if moving else np.array([0, n_fb])
+        t_sub = t_fb[idx]
+        ang = true[idx]
+        R_WC = gimbal_R_WC(ang[:, 0], ang[:, 1])  # (K+1, 3, 3)
+        return GimbalMotion(
+            t0, t0 + window_us, t_fb, true, fb, moving, t_sub, t_sub - t0, ang, R_WC
+        )
+
+    def _substeps(self, true: np.ndarray, min_stride: int) -> np.ndarray:
+        """Sub-step boundaries (indices into the feedback instants): the coarsest power-of-two
+        split over which the true angles deviate from linear by <= a quarter pixel and turn
+        by <= ``_MAX_SUBSTEP_RAD`` (keeps the perspective error of linear image motion small).
+        """
+        n = true.shape[0] - 1
+        tol = 0.25 * self.camera.ifov_rad
+        stride = n
+        grid = np.arange(n + 1)
+        while stride > max(1, min_stride):
+            idx = np.unique(np.r_[np.arange(0, n + 1, stride), n])
+            a = true[idx]
+            if np.abs(np.diff(a, axis=0)).max() <= _MAX_SUBSTEP_RAD:
+                err = max(np.abs(np.interp(grid, idx, a[:, i]) - true[:, i]).max() for i in (0, 1))
+                if err <= tol:
+                    return idx
+            stride //= 2
+        return np.unique(np.r_[np.arange(0, n + 1, max(1, min_stride)), n])
+
+    # ----------------------------------------------------------------- 2: scene edges
+    def _scene_events(self, motion: GimbalMotion, buf: _Buffer) -> dict[str, int]:
+        """Static structure and the sky gradient (only while turning), drifting clouds;
+        events generated per source."""
+        counts: dict[str, int] = {}
+        if motion.moving:
+            n = self._structure_events(motion, buf)
+            if n is not None:
+                counts["scene"] = n
+            n = self._sky_events(motion, buf)
+            if n is not None:
+                counts["sky"] = n
+        n = self._cloud_events(motion, buf)
+        if n is not None:
+            counts["clouds"] = n
+        return counts
+
+    def _structure_events(self, motion: GimbalMotion, buf: _Buffer) -> int | None:
+        ang, sc = motion.ang_rad, self.scene
+        half = 0.5 * self._hfov / math.cos(min(1.4, np.abs(ang[:, 1]).max() + 0.2))
+        sel = sc.structure_near(ang[:, 0].min() - half - 0.01, ang[:, 0].max() + half + 0.01)
+        if not sel.size:
+            return None
+        P, front = self._segment_pixels(sc.structure, sel, motion.R_WC, None, False)
+        s = sc.structure
+        jobs = self._edge_jobs(P, front, s.dL[sel], -s.bright[sel], s.blur_px[sel], motion.t_rel_us)
+        return self._run_jobs(jobs, buf)
+
+    def _sky_events(self, motion: GimbalMotion, buf: _Buffer) -> int | None:
+        """The sky brightness gradient in elevation: the whole sky brightens or darkens."""
+        ang, sc, t_rel = motion.ang_rad, self.scene, motion.t_rel_us
+        d_el = np.diff(ang[:, 1])
+        if not (sc.sky_gradient_per_rad and np.any(d_el)):
+            return None
+        el_h = float(sc.horizon_el(ang[:, 0].mean()))
+        y_h = self._cy - self._fy * math.tan(el_h - ang[:, 1].mean())
+        y_h = float(np.clip(y_h, -0.5, self.camera.height - 0.5))
+        if not y_h > 0:
+            return None
+        w = self.camera.width
+        K = d_el.size
+        seg = np.tile([-0.5, -0.5, w - 0.5, -0.5, -0.5, y_h, w - 0.5, y_h], (K, 1))
+        pol = (d_el * sc.sky_gradient_per_rad < 0).astype(np.uint8)
+        c_lo = np.where(pol == 1, self.sensor.c_lo_on, self.sensor.c_lo_off)
+        lam = w * (y_h + 0.5) * np.abs(d_el * sc.sky_gradient_per_rad) / c_lo
+        jobs = (
+            seg.astype(float), t_rel[:-1].astype(float),
+            np.diff(t_rel).astype(float), lam, pol, np.zeros(K),
+        )  # fmt: skip
+        free = self.cfg.sky_timing == "independent"
+        return self._run_jobs(jobs, buf, t_free=free)
+
+    def _cloud_events(self, motion: GimbalMotion, buf: _Buffer) -> int | None:
+        """Cloud outlines: they drift, so they fire in a dwell too, slowly."""
+        sc, ang = self.scene, motion.ang_rad
+        cl = sc.clouds
+        if not cl.size:
+            return None
+        half = 0.5 * self._hfov + math.radians(3.0)
+        half_el = 0.5 * self._vfov + math.radians(0.5)
+        mid_az = sc.cloud_az + cl.drift_rad_s * (0.5 * (motion.t0_us + motion.t1_us) * 1e-6)
+        mid_el = sc.cloud_el
+        sel = np.flatnonzero(
+            (mid_az > ang[:, 0].min() - half - 0.05)
+            & (mid_az < ang[:, 0].max() + half + 0.05)
+            & (mid_el > ang[:, 1].min() - half_el)
+            & (mid_el < ang[:, 1].max() + half_el)
+        )
+        if not sel.size:
+            return None
+        P, front = self._segment_pixels(cl, sel, motion.R_WC, motion.t_sub_us * 1e-6, True)
+        jobs = self._edge_jobs(
+            P, front, cl.dL[sel], -cl.bright[sel], cl.blur_px[sel], motion.t_rel_us
+        )
+        return self._run_jobs(jobs, buf)
+
     # ----------------------------------------------------------------- geometry
     def _project(self, rays_C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pinhole pixels (..., 2) of camera rays (..., 3) and in-front mask (...)."""
@@ -297,7 +544,7 @@ class SyntheticWorld:
         k1 = R_WC.shape[0]
         return px.reshape(k1, -1, 2, 2), front.reshape(k1, -1, 2)
 
-    # ----------------------------------------------------------------- objects
+    # ----------------------------------------------------------------- 3: object views
     def _spawn_insects(self, t0_us: int, window_us: int) -> None:
         ic = self.cfg.insects
         if ic.rate_hz <= 0:
@@ -315,91 +562,19 @@ class SyntheticWorld:
             )
             self._next_insect_id += 1
 
-    def _silhouettes(self, centre, axes, dL, dark, front, t_rel, buf: _Buffer) -> np.ndarray:
-        """Moving-outline events of every object; returns events kept per object.
-
-        An ellipse of semi-axes (a, b) translating by d sweeps ``|d| W`` pixels on each
-        half of its outline (``W = 2 sqrt(a^2 e_y^2 + b^2 e_x^2)`` its width across the
-        motion ``e = d / |d|``): expected events per half ``|d| W dL / C_lo``, leading half
-        darkening for a dark object (OFF), trailing half brightening (ON).
-        """
-        n_obj = centre.shape[0]
-        sil = np.zeros(n_obj, np.int64)
-        draw = np.flatnonzero((dL > 0) & front)
-        if draw.size == 0:
-            return sil
-        d = np.diff(centre[draw], axis=1)  # (m, K, 2)
-        dist = np.sqrt((d * d).sum(-1))
-        a, b = axes[draw, 0:1], axes[draw, 1:2]  # (m, 1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ex, ey = d[..., 0] / dist, d[..., 1] / dist
-            width = 2 * np.sqrt(a * a * ey * ey + b * b * ex * ex)
-        swept = np.where(dist > 0, dist * width, 0.0) * dL[draw, None]  # (m, K)
-        if not (swept > 0).any():  # nothing moves (a dwell on hovering targets): no draws,
-            return sil  # and poisson(0) consumes no random bits, so the stream is unchanged
-        m_, K = swept.shape
-        lead_pol = np.where(dark[draw], 0, 1).astype(np.uint8)  # leading half: covered
-        pol = np.stack(
-            [
-                np.broadcast_to(lead_pol[:, None], (m_, K)),
-                np.broadcast_to(1 - lead_pol[:, None], (m_, K)),
-            ],
-            -1,
-        )  # (m, K, 2)
-        c_lo = np.where(pol == 1, self.sensor.c_lo_on, self.sensor.c_lo_off)
-        lam = (swept[..., None] / c_lo).ravel()
-        counts = self.rng.poisson(lam).astype(np.int64)
-        total = int(counts.sum())
-        if total == 0:
-            return sil
-        job = np.empty((m_, K, 2, 8))
-        job[..., 0:2] = centre[draw, :-1, None, :]
-        job[..., 2:4] = d[:, :, None, :]
-        job[..., 4] = a[:, :, None]
-        job[..., 5] = b[:, :, None]
-        job[..., 6] = t_rel[None, :-1, None]
-        job[..., 7] = np.diff(t_rel)[None, :, None]
-        side = np.broadcast_to(np.array([1, 0], np.uint8), (m_, K, 2)).ravel()
-        blur = np.full(counts.size, TRIANGLE * self.cfg.sensor.psf_sigma_px)
-        kept = np.zeros(counts.size, np.int64)
-        raw = self.rng.bit_generator.random_raw(total)
-        m = silhouette_kernel(
-            job.reshape(-1, 8), side, pol.ravel().copy(), counts, blur, raw,
-            self.sensor.acc_on, self.sensor.acc_off, buf.reserve(total), kept,
-        )  # fmt: skip
-        buf.commit(m)
-        sil[draw] = kept.reshape(m_, -1).sum(axis=1)
-        return sil
-
-    def _object_views(self, t_sub_us: np.ndarray, R_WC: np.ndarray):
-        """Silhouettes and pulse trains of all objects for one window (vectorised).
-
-        Returns centre (n, K+1, 2) [px], semi-axes incl. blur (n, 2) [px], dL (n,), dark
-        (n,) bool, range (n,) [m], in front (n,) bool, trains [(index, Trains)].
-        """
+    def _object_views(self, t_sub_us: np.ndarray, R_WC: np.ndarray) -> ObjectViews:
+        """Silhouettes and pulse trains of all objects for one window (vectorised)."""
         objs = self.objects
         n, k1 = len(objs), t_sub_us.size
         f_px = self.camera.focal_px
         psf = self.cfg.sensor.psf_sigma_px
-        t_s = t_sub_us * 1e-6
-        t_mid_s = 0.5 * (t_s[0] + t_s[-1])
         centre = np.empty((n, k1, 2))
         size = np.empty((n, 2))  # full width, height [px]
         rng_m = np.empty(n)
         front = np.ones(n, bool)
         c0 = np.array([o.contrast0 for o in objs]) * self.light.contrast_scale
-        world = [i for i, o in enumerate(objs) if not o.image_plane]
-        if world:
-            P = np.stack([objs[i].position_m(t_s) for i in world])  # (m, K+1, 3)
-            rays_C = np.einsum("kji,mkj->mki", R_WC, P)
-            px, fr = self._project(rays_C)
-            centre[world] = px
-            front[world] = fr.all(axis=1)
-            r = np.linalg.norm(P[:, k1 // 2], axis=1)
-            rng_m[world] = r
-            wh = np.array([objs[i].size_m(t_mid_s) for i in world])
-            size[world] = wh * (f_px / r)[:, None]
-            c0[world] *= np.exp(-r / self.cfg.visibility_m)
+        world_idx = [i for i, o in enumerate(objs) if not o.image_plane]
+        P = self._world_views(world_idx, t_sub_us, R_WC, centre, size, rng_m, front, c0)
         for i, o in enumerate(objs):
             if o.image_plane:
                 centre[i] = o.centre_px(t_sub_us)
@@ -416,113 +591,110 @@ class SyntheticWorld:
                 tr = o.trains(t0, t1, float(rng_m[i]), f_px, self._k)
                 if tr is not None:
                     trains.append((i, tr))
-        self._P_world = (world, P if world else None)
-        return centre, axes, dL, c0 < 0, rng_m, front, trains
+        return ObjectViews(centre, axes, dL, c0 < 0, rng_m, front, trains, world_idx, P)
 
-    # ----------------------------------------------------------------- step
-    def step(self, window_us: int | None = None) -> tuple[np.ndarray, PoseTrack, Truth]:
-        """Advance one window; returns (events, feedback pose track, truth)."""
-        cfg = self.cfg
-        W = int(cfg.window_us if window_us is None else window_us)
-        period = self.gimbal.period_us
-        if W <= 0 or W % period or (W % cfg.substep_us and cfg.substep_us < W):
-            raise ValueError(f"window_us={W} must be a positive multiple of {period} us")
-        t0, t1 = self.t_us, self.t_us + W
-        n_fb = W // period
-        true = self.gimbal.advance(n_fb)  # (n_fb + 1, 2)
-        fb = self.gimbal.feedback_samples(true)
-        t_fb = t0 + period * np.arange(n_fb + 1, dtype=np.int64)
-        poses = PoseTrack(t_fb, gimbal_quat_xyzw(fb[:, 0], fb[:, 1]))
-        self.last_feedback = (t_fb, fb)
-        moving = bool(np.abs(true - true[0]).max() > 1e-10)
-        idx = self._substeps(true, cfg.substep_us // period) if moving else np.array([0, n_fb])
-        t_sub = t_fb[idx]
-        t_rel = t_sub - t0
-        ang = true[idx]
-        R_WC = gimbal_R_WC(ang[:, 0], ang[:, 1])  # (K+1, 3, 3)
+    def _world_views(self, world_idx, t_sub_us, R_WC, centre, size, rng_m, front, c0):
+        """Fill the rows ``world_idx`` (objects with world positions) of the view arrays in
+        place: centre track, size, range, in front, attenuated contrast; returns their
+        positions (m, K+1, 3) [m], or None without any."""
+        if not world_idx:
+            return None
+        objs, k1 = self.objects, t_sub_us.size
+        t_s = t_sub_us * 1e-6
+        t_mid_s = 0.5 * (t_s[0] + t_s[-1])
+        P = np.stack([objs[i].position_m(t_s) for i in world_idx])  # (m, K+1, 3)
+        rays_C = np.einsum("kji,mkj->mki", R_WC, P)
+        px, fr = self._project(rays_C)
+        centre[world_idx] = px
+        front[world_idx] = fr.all(axis=1)
+        r = np.linalg.norm(P[:, k1 // 2], axis=1)
+        rng_m[world_idx] = r
+        wh = np.array([objs[i].size_m(t_mid_s) for i in world_idx])
+        size[world_idx] = wh * (self.camera.focal_px / r)[:, None]
+        c0[world_idx] *= np.exp(-r / self.cfg.visibility_m)
+        return P
 
-        buf = self._buf
-        buf.n = 0
-        counts: dict[str, int] = {}
-        sc = self.scene
-        # --- static structure (only while turning)
-        if moving:
-            half = 0.5 * self._hfov / math.cos(min(1.4, np.abs(ang[:, 1]).max() + 0.2))
-            sel = sc.structure_near(ang[:, 0].min() - half - 0.01, ang[:, 0].max() + half + 0.01)
-            if sel.size:
-                P, front = self._segment_pixels(sc.structure, sel, R_WC, None, False)
-                s = sc.structure
-                jobs = self._edge_jobs(P, front, s.dL[sel], -s.bright[sel], s.blur_px[sel], t_rel)
-                counts["scene"] = self._run_jobs(jobs, buf)
-            # sky brightness gradient in elevation: the whole sky brightens or darkens
-            d_el = np.diff(ang[:, 1])
-            if sc.sky_gradient_per_rad and np.any(d_el):
-                el_h = float(sc.horizon_el(ang[:, 0].mean()))
-                y_h = self._cy - self._fy * math.tan(el_h - ang[:, 1].mean())
-                y_h = float(np.clip(y_h, -0.5, self.camera.height - 0.5))
-                if y_h > 0:
-                    w = self.camera.width
-                    K = d_el.size
-                    seg = np.tile([-0.5, -0.5, w - 0.5, -0.5, -0.5, y_h, w - 0.5, y_h], (K, 1))
-                    pol = (d_el * sc.sky_gradient_per_rad < 0).astype(np.uint8)
-                    c_lo = np.where(pol == 1, self.sensor.c_lo_on, self.sensor.c_lo_off)
-                    lam = w * (y_h + 0.5) * np.abs(d_el * sc.sky_gradient_per_rad) / c_lo
-                    jobs = (
-                        seg.astype(float), t_rel[:-1].astype(float),
-                        np.diff(t_rel).astype(float), lam, pol, np.zeros(K),
-                    )  # fmt: skip
-                    free = self.cfg.sky_timing == "independent"
-                    counts["sky"] = self._run_jobs(jobs, buf, t_free=free)
-        # --- clouds (drift: fire in a dwell too, slowly)
-        cl = sc.clouds
-        if cl.size:
-            half = 0.5 * self._hfov + math.radians(3.0)
-            half_el = 0.5 * self._vfov + math.radians(0.5)
-            mid_az = sc.cloud_az + cl.drift_rad_s * (0.5 * (t0 + t1) * 1e-6)
-            mid_el = sc.cloud_el
-            sel = np.flatnonzero(
-                (mid_az > ang[:, 0].min() - half - 0.05)
-                & (mid_az < ang[:, 0].max() + half + 0.05)
-                & (mid_el > ang[:, 1].min() - half_el)
-                & (mid_el < ang[:, 1].max() + half_el)
-            )
-            if sel.size:
-                P, front = self._segment_pixels(cl, sel, R_WC, t_sub * 1e-6, True)
-                jobs = self._edge_jobs(
-                    P, front, cl.dL[sel], -cl.bright[sel], cl.blur_px[sel], t_rel
-                )
-                counts["clouds"] = self._run_jobs(jobs, buf)
-        counts["static"] = buf.n
+    # ----------------------------------------------------------------- 4: object events
+    def _object_events(
+        self, views: ObjectViews, motion: GimbalMotion, buf: _Buffer
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Moving outlines, then pulse trains; (n,) events generated per object of each."""
+        v = views
+        sil = self._silhouettes(
+            v.centre_px, v.axes_px, v.dL, v.dark, v.in_front, motion.t_rel_us, buf
+        )
+        return sil, self._pulses(views, motion, buf)
 
-        # --- objects: silhouettes (moving outlines), then pulse trains
-        self._spawn_insects(t0, W)
-        n_obj = len(self.objects)
-        centre, axes, dL, dark, rng_m, front, trains = self._object_views(t_sub, R_WC)
-        sil = self._silhouettes(centre, axes, dL, dark, front, t_rel, buf)
-        per_obj = np.zeros(n_obj, np.int64)
-        if trains:
-            t_pass, pc, tid, par, first_off, owner = pulse_passes(trains, t1, self.rng)
-            total = int(pc.sum())
-            if total:
-                raw = self.rng.bit_generator.random_raw(4 * total).reshape(total, 4)
-                m = pulse_kernel(
-                    t_pass, pc, tid, par, first_off, owner, centre, t_sub.astype(float),
-                    self.sensor.jitter_us, self.cfg.sensor.psf_sigma_px, t0, t1,
-                    self.camera.width, self.camera.height, raw, buf.reserve(total), per_obj,
-                )  # fmt: skip
-                buf.commit(m)
-        split = {o.track_id: (int(sil[i]), int(per_obj[i])) for i, o in enumerate(self.objects)}
-        obj_events = sil + per_obj
-        counts["objects"] = buf.n - counts["static"]
+    def _silhouettes(self, centre, axes, dL, dark, front, t_rel, buf: _Buffer) -> np.ndarray:
+        """Moving-outline events of every object; returns events kept per object.
 
-        # --- background activity and hot pixels
-        n_noise = self.sensor.noise_count(self.rng, W)
-        self.sensor.noise_into(self.rng, n_noise, W, buf.reserve(n_noise))
+        Expected events per half outline ``|d| W dL / C_lo`` (:func:`swept_outline`),
+        leading half darkening for a dark object (OFF), trailing half brightening (ON).
+        """
+        sil = np.zeros(centre.shape[0], np.int64)
+        draw = np.flatnonzero((dL > 0) & front)
+        if draw.size == 0:
+            return sil
+        d, swept = swept_outline(centre[draw], axes[draw], dL[draw])  # (m, K, 2), (m, K)
+        if not (swept > 0).any():  # nothing moves (a dwell on hovering targets): no draws,
+            return sil  # and poisson(0) consumes no random bits, so the stream is unchanged
+        m_, K = swept.shape
+        lead_pol = np.where(dark[draw], 0, 1).astype(np.uint8)  # leading half: covered
+        pol = np.stack(
+            [
+                np.broadcast_to(lead_pol[:, None], (m_, K)),
+                np.broadcast_to(1 - lead_pol[:, None], (m_, K)),
+            ],
+            -1,
+        )  # (m, K, 2)
+        c_lo = np.where(pol == 1, self.sensor.c_lo_on, self.sensor.c_lo_off)
+        counts = self.rng.poisson((swept[..., None] / c_lo).ravel()).astype(np.int64)
+        total = int(counts.sum())
+        if total == 0:
+            return sil
+        side = np.broadcast_to(np.array([1, 0], np.uint8), (m_, K, 2)).ravel()
+        blur = np.full(counts.size, TRIANGLE * self.cfg.sensor.psf_sigma_px)
+        kept = np.zeros(counts.size, np.int64)
+        raw = self.rng.bit_generator.random_raw(total)
+        m = silhouette_kernel(
+            silhouette_jobs(centre[draw], d, axes[draw], t_rel), side, pol.ravel().copy(),
+            counts, blur, raw, self.sensor.acc_on, self.sensor.acc_off, buf.reserve(total),
+            kept,
+        )  # fmt: skip
+        buf.commit(m)
+        sil[draw] = kept.reshape(m_, -1).sum(axis=1)
+        return sil
+
+    def _pulses(self, views: ObjectViews, motion: GimbalMotion, buf: _Buffer) -> np.ndarray:
+        """Pulse-train events (propellers, wing beats, flutter); (n,) per object."""
+        per_obj = np.zeros(views.range_m.size, np.int64)
+        if not views.trains:
+            return per_obj
+        t0, t1 = motion.t0_us, motion.t1_us
+        t_pass, pc, tid, par, first_off, owner = pulse_passes(views.trains, t1, self.rng)
+        total = int(pc.sum())
+        if total:
+            raw = self.rng.bit_generator.random_raw(4 * total).reshape(total, 4)
+            m = pulse_kernel(
+                t_pass, pc, tid, par, first_off, owner, views.centre_px,
+                motion.t_sub_us.astype(float), self.sensor.jitter_us,
+                self.cfg.sensor.psf_sigma_px, t0, t1, self.camera.width, self.camera.height,
+                raw, buf.reserve(total), per_obj,
+            )  # fmt: skip
+            buf.commit(m)
+        return per_obj
+
+    # ----------------------------------------------------------------- 5, 6: noise, emission
+    def _noise_events(self, window_us: int, buf: _Buffer) -> int:
+        """Background activity and hot pixels; how many."""
+        n_noise = self.sensor.noise_count(self.rng, window_us)
+        self.sensor.noise_into(self.rng, n_noise, window_us, buf.reserve(n_noise))
         buf.commit(n_noise)
-        counts["noise"] = n_noise
+        return n_noise
 
-        # --- one sort, dead time, rate controller
-        n = buf.n
+    def _emit(self, buf: _Buffer, t0_us: int, window_us: int) -> np.ndarray:
+        """One sort, the pixels' dead time, the rate controller: the window's events."""
+        W, n = window_us, buf.n
         if self._hist.size < W + 1:
             self._hist = np.zeros(W + 1, np.int32)
         # a plain sort wins below ~W/8 events (the counting sort is O(n + W))
@@ -530,50 +702,36 @@ class SyntheticWorld:
         keys = np.sort(buf.keys[:n]) if small else counting_sort(buf.keys[:n], W, self._hist)
         out = np.empty(n, EVENTS_DTYPE)
         m = refractory_pack_kernel(
-            keys, t0, self.cfg.sensor.refractory_us, self.camera.width, self.sensor.last_t,
+            keys, t0_us, self.cfg.sensor.refractory_us, self.camera.width, self.sensor.last_t,
             out["t"], out["x"], out["y"], out["p"],
         )  # fmt: skip
         events = out[:m]
         sc_ = self.cfg.sensor
         if sc_.rate_limit_ev_s > 0:
             events = rate_limit(events, self.rng, sc_.rate_limit_ev_s, sc_.rate_limit_slice_us)
-        counts["generated"] = n
-        counts["emitted"] = int(events.size)
+        return events
 
-        info = [
-            (o.track_id, o.kind, o.freq_hz(), o.rotor_hz(), o.state, o.model) for o in self.objects
-        ]
+    # ----------------------------------------------------------------- 7: truth
+    def _record(
+        self, motion: GimbalMotion, views: ObjectViews, sil, pulses, counts: dict[str, int]
+    ) -> WindowRecord:
+        """The window's record; its labels are formatted on first access."""
+        objs = self.objects
+        split = {o.track_id: (int(sil[i]), int(pulses[i])) for i, o in enumerate(objs)}
+        info = [(o.track_id, o.kind, o.freq_hz(), o.rotor_hz(), o.state, o.model) for o in objs]
         labels = partial(
-            self._labels, t0, t1, t_sub, ang, centre, axes, rng_m, front, obj_events, info,
-            self._P_world,
+            self._labels, motion.t0_us, motion.t1_us, motion.t_sub_us, motion.ang_rad,
+            views.centre_px, views.axes_px, views.range_m, views.in_front, sil + pulses, info,
+            (views.world_idx, views.P_world_m),
         )  # fmt: skip
-        # insects that left the image for good
+        return WindowRecord(labels, motion.t_fb_us, motion.true_rad, motion.moving, counts, split)
+
+    def _drop_departed_insects(self, views: ObjectViews) -> None:
+        """Insects that left the image for good."""
         self.objects = [
             o for i, o in enumerate(self.objects)
-            if not o.image_plane or self._insect_alive(centre[i, -1], axes[i])
+            if not o.image_plane or self._insect_alive(views.centre_px[i, -1], views.axes_px[i])
         ]  # fmt: skip
-        self.t_us = t1
-        truth = Truth(t0, t1, labels, t_fb, true, moving, counts, split)
-        return events, poses, truth
-
-    def _substeps(self, true: np.ndarray, min_stride: int) -> np.ndarray:
-        """Sub-step boundaries (indices into the feedback instants): the coarsest power-of-two
-        split over which the true angles deviate from linear by <= a quarter pixel and turn
-        by <= ``_MAX_SUBSTEP_RAD`` (keeps the perspective error of linear image motion small).
-        """
-        n = true.shape[0] - 1
-        tol = 0.25 * self.camera.ifov_rad
-        stride = n
-        grid = np.arange(n + 1)
-        while stride > max(1, min_stride):
-            idx = np.unique(np.r_[np.arange(0, n + 1, stride), n])
-            a = true[idx]
-            if np.abs(np.diff(a, axis=0)).max() <= _MAX_SUBSTEP_RAD:
-                err = max(np.abs(np.interp(grid, idx, a[:, i]) - true[:, i]).max() for i in (0, 1))
-                if err <= tol:
-                    return idx
-            stride //= 2
-        return np.unique(np.r_[np.arange(0, n + 1, max(1, min_stride)), n])
 
     def _insect_alive(self, centre: np.ndarray, axes: np.ndarray) -> bool:
         w, h = self.camera.width, self.camera.height

@@ -196,17 +196,18 @@ def test_gimbal_kernel_matches_its_python_reference():
 def test_encoder_noise_and_feedback_rate():
     cfg = GimbalConfig(encoder_noise_urad=50.0, encoder_bits=24)
     w = SyntheticWorld(replace(load_scenario("default"), gimbal=cfg, scene=EMPTY_SCENE), seed=0)
-    _, poses, truth = w.step()
-    assert np.all(np.diff(poses.t_us) == 1000) and len(poses) == 101
-    err = w.last_feedback[1][1:] - truth.true_angles_rad[1:]
+    step = w.step()
+    assert np.all(np.diff(step.poses.t_us) == 1000) and len(step.poses) == 101
+    assert np.array_equal(step.feedback_t_us, step.poses.t_us)
+    err = step.feedback_rad[1:] - step.record.true_angles_rad[1:]
     assert err.std() == pytest.approx(50e-6, rel=0.2)
 
 
 def test_dwell_has_no_scene_events_but_a_sweep_does():
     w = SyntheticWorld("default", seed=0)
-    _, _, still = w.step()
+    still = w.step().record
     w.command(deg(10.0), deg(1.5), rate_rad_s=deg(60))
-    _, _, moving = w.step()
+    moving = w.step().record
     assert not still.moving and "scene" not in still.counts
     assert moving.moving and moving.counts["scene"] > 10_000
 
@@ -239,8 +240,8 @@ def test_every_scenario_loads_and_steps(name):
     w = SyntheticWorld(replace(cfg, camera=replace(cfg.camera, binning=2)), seed=0)
     scan = make_scan(cfg.scan)
     scan(w, 0)
-    events, poses, _truth = w.step()
-    assert events.size > 0 and len(poses) == 101
+    step = w.step()
+    assert step.events.size > 0 and len(step.poses) == 101
     assert {"default", "static_windows", "translation", "night", "kite_distractor"} <= {
         p.stem for p in SCENARIO_DIR.glob("*.yaml")
     }
@@ -248,7 +249,7 @@ def test_every_scenario_loads_and_steps(name):
 
 def test_distractor_classes_appear_in_the_labels():
     w = SyntheticWorld("kite_distractor", seed=0)
-    _, _, truth = w.step()
+    truth = w.step().record
     classes = set(truth.labels["class"])
     assert {"drone", "kite", "bird", "aircraft"} <= classes
     kite = truth.labels[truth.labels["class"] == "kite"][0]
@@ -297,8 +298,8 @@ def test_custom_camera_and_bad_inputs():
 
     cam = CameraModel.pinhole(320, 180, 11.84)
     w = SyntheticWorld(hover_scenario(800.0), cam, np.random.default_rng(0))
-    events, _, truth = w.step()
-    assert events["x"].max() < 320 and truth.labels[0]["visible"] == 1
+    step = w.step()
+    assert step.events["x"].max() < 320 and step.record.labels[0]["visible"] == 1
     with pytest.raises(ValueError, match="pinhole model: no distortion"):
         SyntheticWorld("default", CameraModel(320, 180, cam.K, [0.1, 0, 0, 0]))
     with pytest.raises(ValueError, match="gimbal command must be finite"):

@@ -14,6 +14,7 @@ from er_core.events import validate_events
 from er_core.pose import PoseTrack
 from er_core.sim import SyntheticWorld, load_scenario
 from er_core.sim.scan import make_scan
+from er_core.sim.world import gimbal_quat_xyzw
 
 
 def run(world: SyntheticWorld, n: int, scan=None):
@@ -31,7 +32,11 @@ def test_same_seed_same_events_bit_for_bit():
     def record(seed):
         w = SyntheticWorld(cfg, seed=seed)
         steps = run(w, 4, make_scan(cfg.scan))
-        return [s[0] for s in steps], [s[2].labels for s in steps], [s[1].quat_xyzw for s in steps]
+        return (
+            [s.events for s in steps],
+            [s.record.labels for s in steps],
+            [s.poses.quat_xyzw for s in steps],
+        )
 
     ev_a, lab_a, q_a = record(5)
     ev_b, lab_b, q_b = record(5)
@@ -49,19 +54,19 @@ def test_same_seed_same_events_bit_for_bit():
 def test_reset_replays_the_episode():
     w = SyntheticWorld("default", seed=0)
     scan = make_scan(w.cfg.scan)
-    first = [s[0] for s in run(w, 3, scan)]
+    first = [s.events for s in run(w, 3, scan)]
     w.reset(seed=0)
-    again = [s[0] for s in run(w, 3, make_scan(w.cfg.scan))]
+    again = [s.events for s in run(w, 3, make_scan(w.cfg.scan))]
     assert all(a.tobytes() == b.tobytes() for a, b in zip(first, again, strict=True))
 
 
 def test_events_are_valid_sorted_and_inside_their_window():
     w = SyntheticWorld("many_targets", seed=3)
-    for events, poses, truth in run(w, 3, make_scan(w.cfg.scan)):
-        validate_events(events, w.camera.width, w.camera.height)
-        assert events["t"].min() >= truth.t0_us and events["t"].max() < truth.t1_us
-        assert poses.t0_us == truth.t0_us and poses.t1_us == truth.t1_us
-        assert len(truth.labels) == len(w.objects) or w.cfg.insects.rate_hz > 0
+    for s in run(w, 3, make_scan(w.cfg.scan)):
+        validate_events(s.events, w.camera.width, w.camera.height)
+        assert s.events["t"].min() >= s.t0_us and s.events["t"].max() < s.t1_us
+        assert s.poses.t0_us == s.t0_us and s.poses.t1_us == s.t1_us
+        assert len(s.record.labels) == len(w.objects) or w.cfg.insects.rate_hz > 0
 
 
 def test_static_camera_static_scene_emits_only_noise_and_hot_pixels_at_their_rates():
@@ -74,9 +79,11 @@ def test_static_camera_static_scene_emits_only_noise_and_hot_pixels_at_their_rat
     )
     w = SyntheticWorld(cfg, seed=11)
     steps = run(w, 10)  # 1 s, gimbal at rest
-    assert not any(t.moving for _, _, t in steps)
-    assert all(t.counts.get("static", 0) == 0 and t.counts["objects"] == 0 for *_, t in steps)
-    ev = np.concatenate([s[0] for s in steps])
+    assert not any(s.record.moving for s in steps)
+    assert all(
+        s.record.counts.get("static", 0) == 0 and s.record.counts["objects"] == 0 for s in steps
+    )
+    ev = np.concatenate([s.events for s in steps])
     s = w.sensor
     pix = ev["y"].astype(np.int64) * w.camera.width + ev["x"]
     hot = np.isin(pix, s.hot_pix)
@@ -101,7 +108,7 @@ def test_propeller_events_scale_with_range_as_the_model_predicts():
     for r_m in (600.0, 1200.0, 2400.0):
         w = SyntheticWorld(hover_scenario(r_m), seed=2)
         steps = run(w, 10)
-        measured[r_m] = sum(t.object_events[0][1] for *_, t in steps)
+        measured[r_m] = sum(s.record.object_events[0][1] for s in steps)
         d = w.targets[0]
         predicted[r_m] = d.expected_prop_events(1_000_000, r_m, w.camera.focal_px, w._k)
         assert measured[r_m] == pytest.approx(predicted[r_m], rel=4 / math.sqrt(predicted[r_m]))
@@ -117,8 +124,8 @@ def test_propeller_gain_scales_the_propeller_events_only():
     for gain in (1.0, 3.0):
         w = SyntheticWorld(replace(base, propeller_gain=gain), seed=4)
         steps = run(w, 10)
-        own = sum(t.object_events[0][1] for *_, t in steps)
-        total = sum(t.counts["generated"] for *_, t in steps)
+        own = sum(s.record.object_events[0][1] for s in steps)
+        total = sum(s.record.counts["generated"] for s in steps)
         counts[gain] = own, total - own
         assert own == pytest.approx(
             w.targets[0].expected_prop_events(1_000_000, 1200.0, w.camera.focal_px, w._k),
@@ -136,7 +143,8 @@ def test_sweep_scan_clutter_swamps_the_target_by_100x():
     w = SyntheticWorld(cfg, seed=1)
     scan = make_scan(cfg.scan)
     checked = 0
-    for _events, _, truth in run(w, 8, scan):
+    for s in run(w, 8, scan):
+        truth = s.record
         row = truth.labels[truth.labels["track_id"] == 0][0]
         if not row["visible"] or row["n_events"] == 0:
             continue
@@ -150,8 +158,8 @@ def test_sweep_scan_clutter_swamps_the_target_by_100x():
 def test_hovering_drone_shows_the_blade_pass_fundamental():
     w = SyntheticWorld(hover_scenario(800.0, noise=True), seed=4)
     steps = run(w, 5)  # 0.5 s dwell, with background activity and hot pixels
-    ev = np.concatenate([s[0] for s in steps])
-    row = steps[-1][2].labels[0]
+    ev = np.concatenate([s.events for s in steps])
+    row = steps[-1].record.labels[0]
     roi = (
         (ev["x"] >= row["x0"] - 2) & (ev["x"] < row["x1"] + 2)
         & (ev["y"] >= row["y0"] - 2) & (ev["y"] < row["y1"] + 2)
@@ -179,9 +187,9 @@ def test_static_structure_lands_at_fixed_bearings_through_the_pose_track():
     w.gimbal.reset(az_lo - deg(8), deg(1.0))
     w.command(az_hi + deg(8), deg(1.0), rate_rad_s=deg(60))
     evs, tracks = [], []
-    for events, poses, _ in run(w, 4):
-        evs.append(events)
-        tracks.append(poses)
+    for s in run(w, 4):
+        evs.append(s.events)
+        tracks.append(s.poses)
     ev = np.concatenate(evs)
     assert ev.size > 10_000
     poses = PoseTrack(
@@ -210,13 +218,14 @@ def test_pitching_sky_has_no_comb_at_the_sub_step_rate(timing, comb):
     spectra = []
     for k in range(12):  # slews of 8 deg in pitch (and 6 in yaw), back and forth
         w.command(math.radians(6.0 * (k % 2)), math.radians(8.0 * (k % 2)))
-        ev, _, truth = w.step()
-        if not truth.moving:
+        step = w.step()
+        ev = step.events
+        if not step.record.moving:
             continue
         for y0 in range(0, w.camera.height - 16, 16):
             for x0 in range(0, w.camera.width - 16, 32):
                 sel = (ev["x"] >= x0) & (ev["x"] < x0 + 16) & (ev["y"] >= y0) & (ev["y"] < y0 + 16)
-                t = ev["t"][sel] - truth.t0_us
+                t = ev["t"][sel] - step.t0_us
                 if t.size < 100:
                     continue
                 c = np.bincount((t * 640 // 100_000).clip(0, 639), minlength=640).astype(float)
@@ -225,3 +234,47 @@ def test_pitching_sky_has_no_comb_at_the_sub_step_rate(timing, comb):
     assert len(spectra) > 300
     at_333 = np.median(np.array(spectra), axis=0)[33]  # 10 Hz bins
     assert (at_333 > 10.0) if comb else (at_333 < 1.5)
+
+
+def test_step_returns_the_feedback_and_the_drones_at_the_window_midpoint():
+    w = SyntheticWorld(hover_scenario(1000.0), seed=0)
+    step = w.step()
+    assert (step.t0_us, step.t1_us, w.t_us) == (0, 100_000, 100_000)
+    np.testing.assert_array_equal(step.feedback_t_us, step.poses.t_us)
+    yaw, pitch = step.feedback_rad[:, 0], step.feedback_rad[:, 1]
+    np.testing.assert_allclose(
+        step.poses.quat_xyzw, gimbal_quat_xyzw(yaw, pitch), rtol=0, atol=1e-12
+    )
+    truth, row = step.truth, step.record.labels[0]
+    assert truth.t_us == row["t_us"] == 50_000
+    assert truth.track_id.tolist() == [0] and truth.in_view.tolist() == [True]
+    # the labels interpolate the sub-step positions (one in a dwell), the truth takes the
+    # position itself: they differ by the curvature of the ~0.2 m hover wobble
+    assert truth.az_rad[0] == pytest.approx(row["az_rad"], abs=1e-6)
+    assert truth.el_rad[0] == pytest.approx(row["el_rad"], abs=1e-6)
+    assert truth.range_m[0] == pytest.approx(row["range_m"], abs=0.01)  # [m]
+    assert abs(truth.range_m[0] - 1000.0) < 0.5  # hover wobble ~0.2 m
+
+
+def test_truth_at_says_whether_each_drone_is_in_view_of_an_attitude():
+    w = SyntheticWorld(hover_scenario(1000.0), seed=0)
+    here = w.truth_at(0, 0.0, 0.0)
+    away = w.truth_at(0, deg(20.0), 0.0)
+    assert here.in_view.tolist() == [True] and away.in_view.tolist() == [False]
+    np.testing.assert_array_equal(here.az_rad, away.az_rad)  # world bearings: the same
+    assert abs(here.az_rad[0]) < 0.3 / 1000.0 and abs(here.el_rad[0]) < 0.3 / 1000.0
+    empty = SyntheticWorld(replace(hover_scenario(1000.0), targets=()), seed=0).truth_at(0, 0, 0)
+    assert empty.track_id.shape == empty.az_rad.shape == empty.in_view.shape == (0,)
+
+
+def test_a_steps_truth_read_late_equals_the_truth_read_at_once():
+    cfg = load_scenario("translation")  # three drones, two of them moving
+    w = SyntheticWorld(cfg, seed=2)
+    first = w.step()
+    w.step()
+    w.reset(seed=9)
+    late = first.truth
+    now = SyntheticWorld(cfg, seed=2).step().truth
+    assert late.track_id.size == 3
+    for name in ("track_id", "az_rad", "el_rad", "range_m", "in_view"):
+        np.testing.assert_array_equal(getattr(late, name), getattr(now, name))
