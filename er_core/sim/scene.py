@@ -15,6 +15,7 @@ sense (the world flips the sign once when it projects).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,7 @@ from er_core.pose import ray_of_bearing
 from er_core.sim.config import SceneConfig
 
 _MAX_SEG_RAD = math.radians(0.08)  # longer segments are split (keeps projection linear)
+_DEG = math.radians(1.0)
 
 
 @dataclass
@@ -91,6 +93,134 @@ def _polygon(az_c, el_c, r_az, r_el, n, rng=None, rough=0.0):
     return np.stack([a[:-1], a[1:]], 1), np.stack([e[:-1], e[1:]], 1)
 
 
+# ----------------------------------------------------------------------------- builders
+# One structure per call; each kind draws from its own child of the layout seed, in a fixed
+# order, so adding a building never moves a tree.
+@dataclass(frozen=True)
+class Site:
+    """What the structure builders read besides their stream."""
+
+    cfg: SceneConfig
+    horizon_el: Callable[[float], float]  # azimuth [rad] -> horizon elevation [rad]
+    contrast_scale: float  # the lighting's contrast factor [-]
+
+
+def horizon_profile(cfg: SceneConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Horizon vertices every 0.05 deg: az, el [rad], a sum of a few random undulations."""
+    az0, az1 = np.radians(cfg.field_az_deg)
+    n_v = math.ceil((az1 - az0) / math.radians(0.05)) + 1
+    az_v = np.linspace(az0, az1, n_v)
+    el_v = np.full(n_v, math.radians(cfg.horizon_el_deg))
+    for _ in range(6):
+        wl = rng.uniform(0.5, 8.0) * _DEG
+        el_v += (
+            math.radians(cfg.horizon_relief_deg)
+            / 3
+            * np.sin(2 * math.pi * az_v / wl + rng.uniform(0, 2 * math.pi))
+        )
+    return az_v, el_v
+
+
+def building(site: Site, rng: np.random.Generator) -> list[Segments]:
+    """One building: left, top and right outline (darker than the sky), rows of windows."""
+    cfg, contrast_scale, deg = site.cfg, site.contrast_scale, _DEG
+    az0, az1 = np.radians(cfg.field_az_deg)
+    w = rng.uniform(*cfg.building_width_deg) * deg
+    h = rng.uniform(*cfg.building_height_deg) * deg
+    a = rng.uniform(az0 + w, az1 - w)
+    base = site.horizon_el(a) - 0.05 * deg
+    c = rng.uniform(*cfg.building_contrast)
+    top = base + h
+    # outline counter-clockwise from bottom-right: right side up, top leftward, left down
+    parts = [
+        _segments(
+            [[a + w / 2, a + w / 2], [a + w / 2, a - w / 2], [a - w / 2, a - w / 2]],
+            [[base, top], [top, top], [top, base]],
+            c * contrast_scale,
+            -1.0,  # interior on the left of a ccw outline is dark: sky is bright
+        )
+    ]
+    n_rows = int(rng.integers(0, 4))
+    for r in range(n_rows):
+        e = base + h * (r + 1) / (n_rows + 1)
+        parts.append(
+            _segments(
+                [[a - 0.4 * w, a + 0.4 * w]],
+                [[e, e]],
+                rng.uniform(0.1, 0.4) * contrast_scale,
+                float(rng.choice([-1.0, 1.0])),
+            )
+        )
+    return parts
+
+
+def tree(site: Site, rng: np.random.Generator) -> list[Segments]:
+    """One tree: a rough dark crown outline plus short foliage texture segments inside."""
+    cfg, contrast_scale, deg = site.cfg, site.contrast_scale, _DEG
+    az0, az1 = np.radians(cfg.field_az_deg)
+    d = rng.uniform(*cfg.tree_size_deg) * deg
+    a = rng.uniform(az0 + d, az1 - d)
+    e = site.horizon_el(a) + 0.45 * d
+    pa, pe = _polygon(a, e, d / 2, d / 2, 24, rng, rough=0.15)
+    crown = _segments(pa, pe, rng.uniform(0.5, 1.0) * contrast_scale, -1.0)
+    n_tex = int(30 * d / deg / 0.3)
+    ca = a + rng.uniform(-0.4, 0.4, n_tex) * d
+    ce = e + rng.uniform(-0.4, 0.4, n_tex) * d
+    ln = rng.uniform(0.01, 0.04, n_tex) * deg
+    th = rng.uniform(0, math.pi, n_tex)
+    texture = _segments(
+        np.stack([ca - ln * np.cos(th) / 2, ca + ln * np.cos(th) / 2], 1),
+        np.stack([ce - ln * np.sin(th) / 2, ce + ln * np.sin(th) / 2], 1),
+        rng.uniform(0.1, 0.5, n_tex) * contrast_scale,
+        rng.choice([-1.0, 1.0], n_tex),
+    )
+    return [crown, texture]
+
+
+def mast(site: Site, rng: np.random.Generator) -> list[Segments]:
+    """One mast: two close vertical edges (a dark lattice 2-4 px wide) and cross braces."""
+    cfg, contrast_scale, deg = site.cfg, site.contrast_scale, _DEG
+    az0, az1 = np.radians(cfg.field_az_deg)
+    a = rng.uniform(az0 + deg, az1 - deg)
+    base = site.horizon_el(a)
+    h = rng.uniform(0.8, 2.5) * deg
+    half = rng.uniform(0.01, 0.02) * deg
+    edges = _segments(
+        [[a - half, a - half], [a + half, a + half]],
+        [[base + h, base], [base, base + h]],
+        0.8 * contrast_scale,
+        -1.0,  # both edges have the dark lattice on their left normal
+    )
+    n_br = int(h / (0.1 * deg))
+    eb = base + np.arange(1, n_br + 1) * 0.1 * deg
+    braces = _segments(
+        np.tile([[a - half, a + half]], (n_br, 1)),
+        np.stack([eb, eb + 0.05 * deg], 1),
+        0.3 * contrast_scale,
+        -1.0,
+    )
+    return [edges, braces]
+
+
+def cloud(site: Site, rng: np.random.Generator) -> Segments:
+    """One soft, drifting cloud outline (brighter inside)."""
+    cfg, contrast_scale, deg = site.cfg, site.contrast_scale, _DEG
+    az0, az1 = np.radians(cfg.field_az_deg)
+    ra = rng.uniform(0.5, 3.0) * deg
+    re = rng.uniform(0.2, 0.8) * deg
+    a = rng.uniform(az0, az1)
+    e = rng.uniform(1.5, 12.0) * deg
+    pa, pe = _polygon(a, e, ra, re, 48, rng, rough=0.12)
+    return _segments(
+        pa,
+        pe,
+        cfg.cloud_contrast * contrast_scale,
+        1.0,  # brighter inside: on the left of a ccw outline
+        cfg.cloud_blur_px,
+        math.radians(cfg.cloud_drift_deg_s),
+    )
+
+
 class Scene:
     """The static site and its clouds, built once from ``cfg.layout_seed``.
 
@@ -103,128 +233,29 @@ class Scene:
         self.cfg = cfg
         rng = np.random.default_rng(cfg.layout_seed)
         g_hor, g_bld, g_tree, g_mast, g_cloud = rng.spawn(5)
-        az0, az1 = np.radians(cfg.field_az_deg)
-        deg = math.radians(1.0)
-        parts: list[Segments] = []
-
-        # horizon: sum of a few random undulations; sky above (bright on the left of +az)
-        n_v = math.ceil((az1 - az0) / math.radians(0.05)) + 1
-        az_v = np.linspace(az0, az1, n_v)
-        el_v = np.full(n_v, math.radians(cfg.horizon_el_deg))
-        for _ in range(6):
-            wl = g_hor.uniform(0.5, 8.0) * deg
-            el_v += (
-                math.radians(cfg.horizon_relief_deg)
-                / 3
-                * np.sin(2 * math.pi * az_v / wl + g_hor.uniform(0, 2 * math.pi))
-            )
-        self._hor_az, self._hor_el = az_v, el_v
-        parts.append(
+        self._hor_az, self._hor_el = horizon_profile(cfg, g_hor)
+        parts = [
             _segments(
-                np.stack([az_v[:-1], az_v[1:]], 1),
-                np.stack([el_v[:-1], el_v[1:]], 1),
+                np.stack([self._hor_az[:-1], self._hor_az[1:]], 1),
+                np.stack([self._hor_el[:-1], self._hor_el[1:]], 1),
                 cfg.horizon_contrast,
-                1.0,
+                1.0,  # sky above: bright on the left of +az
             )
-        )
-
-        # buildings: left, top and right outline (darker than the sky) plus window rows
-        for _ in range(cfg.n_buildings):
-            w = g_bld.uniform(*cfg.building_width_deg) * deg
-            h = g_bld.uniform(*cfg.building_height_deg) * deg
-            a = g_bld.uniform(az0 + w, az1 - w)
-            base = self.horizon_el(a) - 0.05 * deg
-            c = g_bld.uniform(*cfg.building_contrast)
-            top = base + h
-            # outline counter-clockwise from bottom-right: right side up, top leftward, left down
-            parts.append(
-                _segments(
-                    [[a + w / 2, a + w / 2], [a + w / 2, a - w / 2], [a - w / 2, a - w / 2]],
-                    [[base, top], [top, top], [top, base]],
-                    c * contrast_scale,
-                    -1.0,  # interior on the left of a ccw outline is dark: sky is bright
-                )
-            )
-            n_rows = int(g_bld.integers(0, 4))
-            for r in range(n_rows):
-                e = base + h * (r + 1) / (n_rows + 1)
-                parts.append(
-                    _segments(
-                        [[a - 0.4 * w, a + 0.4 * w]],
-                        [[e, e]],
-                        g_bld.uniform(0.1, 0.4) * contrast_scale,
-                        float(g_bld.choice([-1.0, 1.0])),
-                    )
-                )
-
-        # trees: a rough dark crown outline plus short foliage texture segments inside
-        for _ in range(cfg.n_trees):
-            d = g_tree.uniform(*cfg.tree_size_deg) * deg
-            a = g_tree.uniform(az0 + d, az1 - d)
-            e = self.horizon_el(a) + 0.45 * d
-            pa, pe = _polygon(a, e, d / 2, d / 2, 24, g_tree, rough=0.15)
-            parts.append(_segments(pa, pe, g_tree.uniform(0.5, 1.0) * contrast_scale, -1.0))
-            n_tex = int(30 * d / deg / 0.3)
-            ca = a + g_tree.uniform(-0.4, 0.4, n_tex) * d
-            ce = e + g_tree.uniform(-0.4, 0.4, n_tex) * d
-            ln = g_tree.uniform(0.01, 0.04, n_tex) * deg
-            th = g_tree.uniform(0, math.pi, n_tex)
-            parts.append(
-                _segments(
-                    np.stack([ca - ln * np.cos(th) / 2, ca + ln * np.cos(th) / 2], 1),
-                    np.stack([ce - ln * np.sin(th) / 2, ce + ln * np.sin(th) / 2], 1),
-                    g_tree.uniform(0.1, 0.5, n_tex) * contrast_scale,
-                    g_tree.choice([-1.0, 1.0], n_tex),
-                )
-            )
-
-        # masts: two close vertical edges (a dark lattice 2-4 px wide) and cross braces
-        for _ in range(cfg.n_masts):
-            a = g_mast.uniform(az0 + deg, az1 - deg)
-            base = self.horizon_el(a)
-            h = g_mast.uniform(0.8, 2.5) * deg
-            half = g_mast.uniform(0.01, 0.02) * deg
-            parts.append(
-                _segments(
-                    [[a - half, a - half], [a + half, a + half]],
-                    [[base + h, base], [base, base + h]],
-                    0.8 * contrast_scale,
-                    -1.0,  # both edges have the dark lattice on their left normal
-                )
-            )
-            n_br = int(h / (0.1 * deg))
-            eb = base + np.arange(1, n_br + 1) * 0.1 * deg
-            parts.append(
-                _segments(
-                    np.tile([[a - half, a + half]], (n_br, 1)),
-                    np.stack([eb, eb + 0.05 * deg], 1),
-                    0.3 * contrast_scale,
-                    -1.0,
-                )
-            )
+        ]
+        site = Site(cfg, self.horizon_el, contrast_scale)
+        for n, build, g in (
+            (cfg.n_buildings, building, g_bld),
+            (cfg.n_trees, tree, g_tree),
+            (cfg.n_masts, mast, g_mast),
+        ):
+            for _ in range(n):
+                parts += build(site, g)
         self.structure = Segments.concat(parts)
-
-        clouds: list[Segments] = []
-        for _ in range(cfg.n_clouds):
-            ra = g_cloud.uniform(0.5, 3.0) * deg
-            re = g_cloud.uniform(0.2, 0.8) * deg
-            a = g_cloud.uniform(az0, az1)
-            e = g_cloud.uniform(1.5, 12.0) * deg
-            pa, pe = _polygon(a, e, ra, re, 48, g_cloud, rough=0.12)
-            clouds.append(
-                _segments(
-                    pa,
-                    pe,
-                    cfg.cloud_contrast * contrast_scale,
-                    1.0,  # brighter inside: on the left of a ccw outline
-                    cfg.cloud_blur_px,
-                    math.radians(cfg.cloud_drift_deg_s),
-                )
-            )
-        self.clouds = Segments.concat(clouds) if clouds else _segments([], [], [], [])
+        cl = [cloud(site, g_cloud) for _ in range(cfg.n_clouds)]
+        self.clouds = Segments.concat(cl) if cl else _segments([], [], [], [])
         self.cloud_az = self.clouds.az.mean(axis=1)  # (Sc,) segment centres at t = 0 [rad]
         self.cloud_el = self.clouds.el.mean(axis=1)
-        self.sky_gradient_per_rad = cfg.sky_gradient_per_deg / deg * contrast_scale
+        self.sky_gradient_per_rad = cfg.sky_gradient_per_deg / _DEG * contrast_scale
         s = self.structure
         self._rays_structure = ray_of_bearing(s.az, s.el)  # (S, 2, 3)
         self._az_lo = s.az.min(axis=1)

@@ -212,6 +212,29 @@ def test_dwell_has_no_scene_events_but_a_sweep_does():
     assert moving.moving and moving.counts["scene"] > 10_000
 
 
+# ----------------------------------------------------------------------------- scene
+def test_a_mast_is_two_dark_vertical_edges_and_braces_standing_on_the_horizon():
+    from er_core.sim.scene import Site, mast
+
+    edges, braces = mast(Site(EMPTY_SCENE, lambda az: 0.01, 1.0), np.random.default_rng(0))
+    assert edges.size >= 2 and np.all(edges.az[:, 0] == edges.az[:, 1])  # vertical
+    assert edges.el.min() == 0.01 and np.all(edges.bright == -1.0) and np.all(edges.dL == 0.8)
+    width = edges.az.max() - edges.az.min()
+    assert deg(0.02) <= width <= deg(0.04)  # half-width 0.01..0.02 deg each side
+    height = edges.el.max() - 0.01
+    assert braces.size == int(height / deg(0.1)) and np.all(braces.dL == 0.3)
+
+
+def test_scene_builders_draw_from_their_own_streams():
+    from er_core.sim.scene import Scene
+
+    base = Scene(replace(load_scenario("default").scene, n_clouds=2))
+    more = Scene(replace(base.cfg, n_buildings=base.cfg.n_buildings + 3))
+    assert more.structure.size > base.structure.size
+    np.testing.assert_array_equal(more.clouds.az, base.clouds.az)  # clouds unmoved
+    np.testing.assert_array_equal(more.horizon_el(0.1), base.horizon_el(0.1))
+
+
 # ----------------------------------------------------------------------------- sensor
 def test_rate_limiter_caps_every_slice():
     rng = np.random.default_rng(0)
