@@ -73,19 +73,6 @@ class Trains:
 
 
 @dataclass
-class ObjectView:
-    """What the world needs from an object for one window."""
-
-    centre_px: np.ndarray  # (K + 1, 2) at the sub-step boundaries [px]
-    axes_px: np.ndarray  # (2,) silhouette semi-axes incl. blur [px]
-    dL: float  # log contrast of the silhouette step [log_e], >= 0
-    dark: bool  # darker than the background
-    range_m: float
-    trains: Trains | None
-    in_front: bool = True
-
-
-@dataclass
 class WorldObject:
     """Base: an object in world coordinates (camera at the origin, frame W, metres)."""
 
