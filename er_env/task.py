@@ -20,8 +20,8 @@ import numpy as np
 
 from er_core.pose import angular_distance_rad
 from er_core.tracker import TrackView
-from er_env.backends import Truth
 from er_env.config import TaskConfig
+from er_env.types import Truth
 
 UNSECTORED = "unsectored"
 

@@ -200,19 +200,43 @@ def test_encoder_noise_and_feedback_rate():
         encoder_noise_urad=50.0, encoder_bits=24, initial_yaw_deg=0.0, initial_pitch_deg=1.0
     )
     w = SyntheticWorld(replace(load_scenario("default"), gimbal=cfg, scene=EMPTY_SCENE), seed=0)
-    _, poses, truth = w.step()
-    assert np.all(np.diff(poses.t_us) == 1000) and len(poses) == 101
-    err = w.last_feedback[1][1:] - truth.true_angles_rad[1:]
+    step = w.step()
+    assert np.all(np.diff(step.poses.t_us) == 1000) and len(step.poses) == 101
+    assert np.array_equal(step.feedback_t_us, step.poses.t_us)
+    err = step.feedback_rad[1:] - step.record.true_angles_rad[1:]
     assert err.std() == pytest.approx(50e-6, rel=0.2)
 
 
 def test_dwell_has_no_scene_events_but_a_sweep_does():
     w = SyntheticWorld("default", seed=0)
-    _, _, still = w.step()
+    still = w.step().record
     w.command(deg(10.0), deg(1.5), rate_rad_s=deg(60))
-    _, _, moving = w.step()
+    moving = w.step().record
     assert not still.moving and "scene" not in still.counts
     assert moving.moving and moving.counts["scene"] > 10_000
+
+
+# ----------------------------------------------------------------------------- scene
+def test_a_mast_is_two_dark_vertical_edges_and_braces_standing_on_the_horizon():
+    from er_core.sim.scene import Site, mast
+
+    edges, braces = mast(Site(EMPTY_SCENE, lambda az: 0.01, 1.0), np.random.default_rng(0))
+    assert edges.size >= 2 and np.all(edges.az[:, 0] == edges.az[:, 1])  # vertical
+    assert edges.el.min() == 0.01 and np.all(edges.bright == -1.0) and np.all(edges.dL == 0.8)
+    width = edges.az.max() - edges.az.min()
+    assert deg(0.02) <= width <= deg(0.04)  # half-width 0.01..0.02 deg each side
+    height = edges.el.max() - 0.01
+    assert braces.size == int(height / deg(0.1)) and np.all(braces.dL == 0.3)
+
+
+def test_scene_builders_draw_from_their_own_streams():
+    from er_core.sim.scene import Scene
+
+    base = Scene(replace(load_scenario("default").scene, n_clouds=2))
+    more = Scene(replace(base.cfg, n_buildings=base.cfg.n_buildings + 3))
+    assert more.structure.size > base.structure.size
+    np.testing.assert_array_equal(more.clouds.az, base.clouds.az)  # clouds unmoved
+    np.testing.assert_array_equal(more.horizon_el(0.1), base.horizon_el(0.1))
 
 
 # ----------------------------------------------------------------------------- sensor
@@ -243,8 +267,8 @@ def test_every_scenario_loads_and_steps(name):
     w = SyntheticWorld(replace(cfg, camera=replace(cfg.camera, binning=2)), seed=0)
     scan = make_scan(cfg.scan)
     scan(w, 0)
-    events, poses, _truth = w.step()
-    assert events.size > 0 and len(poses) == 101
+    step = w.step()
+    assert step.events.size > 0 and len(step.poses) == 101
     assert {"default", "static_windows", "translation", "night", "kite_distractor"} <= {
         p.stem for p in SCENARIO_DIR.glob("*.yaml")
     }
@@ -252,7 +276,7 @@ def test_every_scenario_loads_and_steps(name):
 
 def test_distractor_classes_appear_in_the_labels():
     w = SyntheticWorld("kite_distractor", seed=0)
-    _, _, truth = w.step()
+    truth = w.step().record
     classes = set(truth.labels["class"])
     assert {"drone", "kite", "bird", "aircraft"} <= classes
     kite = truth.labels[truth.labels["class"] == "kite"][0]
@@ -301,8 +325,8 @@ def test_custom_camera_and_bad_inputs():
 
     cam = CameraModel.pinhole(320, 180, 11.84)
     w = SyntheticWorld(hover_scenario(800.0), cam, np.random.default_rng(0))
-    events, _, truth = w.step()
-    assert events["x"].max() < 320 and truth.labels[0]["visible"] == 1
+    step = w.step()
+    assert step.events["x"].max() < 320 and step.record.labels[0]["visible"] == 1
     with pytest.raises(ValueError, match="pinhole model: no distortion"):
         SyntheticWorld("default", CameraModel(320, 180, cam.K, [0.1, 0, 0, 0]))
     with pytest.raises(ValueError, match="gimbal command must be finite"):
