@@ -78,7 +78,7 @@ class Entry:
 
 
 # --------------------------------------------------------------------------- one episode
-def _attribute_false_tracks(new_tracks: list, truth: dict | None, n_false: int) -> list:
+def attribute_false_tracks(new_tracks: list, truth: dict | None, n_false: int) -> list:
     """The ``n_false`` of this window's newly confirmed tracks that the task book counted
     as false: those farthest from every drone (a false track is one with no drone within
     ``match_deg``, so the false ones are exactly the farthest)."""
@@ -135,7 +135,7 @@ def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[
             if tr.confirmed_us is not None and tr.track_id not in seen
         ]
         seen.update(tr.track_id for tr in new)
-        for tr in _attribute_false_tracks(new, info.get("truth"), task.false_tracks - false_before):
+        for tr in attribute_false_tracks(new, info.get("truth"), task.false_tracks - false_before):
             false_sectors[task.sector_of(tr.az_rad, tr.el_rad) or "unsectored"] += 1
 
     priority = {s.name: s.priority for s in task.sectors}
@@ -557,11 +557,11 @@ class _Cache:
         import json
 
         import er_core
-        from agents.policies import _model_file, parse_spec
+        from agents.policies import model_file, parse_spec
 
         env_id, max_steps, spec, env_kwargs, seed = call
         p = parse_spec(spec)
-        model = hashlib.sha256(_model_file(p).read_bytes()).hexdigest() if p.learned else ""
+        model = hashlib.sha256(model_file(p).read_bytes()).hexdigest() if p.learned else ""
         key = json.dumps(
             [er_core.__version__, env_id, env_kwargs, max_steps, spec, model, seed],
             sort_keys=True, default=str,

@@ -182,7 +182,8 @@ def clone(model: Any, demo: Demonstrations, cfg: dict[str, Any], seed: int) -> d
         for s in range(0, t_n, 512):
             b = slice(s, s + 512)
             ob = {k: v[b] for k, v in obs_t.items()} if isinstance(obs_t, dict) else obs_t[b]
-            pred.append(policy._predict(ob, deterministic=True).cpu().numpy())
+            dist = policy.get_distribution(ob)  # what SB3's predict samples from
+            pred.append(dist.get_actions(deterministic=True).cpu().numpy())
     pred_a = np.concatenate(pred).reshape(demo.actions.shape)
     agree = float(np.mean(np.all((pred_a == demo.actions).reshape(t_n, -1), axis=1)))
     return {"nll_per_epoch": [round(v, 4) for v in history], "action_agreement": agree}

@@ -19,9 +19,9 @@ A *policy spec* is one of
 
 Every loaded policy has SB3's ``predict(obs, state=None, episode_start=None,
 deterministic=True)`` and a ``reset()`` called at the start of each episode. A model's env
-keyword arguments (``env_kwargs`` in the ``config.yaml`` that ``train`` wrote beside it, e.g.
-``action: continuous`` for SAC) are returned by :func:`policy_env_kwargs`, so evaluation
-builds the env the model was trained on.
+keyword arguments (``env_kwargs`` of the config in the ``run.yaml`` that ``train`` wrote
+beside it, e.g. ``action: continuous`` for SAC) are returned by :func:`policy_env_kwargs`,
+so evaluation builds the env the model was trained on.
 """
 
 from __future__ import annotations
@@ -161,7 +161,12 @@ def policy_label(spec: str) -> str:
     return label + ",stochastic" if dict(p.kwargs).get("stochastic") else label
 
 
-def _model_file(p: PolicySpec) -> Path:
+def model_file(p: PolicySpec) -> Path:
+    """The model file of a learned spec (``.zip`` may be left off).
+
+    Raises:
+        FileNotFoundError: it is absent (for ``pretrained``: the shipped one).
+    """
     assert p.path is not None
     path = p.path
     if not path.exists() and path.suffix != ".zip" and path.with_suffix(".zip").exists():
@@ -172,31 +177,43 @@ def _model_file(p: PolicySpec) -> Path:
     return path
 
 
-def _run_config(p: PolicySpec) -> dict[str, Any]:
-    """The resolved training config of a learned spec: ``config.yaml`` of the run holding the
-    model file (beside it, or above a ``checkpoints/`` file), the ``config`` of
-    ``ppo_scan.yaml`` for the shipped one; ``{}`` without either."""
-    path = _model_file(p)
+def run_config(p: PolicySpec) -> dict[str, Any]:
+    """The resolved training config of a learned spec: the ``config`` of the ``run.yaml``
+    that ``train`` wrote in the run directory holding the model file (beside it, or above a
+    ``checkpoints/`` file), else that directory's ``config.yaml`` (runs written before
+    run.yaml held the config), the ``config`` of ``ppo_scan.yaml`` for the shipped one;
+    ``{}`` without any."""
+    path = model_file(p)
     if p.kind == "pretrained":
         side = path.with_suffix(".yaml")
         data = yaml.safe_load(side.read_text()) if side.is_file() else None
         data, where = (data or {}).get("config") or {}, f"{side}: config"
     else:  # a run's model / best_model, or one of its checkpoints/
         run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
-        cfg = run / "config.yaml"
-        data, where = (yaml.safe_load(cfg.read_text()) if cfg.is_file() else None) or {}, str(cfg)
+        data, where = _run_dir_config(run)
     if not isinstance(data, dict):
         raise ValueError(f"{where} must be a mapping, got {data!r}")
     return data
 
 
+def _run_dir_config(run: Path) -> tuple[Any, str]:
+    """(the training config of the run directory ``run``, where it was read)."""
+    record = run / "run.yaml"
+    if record.is_file():
+        data = yaml.safe_load(record.read_text())
+        if isinstance(data, dict) and "config" in data:
+            return data["config"], f"{record}: config"
+    cfg = run / "config.yaml"
+    return (yaml.safe_load(cfg.read_text()) if cfg.is_file() else None) or {}, str(cfg)
+
+
 def policy_env_kwargs(spec: str) -> dict[str, Any]:
     """Env keyword arguments a spec's model was trained with (``env_kwargs`` of its run
-    config, see :func:`_run_config`), ``{}`` for baselines or without that file."""
+    config, see :func:`run_config`), ``{}`` for baselines or without that file."""
     p = parse_spec(spec)
     if not p.learned:
         return {}
-    kwargs = _run_config(p).get("env_kwargs") or {}
+    kwargs = run_config(p).get("env_kwargs") or {}
     if not isinstance(kwargs, dict):
         raise ValueError(f"policy {spec!r}: env_kwargs must be a mapping, got {kwargs!r}")
     return dict(kwargs)
@@ -318,12 +335,12 @@ def load_policy(spec: str, env: Any, seed: int = 0) -> Any:
         except TypeError as exc:
             raise ValueError(f"policy {spec!r}: {exc}") from exc
     else:
-        path = _model_file(p)
+        path = model_file(p)
         model = ALGOS[p.name].load(path, device="cpu")
         _check_spaces(model, env, spec)
         policy = SB3Policy(model, path, stochastic=dict(p.kwargs).get("stochastic", False))
         repeat = check_repeat(
-            _run_config(p).get("action_repeat", 1), f"policy {spec!r}: action_repeat"
+            run_config(p).get("action_repeat", 1), f"policy {spec!r}: action_repeat"
         )
     return HeldPolicy(policy, repeat) if repeat > 1 else policy
 
@@ -439,8 +456,10 @@ __all__ = [
     "PolicySpec",
     "SB3Policy",
     "load_policy",
+    "model_file",
     "parse_spec",
     "policy_env_kwargs",
     "policy_label",
+    "run_config",
     "split_policies",
 ]

@@ -226,9 +226,9 @@ def test_false_tracks_go_to_the_farthest_new_tracks():
         for i, az in enumerate((0.0, 0.1, 0.3))
     ]
     truth = {"az_rad": np.array([0.001]), "el_rad": np.array([0.0])}
-    picked = ev._attribute_false_tracks(tracks, truth, 2)
+    picked = ev.attribute_false_tracks(tracks, truth, 2)
     assert [t.track_id for t in picked] == [2, 1]
-    assert ev._attribute_false_tracks(tracks, truth, 0) == []
+    assert ev.attribute_false_tracks(tracks, truth, 0) == []
 
 
 def _target(sector, detected, km_time, breached=False, watched=True, seed=1):
