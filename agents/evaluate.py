@@ -97,6 +97,21 @@ def attribute_false_tracks(new_tracks: list, truth: dict | None, n_false: int) -
     return sorted(new_tracks, key=lambda tr: (-nearest(tr), tr.track_id))[:n_false]
 
 
+@dataclass
+class EpisodeLog:
+    """What one episode's loop accumulates (times [us] from the episode start)."""
+
+    ret: float = 0.0
+    steps: int = 0
+    duration_s: float = 0.0
+    terminated: bool = False
+    truncated: bool = False
+    t_us: int = 0  # the last window's end
+    rewards: Counter[str] = field(default_factory=Counter)  # reward components, summed
+    breach_us: dict[int, int] = field(default_factory=dict)  # drone -> first breached window
+    false_sectors: Counter[str] = field(default_factory=Counter)  # false tracks by sector
+
+
 def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Play one episode of ``policy`` (deterministic ``predict``) from ``reset(seed=seed)``.
 
@@ -104,6 +119,31 @@ def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[
         ``(episode, targets)``: the episode's row and one row per drone (see the module
         docstring; times [s] from the episode start).
     """
+    task = env.unwrapped.task
+    log = play_episode(env, policy, seed)
+    targets = target_rows(task, log)
+    episode = {
+        "seed": int(seed),
+        "return": log.ret,
+        **{f"r_{k}": float(v) for k, v in sorted(log.rewards.items())},
+        "steps": log.steps,
+        "duration_s": log.duration_s,
+        "terminated": bool(log.terminated),
+        "truncated": bool(log.truncated),
+        "drones": len(targets),
+        "detected": sum(t["detected"] for t in targets),
+        "breaches": sum(t["breached"] for t in targets),
+        "false_tracks": int(task.false_tracks),
+        "confirmed_tracks": int(task.confirmed_tracks),
+        "false_by_sector": dict(log.false_sectors),
+    }
+    assert sum(log.false_sectors.values()) == task.false_tracks
+    return episode, targets
+
+
+def play_episode(env: Any, policy: Any, seed: int) -> EpisodeLog:
+    """The loop of :func:`run_episode`: returns, breaches and false tracks by sector (a
+    window's false tracks are its newly confirmed tracks farthest from every drone)."""
     u = env.unwrapped
     task = u.task
     obs, info = env.reset(seed=seed)
@@ -111,24 +151,20 @@ def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[
         policy.reset()
     if hasattr(policy, "seed_episode"):  # a sampling policy: reproducible per scenario seed
         policy.seed_episode(seed)
+    log = EpisodeLog()
     seen: set[int] = set()
-    breach_us: dict[int, int] = {}
-    false_sectors: Counter[str] = Counter()
-    rewards: Counter[str] = Counter()
-    ret, steps, duration_s, terminated, truncated = 0.0, 0, 0.0, False, False
-    t_us = 0
-    while not (terminated or truncated):
+    while not (log.terminated or log.truncated):
         action, _ = policy.predict(obs, deterministic=True)
         false_before = task.false_tracks
-        obs, reward, terminated, truncated, info = env.step(action)
-        ret += float(reward)
-        steps += 1
-        duration_s += float(info["dt_s"])
-        t_us = int(info["t_us"])
-        rewards.update(info["rewards"])
+        obs, reward, log.terminated, log.truncated, info = env.step(action)
+        log.ret += float(reward)
+        log.steps += 1
+        log.duration_s += float(info["dt_s"])
+        log.t_us = int(info["t_us"])
+        log.rewards.update(info["rewards"])
         for tid, st in task.targets.items():
-            if st.breached and tid not in breach_us:
-                breach_us[tid] = t_us
+            if st.breached and tid not in log.breach_us:
+                log.breach_us[tid] = log.t_us
         new = [
             tr
             for tr in u.snapshot.tracks
@@ -136,14 +172,19 @@ def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[
         ]
         seen.update(tr.track_id for tr in new)
         for tr in attribute_false_tracks(new, info.get("truth"), task.false_tracks - false_before):
-            false_sectors[task.sector_of(tr.az_rad, tr.el_rad) or "unsectored"] += 1
+            log.false_sectors[task.sector_of(tr.az_rad, tr.el_rad) or "unsectored"] += 1
+    return log
 
+
+def target_rows(task: Any, log: EpisodeLog) -> list[dict[str, Any]]:
+    """One row per drone of the task book at the end of an episode (see the module
+    docstring; times [s] from the episode start)."""
     priority = {s.name: s.priority for s in task.sectors}
     targets = []
     for tid, st in sorted(task.targets.items()):
         watched = st.watched_us is not None
         detected = st.detected_us is not None
-        end_us = breach_us.get(tid, t_us)
+        end_us = log.breach_us.get(tid, log.t_us)
         if detected:
             km_time = float(st.latency_s)
         elif watched:
@@ -163,28 +204,12 @@ def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[
                 "detected_s": st.detected_us * 1e-6 if detected else math.nan,
                 "latency_s": float(st.latency_s) if detected else math.nan,
                 "breached": bool(st.breached),
-                "breach_s": breach_us[tid] * 1e-6 if tid in breach_us else math.nan,
+                "breach_s": log.breach_us[tid] * 1e-6 if tid in log.breach_us else math.nan,
                 "km_time_s": km_time,  # latency, or the censoring time of a miss
                 "km_event": detected,
             }
         )
-    episode = {
-        "seed": int(seed),
-        "return": ret,
-        **{f"r_{k}": float(v) for k, v in sorted(rewards.items())},
-        "steps": steps,
-        "duration_s": duration_s,
-        "terminated": bool(terminated),
-        "truncated": bool(truncated),
-        "drones": len(targets),
-        "detected": sum(t["detected"] for t in targets),
-        "breaches": sum(t["breached"] for t in targets),
-        "false_tracks": int(task.false_tracks),
-        "confirmed_tracks": int(task.confirmed_tracks),
-        "false_by_sector": dict(false_sectors),
-    }
-    assert sum(false_sectors.values()) == task.false_tracks
-    return episode, targets
+    return targets
 
 
 # --------------------------------------------------------------------------- tables
