@@ -1,17 +1,14 @@
-"""``eventradar benchmark``: the RL benchmark protocol, run end to end into one leaderboard.
-
-```
-eventradar benchmark [--tasks ScanEasy,Scan,ScanHard] [--algos ppo] [--train-seeds 0-9]
-    [--steps N] [--episodes 10] [--workers 2] [--out bench_out]
-```
+"""The RL benchmark protocol, run end to end into one leaderboard (``eventradar benchmark``):
+:func:`benchmark` of a :class:`BenchmarkConfig`.
 
 The protocol (``docs/benchmark.md``): for every task id (``EventRadar/<task>-v0``) and
-algorithm, one ``eventradar train`` run per training seed with the hyper-parameters of
-``configs/agents/<algo>.yaml`` (budget: its ``n_timesteps`` unless ``--steps``), into
-``OUT/runs/<task>/<algo>_s<seed>``; runs whose ``model.zip`` exists are kept (the benchmark
-resumes). Then one ``eventradar evaluate`` per task with every baseline (random, raster,
-sector_raster, greedy, oracle) and every run's final model on the first ``--episodes``
-held-out seeds (``er_env.TEST_SEEDS``), into ``OUT/eval/<task>``. The leaderboard
+algorithm, one training (:func:`agents.train.train`) per training seed with the
+hyper-parameters of ``configs/agents/<algo>.yaml`` (budget: its ``n_timesteps`` unless
+``steps``), into ``OUT/runs/<task>/<algo>_s<seed>``; runs whose ``model.zip`` exists are
+kept (the benchmark resumes). Then one evaluation (:func:`agents.evaluate.evaluate`) per
+task with every baseline (random, raster, sector_raster, greedy, oracle) and every run's
+final model on the first ``episodes`` held-out seeds (``er_env.TEST_SEEDS``), into
+``OUT/eval/<task>``. The leaderboard
 (``OUT/leaderboard.md`` / ``.csv``) has one row per task and policy: normalised-score IQM
 with its 95 % CI (random = 0, oracle = 1), P(> raster), and over all sectors the detection
 probability, the Kaplan-Meier median latency with its CI, p90, breaches and false tracks
@@ -20,12 +17,14 @@ per minute; the per-sector tables are in each task's ``sectors.md``.
 
 from __future__ import annotations
 
-import argparse
 import csv
-import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, get_args
+
+from agents.train import Algo
 
 BASELINE_POLICIES = ("random", "raster", "sector_raster", "greedy", "oracle")
 TASKS = ("ScanEasy", "Scan", "ScanHard")
@@ -35,19 +34,78 @@ COLUMNS = (
 )  # fmt: skip
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="eventradar benchmark", description=__doc__.splitlines()[0])
-    p.add_argument("--tasks", default=",".join(TASKS), help="task names (EventRadar/<T>-v0)")
-    p.add_argument("--algos", default="ppo", help="comma-separated SB3 algorithms to train")
-    p.add_argument("--train-seeds", default="0-9", help="training seeds, e.g. 0-9 or 0,3")
-    p.add_argument("--steps", type=int, help="training budget per run (default: the YAML's)")
-    p.add_argument("--n-envs", type=int, default=2, help="training envs per run")
-    p.add_argument("--episodes", type=int, default=10, help="held-out evaluation seeds")
-    p.add_argument("--workers", type=int, default=2, help="parallel evaluation episodes")
-    p.add_argument("--max-steps", type=int, help="cap every episode [steps] (quick checks only)")
-    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
-    p.add_argument("--out", default="bench_out", help="output directory")
-    return p
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """The benchmark's options.
+
+    Args:
+        tasks: task names (the ids ``EventRadar/<task>-v0``).
+        algos: SB3 algorithms to train.
+        train_seeds: training seeds (one run per algorithm and seed).
+        steps: training budget per run [env steps]; None: the recipe's ``n_timesteps``.
+        n_envs: training envs per run.
+        episodes: held-out evaluation seeds.
+        workers: parallel evaluation episodes.
+        max_steps: cap on every episode [windows] (quick checks only); None: the id's.
+        reps: bootstrap replications.
+        out: output directory.
+
+    Raises:
+        TypeError: a sequence given as one string.
+        ValueError: an unknown algorithm, or no training seed.
+    """
+
+    tasks: tuple[str, ...] = TASKS
+    algos: tuple[Algo, ...] = ("ppo",)
+    train_seeds: tuple[int, ...] = tuple(range(10))
+    steps: int | None = None
+    n_envs: int = 2
+    episodes: int = 10
+    workers: int = 2
+    max_steps: int | None = None
+    reps: int = 2000
+    out: Path = Path("bench_out")
+
+    def __post_init__(self) -> None:
+        for name in ("tasks", "algos", "train_seeds"):
+            value = getattr(self, name)
+            if isinstance(value, str):
+                raise TypeError(f"{name}={value!r} must be a sequence, not one string")
+            object.__setattr__(self, name, tuple(value))
+        for algo in self.algos:
+            if algo not in get_args(Algo):
+                raise ValueError(f"unknown algo {algo!r} (valid: {', '.join(get_args(Algo))})")
+        if not self.train_seeds:
+            raise ValueError("train_seeds=() names no seed")
+        object.__setattr__(self, "out", Path(self.out))
+
+    def training(self, task: str, algo: Algo, seed: int) -> Any:
+        """The :class:`agents.train.TrainConfig` of one run (its directory resumes)."""
+        from agents.train import TrainConfig
+
+        quick: dict[str, Any] = {}
+        if self.max_steps is not None:  # a quick check: short episodes, one evaluation episode
+            quick = {"max_episode_steps": self.max_steps, "eval_episodes": 1}
+        return TrainConfig(
+            algo, self.run_dir(task, algo, seed), env_id=f"EventRadar/{task}-v0",
+            steps=self.steps, seed=seed, n_envs=self.n_envs, progress=False, overwrite=True,
+            **quick,
+        )  # fmt: skip
+
+    def run_dir(self, task: str, algo: str, seed: int) -> Path:
+        """``out/runs/<task>/<algo>_s<seed>``."""
+        return self.out / "runs" / task / f"{algo}_s{seed}"
+
+    def evaluation(self, task: str, models: Sequence[str]) -> Any:
+        """The :class:`agents.evaluate.EvaluateConfig` of one task: the baselines and
+        ``models`` (policy specs)."""
+        from agents.evaluate import EvaluateConfig
+
+        return EvaluateConfig(
+            (*BASELINE_POLICIES, *models), env_id=f"EventRadar/{task}-v0",
+            episodes=self.episodes, max_steps=self.max_steps, reps=self.reps,
+            workers=self.workers, out=self.out / "eval" / task,
+        )  # fmt: skip
 
 
 def _read(path: Path) -> list[dict[str, str]]:
@@ -101,62 +159,54 @@ def markdown(rows: list[dict[str, str]]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _train_all(cfg: BenchmarkConfig, task: str, command: Sequence[str]) -> list[str]:
+    """Every run of a task (kept where its model exists); their policy specs."""
+    from agents.train import summary, train
+
+    specs = []
+    for algo in cfg.algos:
+        for seed in cfg.train_seeds:
+            tc = cfg.training(task, algo, seed)
+            specs.append(f"{algo}:{tc.out / 'model.zip'}")
+            if (tc.out / "model.zip").is_file():
+                print(f"[benchmark] keep {tc.out}", flush=True)
+                continue
+            print(f"[benchmark] train {algo} seed {seed} on {tc.env_id}: {tc.out}", flush=True)
+            print(summary(train(tc, command)))
+    return specs
+
+
+def benchmark(cfg: BenchmarkConfig, command: Sequence[str] = ()) -> list[dict[str, str]]:
+    """Run the protocol (see the module docstring); returns the leaderboard's rows.
+
+    Args:
+        cfg: the benchmark.
+        command: the command line that ran it, recorded in every run's and evaluation's
+            run.yaml (their own configs are under ``args``); empty: this process's.
+
+    Raises:
+        ValueError, FileNotFoundError, FileExistsError, gymnasium.error.Error: as
+            :func:`agents.train.train` and :func:`agents.evaluate.evaluate` (an unknown
+            task before anything runs).
+    """
     import gymnasium as gym
 
     import er_env  # noqa: F401
-    from agents import evaluate, train
-    from agents.evaluate import write_csv
-    from agents.seeding import parse_seeds
+    from agents.evaluate import evaluate, write_csv
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
     t0 = time.perf_counter()
-    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
-    algos = [a.strip() for a in args.algos.split(",") if a.strip()]
-    try:
-        seeds = parse_seeds(args.train_seeds)
-        for t in tasks:
-            gym.spec(f"EventRadar/{t}-v0")
-    except (ValueError, gym.error.Error) as exc:
-        print(f"eventradar benchmark: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    for task in tasks:
-        env_id = f"EventRadar/{task}-v0"
-        runs = []
-        for algo in algos:
-            for seed in seeds:
-                run = out / "runs" / task / f"{algo}_s{seed}"
-                runs.append(f"{algo}:{run / 'model.zip'}")
-                if (run / "model.zip").is_file():
-                    print(f"[benchmark] keep {run}", flush=True)
-                    continue
-                targv = ["--algo", algo, "--env", env_id, "--seed", str(seed), "--out", str(run),
-                         "--n-envs", str(args.n_envs), "--no-progress", "--overwrite"]  # fmt: skip
-                if args.steps is not None:
-                    targv += ["--steps", str(args.steps)]
-                if args.max_steps is not None:
-                    targv += ["--max-episode-steps", str(args.max_steps),
-                              "--eval-episodes", "1"]  # fmt: skip
-                print(f"[benchmark] eventradar train {' '.join(targv)}", flush=True)
-                if train.main(targv) != 0:
-                    return 2
-        eargv = ["--policies", ",".join([*BASELINE_POLICIES, *runs]), "--env", env_id,
-                 "--episodes", str(args.episodes), "--workers", str(args.workers),
-                 "--reps", str(args.reps), "--out", str(out / "eval" / task)]  # fmt: skip
-        if args.max_steps is not None:
-            eargv += ["--max-steps", str(args.max_steps)]
-        print(f"[benchmark] eventradar evaluate {' '.join(eargv)}", flush=True)
-        if evaluate.main(eargv) != 0:
-            return 2
-    rows = leaderboard(out, tasks)
+    for t in cfg.tasks:
+        gym.spec(f"EventRadar/{t}-v0")
+    for task in cfg.tasks:
+        models = _train_all(cfg, task, command)
+        ec = cfg.evaluation(task, models)
+        print(f"[benchmark] evaluate {len(ec.policies)} policies on {ec.env_id}: {ec.out}",
+              flush=True)  # fmt: skip
+        evaluate(ec, command)
+    out = cfg.out
+    rows = leaderboard(out, cfg.tasks)
     write_csv(out / "leaderboard.csv", rows, COLUMNS)
     table = markdown(rows)
     (out / "leaderboard.md").write_text(f"# EventRadar benchmark leaderboard\n\n{table}\n")
     print(f"\n{table}\n\nbenchmark done in {time.perf_counter() - t0:.0f} s; outputs in {out}/")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return rows

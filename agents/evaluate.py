@@ -1,14 +1,17 @@
-"""Compare scan policies on the same held-out scenarios: ``eventradar evaluate``.
+"""Compare scan policies on the same held-out scenarios: :func:`evaluate` of an
+:class:`EvaluateConfig`.
 
+```python
+from agents.evaluate import EvaluateConfig, evaluate
+evaluate(EvaluateConfig(("raster", "greedy", "ppo:runs/x/model.zip"), episodes=10,
+                        out="out/evaluate"))
 ```
-eventradar evaluate --policies raster,greedy,ppo:runs/x/model.zip \\
-    --env EventRadar/Scan-v0 --episodes 10 [--seeds 1000000000-1000000009] \\
-    [--max-steps 600] [--reps 2000] --out out/evaluate
-```
+(``eventradar evaluate --policies raster,greedy,ppo:runs/x/model.zip --episodes 10`` builds
+the same config, see :mod:`eventradar.cmd_agents`).
 
 Every policy plays every scenario seed (paired: policy A and B see the same intruders and
-noise in episode k). Default seeds: the first ``--episodes`` of ``er_env.TEST_SEEDS``.
-Outputs under ``--out``:
+noise in episode k). Default seeds: the first ``episodes`` of ``er_env.TEST_SEEDS``.
+Outputs under ``out``:
 
 =====================  ==================================================================
 ``episodes.csv``       one row per policy and episode: return, reward components, steps,
@@ -20,8 +23,9 @@ Outputs under ``--out``:
                        (not with ``--no-normalise``)
 ``latency_cdf.png``    Kaplan-Meier latency CDF per sector, one line per policy
 ``profile.png``        rliable performance profile of the normalised scores (idem)
-``config.yaml`` ...    ``config.yaml`` (resolved), ``args.yaml``, ``command.txt``,
-                       ``run.yaml`` (versions, wall time)
+``run.yaml``           the run record (:mod:`agents.records`): command, versions, machine,
+                       ``config`` (resolved: env, seeds, policies, score), ``seeds``,
+                       ``args`` (the :class:`EvaluateConfig`), then wall time and notes
 =====================  ==================================================================
 
 Definitions (see ``er_env.task``). A drone belongs to the sector in which it was first
@@ -46,10 +50,8 @@ over seeds with stratified-bootstrap 95 % CIs and the probability of improvement
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
-import shlex
 import sys
 import time
 from collections import Counter
@@ -63,6 +65,68 @@ import numpy as np
 NORMALISERS = ("random", "oracle")
 REFERENCE = "raster"  # probability of improvement is reported against this baseline
 BOOTSTRAP_SEED = 0
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """One evaluation: everything :func:`evaluate` takes.
+
+    Args:
+        policies: policy specs (:mod:`agents.policies`): ``("raster", "ppo:runs/x/model.zip")``.
+        env_id: the env id every policy plays.
+        episodes: episodes per policy; None: 10, or as many as ``seeds``.
+        seeds: scenario seeds; None: the first ``episodes`` TEST_SEEDS.
+        max_steps: cap on the episode length [windows] (TimeLimit); None: the id's.
+        reps: bootstrap replications of the confidence intervals.
+        workers: episodes run in parallel processes.
+        cache: directory of finished episodes to reuse and extend; None: no cache.
+        normalise: the normalised scores (and the random / oracle runs they need).
+        out: output directory.
+
+    Raises:
+        TypeError: ``policies`` is a single string.
+        ValueError: no policy, repeated seeds, ``episodes`` and ``seeds`` disagreeing, or a
+            count out of range (the value named).
+    """
+
+    policies: tuple[str, ...]
+    env_id: str = "EventRadar/Scan-v0"
+    episodes: int | None = None
+    seeds: tuple[int, ...] | None = None
+    max_steps: int | None = None
+    reps: int = 2000
+    workers: int = 1
+    cache: Path | None = None
+    normalise: bool = True
+    out: Path = Path("out/evaluate")
+
+    def __post_init__(self) -> None:
+        if isinstance(self.policies, str):
+            raise TypeError(
+                f"policies={self.policies!r} must be a sequence of specs, not one string "
+                "(agents.policies.split_policies splits a comma-separated list)"
+            )
+        object.__setattr__(self, "policies", tuple(self.policies))
+        if not self.policies:
+            raise ValueError("policies=() names no policy")
+        object.__setattr__(self, "out", Path(self.out))
+        if self.cache is not None:
+            object.__setattr__(self, "cache", Path(self.cache))
+        if self.seeds is not None:
+            seeds = tuple(int(s) for s in self.seeds)
+            if len(set(seeds)) != len(seeds):
+                raise ValueError(
+                    f"seeds={seeds} repeats a seed (evaluation pairs episodes by seed)"
+                )
+            if self.episodes is not None and self.episodes != len(seeds):
+                raise ValueError(f"episodes={self.episodes} but seeds lists {len(seeds)} seeds")
+            object.__setattr__(self, "seeds", seeds)
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError(f"max_steps={self.max_steps} must be >= 1")
+        if self.workers < 1:
+            raise ValueError(f"workers={self.workers} must be >= 1")
+        if self.reps < 10:
+            raise ValueError(f"reps={self.reps} must be >= 10")
 
 
 @dataclass
@@ -520,8 +584,8 @@ def _play(env_id: str, max_steps: int | None, spec: str, env_kwargs: dict[str, A
     return ep, targets, time.perf_counter() - t0
 
 
-def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
-    """Every (policy, seed) episode, in job order whatever ``--workers`` is (each episode
+def _run_jobs(cfg: EvaluateConfig, specs: list, jobs: list) -> list:
+    """Every (policy, seed) episode, in job order whatever ``workers`` is (each episode
     depends only on its policy and seed, so the outputs do not depend on the workers)."""
     total = len(jobs)
 
@@ -535,24 +599,25 @@ def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
             flush=True,
         )
 
-    calls = [(args.env, args.max_steps, *specs[i], seed, args.cache) for i, _, seed in jobs]
+    cache = str(cfg.cache) if cfg.cache is not None else None
+    calls = [(cfg.env_id, cfg.max_steps, *specs[i], seed, cache) for i, _, seed in jobs]
     out: list = [None] * total
     todo = list(range(total))
-    if args.cache:
-        store = _Cache(args.cache)
+    if cache:
+        store = _Cache(cache)
         for n in range(total):
             hit = store.get(calls[n][:5])
             if hit is not None:
                 out[n] = (*hit[:2], 0.0)
         todo = [n for n in todo if out[n] is None]
-        print(f"cache {args.cache}: {total - len(todo)} of {total} episodes reused",
+        print(f"cache {cache}: {total - len(todo)} of {total} episodes reused",
               file=sys.stderr, flush=True)  # fmt: skip
 
     def keep(n: int, res: tuple, done: int) -> None:
         out[n] = res
         report(done, jobs[n], res)
 
-    if args.workers <= 1:
+    if cfg.workers <= 1:
         for done, n in enumerate(todo, 1):
             keep(n, _job(*calls[n]), done)
         return out
@@ -560,7 +625,7 @@ def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-    with ProcessPoolExecutor(args.workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(cfg.workers, mp_context=ctx) as pool:
         futures = {pool.submit(_job, *calls[n]): n for n in todo}
         for done, fut in enumerate(as_completed(futures), 1):
             keep(futures[fut], fut.result(), done)
@@ -568,7 +633,7 @@ def _run_jobs(args: argparse.Namespace, specs: list, jobs: list) -> list:
 
 
 class _Cache:
-    """Finished episodes on disk (``--cache DIR``), so an interrupted or extended evaluation
+    """Finished episodes on disk (``cache``), so an interrupted or extended evaluation
     reruns only what is new. The key holds the package version, env id and kwargs, the
     episode cap, the policy spec, the model file's bytes (learned policies) and the seed; a
     cache is meant for one checkout (a code change without a version bump is not seen)."""
@@ -643,70 +708,64 @@ def _entries(
     return asked, extra, notes
 
 
-def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
-    """Run the evaluation parsed by :func:`build_parser`; returns the resolved config."""
-    import gymnasium as gym
-    import torch
+def _seeds(cfg: EvaluateConfig) -> list[int]:
+    """The scenario seeds: ``cfg.seeds``, else the first ``cfg.episodes`` (10) TEST_SEEDS."""
+    from agents.seeding import held_out_seeds
 
-    import er_env
-    from agents.policies import split_policies
-    from agents.seeding import held_out_seeds, parse_seeds
-    from agents.train import write_run_files, write_run_record
+    if cfg.seeds is not None:
+        return list(cfg.seeds)
+    return held_out_seeds(10 if cfg.episodes is None else cfg.episodes)
 
-    t_start = time.perf_counter()
-    torch.set_num_threads(1)
-    gym.spec(args.env)  # an unknown id fails here
-    if args.seeds is not None:
-        seeds = parse_seeds(args.seeds)
-        if args.episodes is not None and args.episodes != len(seeds):
-            raise ValueError(f"--episodes={args.episodes} but --seeds lists {len(seeds)} seeds")
-    else:
-        seeds = held_out_seeds(10 if args.episodes is None else args.episodes)
-    if args.max_steps is not None and args.max_steps < 1:
-        raise ValueError(f"--max-steps={args.max_steps} must be >= 1")
-    if args.workers < 1:
-        raise ValueError(f"--workers={args.workers} must be >= 1")
-    if args.reps < 10:
-        raise ValueError(f"--reps={args.reps} must be >= 10")
-    asked, extra, notes = _entries(split_policies(args.policies), args.normalise)
-    if any(s not in er_env.TEST_SEEDS for s in seeds):
-        notes.append("some seeds lie outside TEST_SEEDS: those scenarios are not held out")
-    entries = [*asked, *extra]
 
-    out = Path(args.out)
-    config = {
-        "env_id": args.env,
-        "max_steps": args.max_steps,
+def _resolved_config(cfg: EvaluateConfig, seeds: list[int], entries: list[Entry]) -> dict:
+    """The resolved config of run.yaml: env, seeds, every policy run, the score."""
+    return {
+        "env_id": cfg.env_id,
+        "max_steps": cfg.max_steps,
         "seeds": seeds,
         "policies": [
             {"spec": e.spec, "label": e.label, "env_kwargs": e.env_kwargs, "auxiliary": e.auxiliary}
             for e in entries
         ],
         "score": "episode return, per seed (R - R_random) / (R_oracle - R_random)",
-        "bootstrap": {"reps": args.reps, "seed": BOOTSTRAP_SEED, "ci": 0.95},
+        "bootstrap": {"reps": cfg.reps, "seed": BOOTSTRAP_SEED, "ci": 0.95},
         "deterministic": True,
     }
-    write_run_files(out, "eventradar evaluate", argv, args, config)
 
+
+def _play_all(cfg: EvaluateConfig, entries: list[Entry], seeds: list[int]) -> list[str]:
+    """Every entry on every seed, into ``entry.episodes`` / ``entry.targets``; returns the
+    env's protected sector names."""
     jobs = [(i, k, seed) for i in range(len(entries)) for k, seed in enumerate(seeds)]
     specs = [(e.spec, e.env_kwargs) for e in entries]
-    sectors = _episode_env(args.env, entries[0].env_kwargs, args.max_steps).unwrapped.task.sectors
-    results = _run_jobs(args, specs, jobs)
+    sectors = _episode_env(cfg.env_id, entries[0].env_kwargs, cfg.max_steps).unwrapped.task.sectors
+    results = _run_jobs(cfg, specs, jobs)
     for (i, k, seed), (ep, targets, _) in zip(jobs, results, strict=True):
         entry = entries[i]
         ep = {"policy": entry.label, "spec": entry.spec, "episode": k, **ep}
         entry.episodes.append(ep)
         entry.targets += [{"policy": entry.label, "seed": seed, "episode": k, **t} for t in targets]
     _close_envs()
+    return [s.name for s in sectors]
 
+
+def _write_tables(
+    cfg: EvaluateConfig,
+    asked: list[Entry],
+    entries: list[Entry],
+    sector_names: list[str],
+    notes: list[str],
+    head: str,
+) -> str:
+    """The CSVs, markdown tables and plots under ``cfg.out`` (the score notes are appended
+    to ``notes``); returns the tables as printed."""
+    out = cfg.out
     by_label = {e.label: e for e in entries}  # holds random, oracle and raster by name
     rows, valid = [], {}
-    if args.normalise:
-        rows, valid, score_notes = score_rows(asked, by_label, reps=args.reps)
+    if cfg.normalise:
+        rows, valid, score_notes = score_rows(asked, by_label, reps=cfg.reps)
         notes += score_notes
-    sector_names = [s.name for s in sectors]
-    srows = [r for e in asked for r in sector_rows(e, sector_names, reps=args.reps)]
-
+    srows = [r for e in asked for r in sector_rows(e, sector_names, reps=cfg.reps)]
     ep_rows = []
     for e in entries:
         for ep in e.episodes:
@@ -716,81 +775,64 @@ def evaluate(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     write_csv(out / "episodes.csv", ep_rows)
     write_csv(out / "targets.csv", [t for e in entries for t in e.targets], TARGET_COLUMNS)
     write_csv(out / "sectors.csv", srows, SECTOR_COLUMNS)
-    if args.normalise:
+    if cfg.normalise:
         write_csv(out / "scores.csv", rows, SCORE_COLUMNS)
     sectors_md = markdown_table(srows, SECTOR_COLUMNS)
-    scores_md = _score_markdown(rows) if args.normalise else ""
-    head = f"{args.env}, {len(seeds)} seeds" + (
-        f", episodes capped at {args.max_steps} steps" if args.max_steps else ""
-    )
+    scores_md = _score_markdown(rows) if cfg.normalise else ""
     (out / "sectors.md").write_text(f"# Per sector: {head}\n\n{sectors_md}\n")
     note_md = "".join(f"\n* {n}" for n in notes)
     plot_latency_cdf(out / "latency_cdf.png", asked, sector_names)
-    if args.normalise:
+    if cfg.normalise:
         (out / "scores.md").write_text(f"# Normalised scores: {head}\n\n{scores_md}\n{note_md}\n")
-        plot_profile(out / "profile.png", {e.label: valid[e.label] for e in asked}, reps=args.reps)
-    write_run_record(
-        out,
-        {
-            "command": shlex.join(["eventradar", "evaluate", *argv]),
-            "wall_time_s": round(time.perf_counter() - t_start, 3),
-            "episodes": len(jobs),
-            "workers": args.workers,
-            "notes": notes,
-        },
+        plot_profile(out / "profile.png", {e.label: valid[e.label] for e in asked}, reps=cfg.reps)
+    return f"{head}\n\n{sectors_md}\n\n{scores_md}"
+
+
+def evaluate(cfg: EvaluateConfig, command: Sequence[str] = ()) -> dict[str, Any]:
+    """Run an evaluation (see the module docstring for its outputs under ``cfg.out``) and
+    print its tables.
+
+    Args:
+        cfg: the evaluation.
+        command: the command line that ran it, for run.yaml (empty: this process's).
+
+    Returns:
+        The run record, as written to ``run.yaml``.
+
+    Raises:
+        ValueError: an unknown policy spec, a bad seed count, or an env kwarg the env rejects.
+        FileNotFoundError: a model file is absent.
+        gymnasium.error.Error: an unknown env id.
+    """
+    import gymnasium as gym
+    import torch
+
+    import er_env
+    from agents.records import write_record
+
+    t_start = time.perf_counter()
+    torch.set_num_threads(1)
+    gym.spec(cfg.env_id)  # an unknown id fails here
+    seeds = _seeds(cfg)
+    asked, extra, notes = _entries(cfg.policies, cfg.normalise)
+    if any(s not in er_env.TEST_SEEDS for s in seeds):
+        notes.append("some seeds lie outside TEST_SEEDS: those scenarios are not held out")
+    entries = [*asked, *extra]
+    config = _resolved_config(cfg, seeds, entries)
+    write_record(cfg.out, command, cfg, config=config, seeds=seeds)
+
+    sector_names = _play_all(cfg, entries, seeds)
+    head = f"{cfg.env_id}, {len(seeds)} seeds" + (
+        f", episodes capped at {cfg.max_steps} steps" if cfg.max_steps else ""
     )
-    print(f"{head}\n\n{sectors_md}\n\n{scores_md}")
+    tables = _write_tables(cfg, asked, entries, sector_names, notes, head)
+    record = write_record(
+        cfg.out, command, cfg, config=config, seeds=seeds,
+        wall_time_s=round(time.perf_counter() - t_start, 3),
+        episodes=len(entries) * len(seeds), workers=cfg.workers, notes=notes,
+    )  # fmt: skip
+    print(tables)
     for n in notes:
         print(f"note: {n}")
-    print(f"outputs in {out}/")
-    return config
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="eventradar evaluate",
-        description="Compare scan policies on the same held-out scenario seeds "
-        "(see agents/evaluate.py for the definitions).",
-    )
-    p.add_argument(
-        "--policies",
-        required=True,
-        help="comma-separated specs: raster, sector_raster, greedy, random, oracle "
-        "(NAME:key=value,... for options), pretrained, ALGO:PATH (ppo:runs/x/model.zip)",
-    )
-    p.add_argument("--env", default="EventRadar/Scan-v0", help="env id (default Scan-v0)")
-    p.add_argument("--episodes", type=int, help="episodes per policy (default 10)")
-    p.add_argument(
-        "--seeds", help="scenario seeds, e.g. 1000000000-1000000009,1000000042 "
-        "(default: the first --episodes TEST_SEEDS)"
-    )  # fmt: skip
-    p.add_argument("--max-steps", type=int, help="cap episode length [steps] (TimeLimit)")
-    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
-    p.add_argument(
-        "--workers", type=int, default=1, help="episodes run in parallel processes (default 1)"
-    )
-    p.add_argument("--cache", help="directory of finished episodes to reuse and extend")
-    p.add_argument(
-        "--no-normalise", dest="normalise", action="store_false",
-        help="skip the normalised scores (and the random / oracle runs they need)",
-    )  # fmt: skip
-    p.add_argument("--out", default="out/evaluate", help="output directory")
-    return p
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``eventradar evaluate``: exit code 0, or 2 with a one-line message for a bad input."""
-    import gymnasium as gym
-
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
-    try:
-        evaluate(args, argv)
-    except (ValueError, FileNotFoundError, gym.error.Error) as exc:
-        print(f"eventradar evaluate: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    print(f"outputs in {cfg.out}/")
+    return record

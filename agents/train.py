@@ -1,13 +1,15 @@
-"""Train an SB3 agent on a scan-scheduling env: ``eventradar train``.
+"""Train an SB3 agent on a scan-scheduling env: :func:`train` of a :class:`TrainConfig`.
 
+```python
+from agents.train import TrainConfig, train
+record = train(TrainConfig("ppo", "runs/ppo_easy", env_id="EventRadar/ScanEasy-Fast-v0",
+                           steps=200_000, params=(("n_steps", 64),)))
 ```
-eventradar train --algo ppo|a2c|dqn|sac --env EventRadar/ScanEasy-Fast-v0 --steps 200000 \\
-    --seed 0 --out runs/ppo_easy [--n-envs 2] [--eval-freq 10000] [--eval-episodes 5] \\
-    [--params n_steps=64 policy_kwargs.net_arch=[32,32]] [--conf my_ppo.yaml]
-```
+(``eventradar train --algo ppo --env ... --steps ... --out ...`` builds the same config,
+see :mod:`eventradar.cmd_agents`).
 
 Hyper-parameters come from ``configs/agents/<algo>.yaml`` (RL Zoo layout: per env id over
-a ``default`` entry; see the comments in ``ppo.yaml``), then ``--params`` overrides
+a ``default`` entry; see the comments in ``ppo.yaml``), then the ``params`` overrides
 (dotted keys reach into mappings). The run directory receives
 
 ===========================  ==============================================================
@@ -21,42 +23,40 @@ a ``default`` entry; see the comments in ``ppo.yaml``), then ``--params`` overri
                              before RL
 ``tb/``                      TensorBoard logs (``tensorboard --logdir DIR/tb``)
 ``monitor/``                 SB3 Monitor CSVs (per-episode return and length) of every env
-``config.yaml``              the resolved hyper-parameters, env id and env kwargs
-``args.yaml``                the parsed arguments
-``command.txt``              the exact command line, shell-quoted
-``run.yaml``                 versions, seeds, wall time and steps/s (written at the end)
+``run.yaml``                 the run record (:mod:`agents.records`): command, versions,
+                             machine, ``config`` (the resolved hyper-parameters, env id and
+                             env kwargs), ``seeds``, ``args`` (the :class:`TrainConfig`);
+                             written at the start, completed at the end with the steps,
+                             evaluations, wall time and steps/s
 ===========================  ==============================================================
 
 Design notes. Workers are ``SubprocVecEnv`` processes (``DummyVecEnv`` for one env), each
 built by the module-level :func:`make_env`, which sets ``torch.set_num_threads(1)`` first:
 on two cores, torch's default intra-op threads in every process oversubscribe the CPU (PPO
 ~10x slower, measured in shared/research/rl_env_anchors.md). Scenario seeds are owned by
-:class:`agents.seeding.ScenarioSeeds` (training worker i of ``--seed S`` gets
-``S * 1000 + i``; evaluations replay the first ``--eval-episodes`` VAL_SEEDS). The
-evaluation env runs in this process. ``--eval-freq`` and ``--checkpoint-freq`` count env
-steps over all workers (SB3 counts calls per env; the conversion divides by ``--n-envs``);
-with ``--steps`` below ``--eval-freq`` the one evaluation runs at the end, so
+:class:`agents.seeding.ScenarioSeeds` (training worker i of ``seed=S`` gets
+``S * 1000 + i``; evaluations replay the first ``eval_episodes`` VAL_SEEDS). The
+evaluation env runs in this process. ``eval_freq`` and ``checkpoint_freq`` count env
+steps over all workers (SB3 counts calls per env; the conversion divides by ``n_envs``);
+with ``steps`` below ``eval_freq`` the one evaluation runs at the end, so
 ``best_model.zip`` always exists. ``steps/s`` is measured over ``model.learn`` (rollouts,
 updates and evaluations); ``steps_per_s_excl_eval`` leaves the evaluations out. Calling
-:func:`main` from a script needs the ``if __name__ == "__main__":`` guard: SubprocVecEnv
+:func:`train` from a script needs the ``if __name__ == "__main__":`` guard: SubprocVecEnv
 starts its workers with ``forkserver``, which re-imports the main module.
 """
 
 from __future__ import annotations
 
-import argparse
 import copy
 import functools
 import inspect
 import math
-import platform
-import shlex
-import sys
 import time
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import yaml
 
@@ -76,6 +76,68 @@ CLI_KEYS = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_
 
 FEATURES = ("cnn", "flatten", "tiles")
 
+Algo = Literal["ppo", "a2c", "dqn", "sac"]
+"""SB3 algorithms by name: the keys of :data:`agents.policies.ALGOS`."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run: everything :func:`train` takes.
+
+    Args:
+        algo: the SB3 algorithm.
+        out: run directory.
+        env_id: the env id to train on.
+        steps: env steps over all workers; None: the recipe's ``n_timesteps``.
+        seed: run seed (torch, and the workers' scenarios: ``seed * 1000 + i``).
+        n_envs: training envs (SubprocVecEnv workers if > 1).
+        eval_freq: env steps (all envs) between evaluations on VAL_SEEDS.
+        eval_episodes: episodes per evaluation.
+        checkpoint_freq: env steps (all envs) between checkpoints.
+        max_episode_steps: TimeLimit override [windows]; None: the id's.
+        conf: hyper-parameter recipe (YAML); None: ``CONFIG_DIR / f"{algo}.yaml"``.
+        params: ``(dotted key, value)`` overrides of the recipe (see :func:`parse_params`).
+        device: torch device.
+        verbose: SB3 verbosity.
+        progress: SB3's progress bar.
+        overwrite: replace a finished run already in ``out``.
+
+    Raises:
+        ValueError: an unknown algorithm or a count below 1 (the value named).
+    """
+
+    algo: Algo
+    out: Path
+    env_id: str = "EventRadar/Scan-v0"
+    steps: int | None = None
+    seed: int = 0
+    n_envs: int = 2
+    eval_freq: int = 10_000
+    eval_episodes: int = 5
+    checkpoint_freq: int = 50_000
+    max_episode_steps: int | None = None
+    conf: Path | None = None
+    params: tuple[tuple[str, Any], ...] = ()
+    device: str = "cpu"
+    verbose: Literal[0, 1, 2] = 0
+    progress: bool = True
+    overwrite: bool = False
+
+    def __post_init__(self) -> None:
+        if self.algo not in get_args(Algo):
+            raise ValueError(f"unknown algo {self.algo!r} (valid: {', '.join(get_args(Algo))})")
+        object.__setattr__(self, "out", Path(self.out))
+        if self.conf is not None:
+            object.__setattr__(self, "conf", Path(self.conf))
+        object.__setattr__(self, "params", tuple((str(k), v) for k, v in self.params))
+        for name in ("n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
+        if self.max_episode_steps is not None and self.max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps={self.max_episode_steps} must be >= 1")
+        if self.verbose not in (0, 1, 2):
+            raise ValueError(f"verbose={self.verbose!r} must be 0, 1 or 2")
+
 
 # --------------------------------------------------------------------------- hyper-parameters
 def _merge_dotted(hp: dict[str, Any], key: str, value: Any) -> None:
@@ -86,7 +148,7 @@ def _merge_dotted(hp: dict[str, Any], key: str, value: Any) -> None:
         if child is None:
             child = node[p] = {}
         if not isinstance(child, dict):
-            raise ValueError(f"--params {key}: {p!r} is not a mapping ({child!r})")
+            raise ValueError(f"params {key}: {p!r} is not a mapping ({child!r})")
         node = child
     node[leaf] = value
 
@@ -272,240 +334,231 @@ def _eval_callback_class():
     return SeededEvalCallback
 
 
-# --------------------------------------------------------------------------- run record
-def _versions() -> dict[str, str]:
-    import gymnasium
-    import numpy
-    import stable_baselines3
-    import torch
-
-    import er_core
-
-    return {
-        "eventradar": er_core.__version__,
-        "python": platform.python_version(),
-        "torch": str(torch.__version__),
-        "stable_baselines3": str(stable_baselines3.__version__),
-        "gymnasium": str(gymnasium.__version__),
-        "numpy": str(numpy.__version__),
-    }
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def write_run_files(out: Path, prog: str, argv: Sequence[str], args: argparse.Namespace,
-                    config: dict[str, Any]) -> None:  # fmt: skip
-    """``config.yaml``, ``args.yaml`` and ``command.txt`` of a command run (train, evaluate)."""
-    out.mkdir(parents=True, exist_ok=True)
-    plain = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
-    (out / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
-    (out / "args.yaml").write_text(yaml.safe_dump(plain, sort_keys=False))
-    (out / "command.txt").write_text(shlex.join([*prog.split(), *argv]) + "\n")
-
-
-def write_run_record(out: Path, record: dict[str, Any]) -> None:
-    """``run.yaml``: versions, machine, then ``record``."""
-    full = {"versions": _versions(), "cpu": _cpu_model(), "platform": platform.platform()}
-    full.update(record)
-    (out / "run.yaml").write_text(yaml.safe_dump(full, sort_keys=False))
-
-
 # --------------------------------------------------------------------------- training
-def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
-    """Run one training as parsed by :func:`build_parser`; returns the run record."""
-    import gymnasium as gym
-    import torch
-    from stable_baselines3.common.callbacks import CheckpointCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+@dataclass(frozen=True)
+class TrainPlan:
+    """A run resolved before anything starts: hyper-parameters, budget and seeds."""
 
-    import er_env  # noqa: F401
-    from agents.policies import ALGOS
+    hp: dict[str, Any]  # resolved hyper-parameters (load_hyperparams)
+    steps: int  # env steps over all workers
+    worker_seeds: list[int]  # the training workers' first scenario seeds
+    eval_seeds: list[int]  # the evaluations' VAL_SEEDS
+    config: dict[str, Any]  # the resolved config of run.yaml (what policies read back)
+
+    @property
+    def seeds(self) -> dict[str, Any]:
+        """The seeds entry of run.yaml (the run seed is set by the caller)."""
+        return {"train_workers": self.worker_seeds, "eval": self.eval_seeds}
+
+
+def plan_run(cfg: TrainConfig) -> TrainPlan:
+    """Resolve ``cfg``: the env id is checked (an unknown one fails before any worker
+    starts), the recipe loaded and overridden, the budget and the seeds fixed.
+
+    Raises:
+        ValueError: see :func:`load_hyperparams`; a bad budget or run seed.
+        gymnasium.error.Error: an unknown env id.
+    """
+    import gymnasium as gym
+
+    import er_env  # noqa: F401  (registers the ids)
     from agents.seeding import train_seeds, val_seeds
 
-    t_start = time.perf_counter()
-    torch.set_num_threads(1)
-    gym.spec(args.env)  # an unknown id fails here, before any worker starts
-    hp = load_hyperparams(args.algo, args.env, conf=args.conf, params=parse_params(args.params))
-    steps = args.steps if args.steps is not None else hp.get("n_timesteps")
+    gym.spec(cfg.env_id)
+    hp = load_hyperparams(cfg.algo, cfg.env_id, conf=cfg.conf, params=cfg.params)
+    steps = cfg.steps if cfg.steps is not None else hp.get("n_timesteps")
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
-        raise ValueError(f"--steps={steps!r} must be an integer >= 1 (or n_timesteps in YAML)")
-    for name in ("n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name.replace('_', '-')}={getattr(args, name)} must be >= 1")
-    if args.max_episode_steps is not None and args.max_episode_steps < 1:
-        raise ValueError(f"--max-episode-steps={args.max_episode_steps} must be >= 1")
-    worker_seeds = train_seeds(args.seed, args.n_envs)
-    eval_seeds = val_seeds(args.eval_episodes)
+        raise ValueError(f"steps={steps!r} must be an integer >= 1 (or n_timesteps in YAML)")
+    worker_seeds = train_seeds(cfg.seed, cfg.n_envs)
+    eval_seeds = val_seeds(cfg.eval_episodes)
+    config = {"algo": cfg.algo, "env_id": cfg.env_id, **hp, "n_timesteps": steps}
+    if cfg.max_episode_steps is not None:
+        config["max_episode_steps"] = cfg.max_episode_steps
+    return TrainPlan(hp, steps, worker_seeds, eval_seeds, config)
 
-    out = Path(args.out)
-    if not args.overwrite and any((out / f).exists() for f in ("model.zip", "run.yaml")):
-        raise FileExistsError(f"{out} already holds a run (pass --overwrite to replace it)")
-    (out / "monitor").mkdir(parents=True, exist_ok=True)
-    env_kwargs = dict(hp["env_kwargs"])
-    config = {"algo": args.algo, "env_id": args.env, **hp, "n_timesteps": steps}
-    if args.max_episode_steps is not None:
-        config["max_episode_steps"] = args.max_episode_steps
-    write_run_files(out, "eventradar train", argv, args, config)
 
-    def env_fn(seeds: list[int], repeat: bool, name: str):
-        return functools.partial(
-            make_env, args.env, env_kwargs, seeds, repeat=repeat,
-            max_episode_steps=args.max_episode_steps,
-            monitor_file=str(out / "monitor" / name), action_repeat=hp["action_repeat"],
-        )  # fmt: skip
+def _holds_finished_run(out: Path) -> bool:
+    """A final model, or a completed run record (a run that stopped early has neither)."""
+    if (out / "model.zip").exists():
+        return True
+    record = out / "run.yaml"
+    if not record.is_file():
+        return False
+    data = yaml.safe_load(record.read_text())
+    return not isinstance(data, dict) or "steps" in data
 
-    def calls(n_steps: int) -> int:  # env steps over all workers -> callback calls
-        return max(n_steps // args.n_envs, 1)
 
-    # the evaluation env first, in this process: a bad env kwarg fails here with its message
+def _env_fn(cfg: TrainConfig, plan: TrainPlan, seeds: list[int], repeat: bool, name: str):
+    return functools.partial(
+        make_env, cfg.env_id, plan.hp["env_kwargs"], seeds, repeat=repeat,
+        max_episode_steps=cfg.max_episode_steps,
+        monitor_file=str(cfg.out / "monitor" / name), action_repeat=plan.hp["action_repeat"],
+    )  # fmt: skip
+
+
+def _eval_env(cfg: TrainConfig, plan: TrainPlan):
+    """The evaluation env, in this process (first: a bad env kwarg fails here, with its
+    message)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
     try:
-        eval_env = DummyVecEnv([env_fn(eval_seeds, True, "eval")])
+        return DummyVecEnv([_env_fn(cfg, plan, plan.eval_seeds, True, "eval")])
     except TypeError as exc:
-        raise ValueError(f"{args.env} with env_kwargs {env_kwargs}: {exc}") from exc
+        raise ValueError(f"{cfg.env_id} with env_kwargs {plan.hp['env_kwargs']}: {exc}") from exc
+
+
+def _train_envs(cfg: TrainConfig, plan: TrainPlan):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns = [_env_fn(cfg, plan, [s], False, f"train_{i}") for i, s in enumerate(plan.worker_seeds)]
+    return SubprocVecEnv(fns) if cfg.n_envs > 1 else DummyVecEnv(fns)
+
+
+def _model(cfg: TrainConfig, plan: TrainPlan, vec_env: Any, eval_env: Any):
+    """The algorithm on the training envs; the CNN pads azimuth circularly when the env's
+    field of regard spans 360 deg."""
+    from agents.policies import ALGOS
+
     field = getattr(eval_env.envs[0].unwrapped, "cfg", None)
     circular_az = field is not None and (
         field.field.az_deg[1] - field.field.az_deg[0] >= 360.0 - 1e-9
     )
-    fns = [env_fn([s], False, f"train_{i}") for i, s in enumerate(worker_seeds)]
-    vec_env = SubprocVecEnv(fns) if args.n_envs > 1 else DummyVecEnv(fns)
-    try:
-        policy, kwargs = model_kwargs(hp, circular_az=circular_az, env=eval_env.envs[0])
-        model = ALGOS[args.algo](
-            policy, vec_env, seed=args.seed, device=args.device,
-            tensorboard_log=str(out / "tb"), verbose=args.verbose, **kwargs,
-        )  # fmt: skip
-        eval_cb = _eval_callback_class()(
-            eval_env,
-            n_eval_episodes=args.eval_episodes,
-            eval_freq=calls(min(args.eval_freq, steps)),
-            log_path=str(out),
-            best_model_save_path=str(out),
-            deterministic=True,
-            verbose=args.verbose,
-        )
-        ckpt_cb = CheckpointCallback(
-            save_freq=calls(args.checkpoint_freq),
-            save_path=str(out / "checkpoints"),
-            name_prefix=args.algo,
-        )
-        bc = None
-        if hp.get("pretrain") is not None:
-            from agents.imitation import pretrain
+    policy, kwargs = model_kwargs(plan.hp, circular_az=circular_az, env=eval_env.envs[0])
+    return ALGOS[cfg.algo](
+        policy, vec_env, seed=cfg.seed, device=cfg.device,
+        tensorboard_log=str(cfg.out / "tb"), verbose=cfg.verbose, **kwargs,
+    )  # fmt: skip
 
-            bc = pretrain(model, vec_env, args.env, env_kwargs, hp["pretrain"], args.seed)
-            print(
-                f"pretrained on {bc['transitions']} {bc['expert']} transitions: action "
-                f"agreement {bc['action_agreement']:.3f}",
-                flush=True,
-            )
-            model.save(out / "cloned.zip")
-        t_learn = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", "Training and eval env are not of the same type")
-            model.learn(
-                total_timesteps=steps,
-                callback=[ckpt_cb, eval_cb],
-                progress_bar=args.progress,
-                tb_log_name=args.algo,
-            )
-        learn_s = time.perf_counter() - t_learn
-        model.save(out / "model.zip")
-    finally:
-        vec_env.close()
-        eval_env.close()
+
+def _callbacks(cfg: TrainConfig, plan: TrainPlan, eval_env: Any) -> tuple[Any, Any]:
+    """(the seeded evaluation callback, the checkpoint callback)."""
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    def calls(n_steps: int) -> int:  # env steps over all workers -> callback calls
+        return max(n_steps // cfg.n_envs, 1)
+
+    eval_cb = _eval_callback_class()(
+        eval_env,
+        n_eval_episodes=cfg.eval_episodes,
+        eval_freq=calls(min(cfg.eval_freq, plan.steps)),
+        log_path=str(cfg.out),
+        best_model_save_path=str(cfg.out),
+        deterministic=True,
+        verbose=cfg.verbose,
+    )
+    ckpt_cb = CheckpointCallback(
+        save_freq=calls(cfg.checkpoint_freq),
+        save_path=str(cfg.out / "checkpoints"),
+        name_prefix=cfg.algo,
+    )
+    return eval_cb, ckpt_cb
+
+
+def _pretrain(cfg: TrainConfig, plan: TrainPlan, model: Any, vec_env: Any) -> dict | None:
+    """Behaviour cloning of the recipe's ``pretrain`` entry (none: None); saves
+    ``cloned.zip``."""
+    if plan.hp.get("pretrain") is None:
+        return None
+    from agents.imitation import pretrain
+
+    bc = pretrain(model, vec_env, cfg.env_id, plan.hp["env_kwargs"], plan.hp["pretrain"], cfg.seed)
+    print(
+        f"pretrained on {bc['transitions']} {bc['expert']} transitions: action "
+        f"agreement {bc['action_agreement']:.3f}",
+        flush=True,
+    )
+    model.save(cfg.out / "cloned.zip")
+    return bc
+
+
+def _learn(cfg: TrainConfig, plan: TrainPlan, model: Any, callbacks: list) -> float:
+    """``model.learn`` over the budget; its wall time [s]."""
+    t_learn = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "Training and eval env are not of the same type")
+        model.learn(
+            total_timesteps=plan.steps,
+            callback=callbacks,
+            progress_bar=cfg.progress,
+            tb_log_name=cfg.algo,
+        )
+    return time.perf_counter() - t_learn
+
+
+def _results(
+    cfg: TrainConfig, plan: TrainPlan, model: Any, eval_cb: Any, learn_s: float, wall_s: float
+) -> dict[str, Any]:
+    """The entries a finished run adds to run.yaml."""
+    import torch
 
     done = int(model.num_timesteps)
     best = float(eval_cb.best_mean_reward)
     train_s = max(learn_s - eval_cb.eval_s, 1e-9)
-    record = {
-        "command": shlex.join(["eventradar", "train", *argv]),
-        "algo": args.algo,
-        "env_id": args.env,
-        "seeds": {
-            "seed": args.seed,
-            "train_workers": worker_seeds,
-            "eval": eval_seeds,
-        },
-        "steps": {"requested": steps, "done": done, "n_envs": args.n_envs},
+    return {
+        "steps": {"requested": plan.steps, "done": done, "n_envs": cfg.n_envs},
         "evaluations": {
-            "episodes": args.eval_episodes,
+            "episodes": cfg.eval_episodes,
             "count": len(eval_cb.evaluations_timesteps),
             "best_mean_reward": best if math.isfinite(best) else None,
         },
-        "wall_time_s": round(time.perf_counter() - t_start, 3),
+        "wall_time_s": round(wall_s, 3),
         "learn_s": round(learn_s, 3),
         "eval_s": round(eval_cb.eval_s, 3),
         "steps_per_s": round(done / learn_s, 2),
         "steps_per_s_excl_eval": round(done / train_s, 2),
         "torch_threads": torch.get_num_threads(),
-        "pretrain": bc,
     }
-    write_run_record(out, record)
-    return record
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from agents.policies import ALGOS
+def train(cfg: TrainConfig, command: Sequence[str] = ()) -> dict[str, Any]:
+    """Run one training (see the module docstring for what ``cfg.out`` receives).
 
-    p = argparse.ArgumentParser(
-        prog="eventradar train",
-        description="Train an SB3 agent on a scan-scheduling env (see agents/train.py).",
-    )
-    p.add_argument("--algo", required=True, choices=tuple(ALGOS), help="SB3 algorithm")
-    p.add_argument("--env", default="EventRadar/Scan-v0", help="env id (default Scan-v0)")
-    p.add_argument("--steps", type=int, help="env steps (default: n_timesteps of the YAML)")
-    p.add_argument("--seed", type=int, default=0, help="run seed: torch, workers' scenarios")
-    p.add_argument("--out", required=True, help="run directory")
-    p.add_argument("--n-envs", type=int, default=2, help="training envs (SubprocVecEnv if > 1)")
-    p.add_argument(
-        "--eval-freq", type=int, default=10_000, help="env steps between evaluations (all envs)"
-    )
-    p.add_argument(
-        "--eval-episodes", type=int, default=5, help="episodes per evaluation (VAL_SEEDS)"
-    )
-    p.add_argument(
-        "--checkpoint-freq", type=int, default=50_000, help="env steps between checkpoints"
-    )
-    p.add_argument("--max-episode-steps", type=int, help="TimeLimit override (default: the id's)")
-    p.add_argument("--conf", help="hyper-parameter YAML (default configs/agents/<algo>.yaml)")
-    p.add_argument(
-        "--params", nargs="*", default=[], metavar="KEY=VALUE",
-        help="hyper-parameter overrides, YAML values, dotted keys: n_steps=64 "
-             "policy_kwargs.net_arch=[32,32]",
-    )  # fmt: skip
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
-    p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 verbosity")
-    p.add_argument("--no-progress", dest="progress", action="store_false", help="no bar")
-    p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
-    return p
+    Args:
+        cfg: the run.
+        command: the command line that ran it, for run.yaml (empty: this process's).
 
+    Returns:
+        The run record, as written to ``run.yaml``.
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``eventradar train``: exit code 0, or 2 with a one-line message for a bad input."""
-    import gymnasium as gym
+    Raises:
+        ValueError: a bad recipe, override, budget, seed or env kwarg.
+        FileNotFoundError: the recipe is absent.
+        FileExistsError: ``cfg.out`` holds a finished run and ``cfg.overwrite`` is False.
+        gymnasium.error.Error: an unknown env id.
+    """
+    import torch
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    from agents.records import write_record
+
+    t_start = time.perf_counter()
+    torch.set_num_threads(1)
+    run = plan_run(cfg)
+    out = cfg.out
+    if not cfg.overwrite and _holds_finished_run(out):
+        raise FileExistsError(f"{out} already holds a run (overwrite, --overwrite, replaces it)")
+    (out / "monitor").mkdir(parents=True, exist_ok=True)
+    seeds = {"seed": cfg.seed, **run.seeds}
+    write_record(out, command, cfg, config=run.config, seeds=seeds)
+
+    eval_env = _eval_env(cfg, run)
+    vec_env = _train_envs(cfg, run)
     try:
-        rec = train(args, argv)
-    except (ValueError, FileNotFoundError, FileExistsError, gym.error.Error) as exc:
-        print(f"eventradar train: {exc}", file=sys.stderr)
-        return 2
-    print(
-        f"trained {rec['steps']['done']} steps in {rec['learn_s']:.1f} s: "
-        f"{rec['steps_per_s']:.1f} steps/s ({rec['steps_per_s_excl_eval']:.1f} without the "
-        f"evaluations); model in {Path(args.out) / 'model.zip'}"
+        model = _model(cfg, run, vec_env, eval_env)
+        eval_cb, ckpt_cb = _callbacks(cfg, run, eval_env)
+        bc = _pretrain(cfg, run, model, vec_env)
+        learn_s = _learn(cfg, run, model, [ckpt_cb, eval_cb])
+        model.save(out / "model.zip")
+    finally:
+        vec_env.close()
+        eval_env.close()
+    results = _results(cfg, run, model, eval_cb, learn_s, time.perf_counter() - t_start)
+    return write_record(out, command, cfg, config=run.config, seeds=seeds, **results, pretrain=bc)
+
+
+def summary(record: dict[str, Any]) -> str:
+    """One line on a finished run (its :func:`train` record): steps, speed, the model."""
+    return (
+        f"trained {record['steps']['done']} steps in {record['learn_s']:.1f} s: "
+        f"{record['steps_per_s']:.1f} steps/s ({record['steps_per_s_excl_eval']:.1f} without "
+        f"the evaluations); model in {Path(record['args']['out']) / 'model.zip'}"
     )
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,5 +1,5 @@
-"""agents.train / agents.evaluate / agents.policies / agents.seeding, and the ``train`` and
-``evaluate`` commands run as subprocesses into a temporary directory.
+"""agents.train / agents.evaluate / agents.policies / agents.seeding, and their commands
+(eventradar.cmd_agents), in process and as subprocesses into a temporary directory.
 
 Rollouts use ``EventRadar/ScanEasy-Fast-v0`` capped at 30-40 steps (the registered limit is
 1200); the whole file (slow test aside) runs in well under a minute and a half on one core.
@@ -25,9 +25,15 @@ import er_env
 from agents import evaluate as ev
 from agents import policies, seeding, train
 from agents.policies import HeldPolicy, PolarGridExtractor, SB3Policy, load_policy, parse_spec
+from eventradar.cmd_agents import COMMANDS, train_config
 
 ENV = "EventRadar/ScanEasy-Fast-v0"
-EVENTRADAR = str(Path(sys.executable).with_name("eventradar"))
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _cli(name: str, argv: list[str]) -> int:
+    """An agents command in this process, as the ``eventradar`` dispatcher calls it."""
+    return COMMANDS[name][1](argv)
 
 
 def _make(max_steps: int = 30, **kwargs):
@@ -284,8 +290,9 @@ def test_latency_cdf_plot_draws_a_line_per_policy_and_sector(tmp_path):
 # --------------------------------------------------------------------------- commands
 def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [EVENTRADAR, *args], capture_output=True, text=True, timeout=600,
-        env={"PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "HOME": "/tmp"},
+        [sys.executable, "-m", "eventradar", *args], capture_output=True, text=True, timeout=600,
+        env={"PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "HOME": "/tmp",
+             "PYTHONPATH": str(ROOT)},
     )  # fmt: skip
 
 
@@ -300,16 +307,18 @@ def test_train_and_evaluate_commands_run_end_to_end(tmp_path):
     res = _run(*train_args)
     assert res.returncode == 0, res.stderr
     assert "steps/s" in res.stdout
-    for name in ("model.zip", "best_model.zip", "evaluations.npz", "config.yaml", "args.yaml",
-                 "command.txt", "run.yaml"):  # fmt: skip
+    for name in ("model.zip", "best_model.zip", "evaluations.npz", "run.yaml"):
         assert (run / name).is_file(), name
     assert list((run / "tb").iterdir()) and (run / "checkpoints").is_dir()
-    assert shlex.split((run / "command.txt").read_text()) == ["eventradar", *train_args]
-    cfg = yaml.safe_load((run / "config.yaml").read_text())
-    assert cfg["n_steps"] == 64 and cfg["n_timesteps"] == 256 and cfg["features"] == "cnn"
-    assert yaml.safe_load((run / "args.yaml").read_text())["seed"] == 1
     rec = yaml.safe_load((run / "run.yaml").read_text())
-    assert rec["seeds"]["train_workers"] == [1000, 1001]
+    assert shlex.split(rec["command"]) == ["eventradar", *train_args]
+    cfg = rec["config"]
+    assert cfg["n_steps"] == 64 and cfg["n_timesteps"] == 256 and cfg["features"] == "cnn"
+    assert cfg["algo"] == "ppo" and cfg["env_id"] == ENV and cfg["max_episode_steps"] == 40
+    assert rec["args"]["seed"] == 1 and rec["args"]["out"] == str(run)
+    assert rec["args"]["params"] == [["n_steps", 64], ["batch_size", 64]]
+    assert train.TrainConfig(**rec["args"]) == train_config(train_args[1:])  # a round trip
+    assert rec["seeds"]["seed"] == 1 and rec["seeds"]["train_workers"] == [1000, 1001]
     assert rec["seeds"]["eval"] == [er_env.VAL_SEEDS[0]]
     assert rec["steps"]["done"] >= 256 and rec["steps_per_s"] > 0
     assert rec["versions"]["eventradar"] == "0.1.0"
@@ -326,18 +335,22 @@ def test_train_and_evaluate_commands_run_end_to_end(tmp_path):
     assert "also ran random, oracle" in res.stdout and "| ppo:run |" in res.stdout
     assert "[4/4]" in res.stderr  # a progress line per episode: 2 asked + random, oracle
     for name in ("episodes.csv", "targets.csv", "sectors.md", "sectors.csv", "scores.md",
-                 "scores.csv", "latency_cdf.png", "profile.png", "config.yaml", "args.yaml",
-                 "command.txt"):  # fmt: skip
+                 "scores.csv", "latency_cdf.png", "profile.png", "run.yaml"):  # fmt: skip
         assert (out / name).is_file(), name
-    assert shlex.split((out / "command.txt").read_text()) == ["eventradar", *eval_args]
+    rec = yaml.safe_load((out / "run.yaml").read_text())
+    assert shlex.split(rec["command"]) == ["eventradar", *eval_args]
     with (out / "episodes.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert {r["policy"] for r in rows} == {"raster", "ppo:run", "random", "oracle"}
     assert {r["seed"] for r in rows} == {str(er_env.TEST_SEEDS[0])}  # paired
     scores = {r["policy"]: r for r in rows}
     assert float(scores["random"]["score"]) == 0.0 and float(scores["oracle"]["score"]) == 1.0
-    cfg = yaml.safe_load((out / "config.yaml").read_text())
+    cfg = rec["config"]
     assert cfg["seeds"] == [er_env.TEST_SEEDS[0]] and cfg["max_steps"] == 30
+    assert rec["seeds"] == [er_env.TEST_SEEDS[0]] and rec["episodes"] == 4
+    assert [p["label"] for p in cfg["policies"]] == ["raster", "ppo:run", "random", "oracle"]
+    assert rec["args"]["policies"] == ["raster", f"ppo:{run}/model.zip"]
+    assert rec["versions"]["eventradar"] == "0.1.0" and "wall_time_s" in rec
 
 
 def test_parallel_workers_give_the_same_outputs(tmp_path, capsys):
@@ -345,27 +358,27 @@ def test_parallel_workers_give_the_same_outputs(tmp_path, capsys):
         "--policies", "raster,greedy", "--env", ENV, "--seeds", "1000000003,1000000004",
         "--max-steps", "20", "--reps", "50",
     ]  # fmt: skip
-    assert ev.main([*base, "--out", str(tmp_path / "one")]) == 0
-    assert ev.main([*base, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
+    assert _cli("evaluate", [*base, "--out", str(tmp_path / "one")]) == 0
+    assert _cli("evaluate", [*base, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
     for name in ("episodes.csv", "targets.csv", "sectors.csv", "scores.csv"):
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
     # a cache reruns nothing it holds, and gives the same outputs
     cache = ["--cache", str(tmp_path / "cache")]
-    assert ev.main([*base, *cache, "--out", str(tmp_path / "c1")]) == 0
+    assert _cli("evaluate", [*base, *cache, "--out", str(tmp_path / "c1")]) == 0
     capsys.readouterr()
-    assert ev.main([*base, *cache, "--workers", "2", "--out", str(tmp_path / "c2")]) == 0
+    assert _cli("evaluate", [*base, *cache, "--workers", "2", "--out", str(tmp_path / "c2")]) == 0
     assert "8 of 8 episodes reused" in capsys.readouterr().err  # 2 asked + random, oracle
     for name in ("episodes.csv", "targets.csv"):
         assert (tmp_path / "c2" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
-    assert ev.main([*base, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2
-    assert "--workers=0 must be >= 1" in capsys.readouterr().err
+    assert _cli("evaluate", [*base, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2
+    assert "workers=0 must be >= 1" in capsys.readouterr().err
 
 
 def test_no_normalise_runs_only_the_asked_policies(tmp_path, capsys):
     out = tmp_path / "nn"
     argv = ["--policies", "raster", "--env", ENV, "--episodes", "1", "--max-steps", "10",
             "--no-normalise", "--out", str(out)]  # fmt: skip
-    assert ev.main(argv) == 0
+    assert _cli("evaluate", argv) == 0
     assert "[1/1] raster" in capsys.readouterr().err
     with (out / "episodes.csv").open() as f:
         assert [r["policy"] for r in csv.DictReader(f)] == ["raster"]
@@ -388,16 +401,16 @@ def test_other_algorithms_train_and_evaluate_in_process(tmp_path, capsys, algo, 
         "--max-episode-steps", "16", "--eval-freq", "48", "--eval-episodes", "1",
         "--out", str(run), "--no-progress", "--params", *params,
     ]  # fmt: skip
-    assert train.main(argv) == 0, capsys.readouterr().err
+    assert _cli("train", argv) == 0, capsys.readouterr().err
     assert (run / "model.zip").is_file() and (run / "best_model.zip").is_file()
     kwargs = policies.policy_env_kwargs(f"{algo}:{run}/model.zip")
     assert kwargs == ({"action": "continuous"} if algo == "sac" else {})
-    if algo == "sac":  # evaluation builds the model's continuous env from config.yaml
+    if algo == "sac":  # evaluation builds the model's continuous env from the run's config
         out = tmp_path / "eval"
         evargs = ["--policies", f"sac:{run}/model.zip", "--env", ENV, "--episodes", "1",
                   "--max-steps", "8", "--reps", "20", "--out", str(out)]  # fmt: skip
-        assert ev.main(evargs) == 0, capsys.readouterr().err
-        cfg = yaml.safe_load((out / "config.yaml").read_text())
+        assert _cli("evaluate", evargs) == 0, capsys.readouterr().err
+        cfg = yaml.safe_load((out / "run.yaml").read_text())["config"]
         assert cfg["policies"][0]["env_kwargs"] == {"action": "continuous"}
         env = _make()
         with pytest.raises(ValueError, match="was trained with action_space Box"):
@@ -417,24 +430,78 @@ def test_other_algorithms_train_and_evaluate_in_process(tmp_path, capsys, algo, 
     ],
 )
 def test_bad_inputs_exit_2_with_one_line(tmp_path, capsys, argv, match):
-    from er_core.cli import main
-
     argv = [a if a != "x" else str(tmp_path / "x") for a in argv]
     if argv[0] == "evaluate":
         argv += ["--out", str(tmp_path / "e")]
-    assert main(argv) == 2
+    assert _cli(argv[0], argv[1:]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err and "Traceback" not in err
 
 
-def test_help_does_not_import_the_agents():
+def test_the_command_table_does_not_import_the_agents():
     code = (
-        "import sys, er_core.cli as c; c.main(['--help']); "
+        "import sys; from eventradar.cmd_agents import COMMANDS; "
+        "print(sorted(COMMANDS), all(len(h) < 80 for h, _ in COMMANDS.values())); "
         "print('stable_baselines3' in sys.modules, 'agents.train' in sys.modules)"
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert "train " in res.stdout and "evaluate " in res.stdout
-    assert res.stdout.strip().endswith("False False")
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert res.stdout.splitlines() == [
+        "['benchmark', 'demo', 'evaluate', 'train'] True", "False False",
+    ]  # fmt: skip
+
+
+def test_configs_validate_their_values_by_name(tmp_path):
+    from typing import get_args
+
+    from agents.benchmark import BenchmarkConfig
+    from agents.evaluate import EvaluateConfig
+
+    assert set(get_args(train.Algo)) == set(policies.ALGOS)
+    with pytest.raises(ValueError, match=r"unknown algo 'td3' \(valid: ppo, a2c, dqn, sac\)"):
+        train.TrainConfig("td3", tmp_path)
+    with pytest.raises(ValueError, match="n_envs=0 must be >= 1"):
+        train.TrainConfig("ppo", tmp_path, n_envs=0)
+    with pytest.raises(ValueError, match="max_episode_steps=0 must be >= 1"):
+        train.TrainConfig("ppo", tmp_path, max_episode_steps=0)
+    cfg = train.TrainConfig("ppo", str(tmp_path), conf="x.yaml", params=[["gamma", 0.9]])
+    assert cfg.out == tmp_path and cfg.conf == Path("x.yaml")
+    assert cfg.params == (("gamma", 0.9),)
+    with pytest.raises(TypeError, match="must be a sequence of specs, not one string"):
+        EvaluateConfig("raster,greedy")
+    with pytest.raises(ValueError, match=r"seeds=\(3, 3\) repeats a seed"):
+        EvaluateConfig(("raster",), seeds=[3, 3])
+    with pytest.raises(ValueError, match="episodes=2 but seeds lists 1 seeds"):
+        EvaluateConfig(("raster",), episodes=2, seeds=(3,))
+    with pytest.raises(ValueError, match="reps=5 must be >= 10"):
+        EvaluateConfig(("raster",), reps=5)
+    with pytest.raises(ValueError, match="unknown algo 'td3'"):
+        BenchmarkConfig(algos=("td3",))
+    bc = BenchmarkConfig(tasks=("ScanEasy",), train_seeds=(4,), max_steps=9, out=tmp_path)
+    tc = bc.training("ScanEasy", "ppo", 4)
+    assert tc.out == tmp_path / "runs" / "ScanEasy" / "ppo_s4" and tc.env_id == (
+        "EventRadar/ScanEasy-v0"
+    )
+    assert (tc.max_episode_steps, tc.eval_episodes, tc.overwrite) == (9, 1, True)
+
+
+def test_a_run_records_itself_first_and_a_finished_one_is_kept(tmp_path):
+    out = tmp_path / "run"
+    cfg = train.TrainConfig(
+        "ppo", out, env_id=ENV, steps=8, n_envs=1, params=(("env_kwargs", {"nope": 1}),)
+    )
+    with pytest.raises(ValueError, match=r"with env_kwargs \{.nope.: 1\}: unexpected arguments"):
+        train.train(cfg, ["eventradar", "train", "--x"])
+    rec = yaml.safe_load((out / "run.yaml").read_text())  # written before the envs
+    assert rec["command"] == "eventradar train --x" and "steps" not in rec
+    assert rec["config"]["env_kwargs"] == {"nope": 1} and rec["seeds"]["eval"]
+    with pytest.raises(ValueError, match="'nope'"):  # a stopped run does not block a rerun
+        train.train(cfg)
+    assert yaml.safe_load((out / "run.yaml").read_text())["command"]  # this process's argv
+    (out / "run.yaml").write_text("steps: {done: 8}\n")  # a finished run
+    with pytest.raises(FileExistsError, match="already holds a run"):
+        train.train(cfg)
 
 
 # --------------------------------------------------------------------------- learnability
@@ -450,12 +517,11 @@ def test_short_ppo_beats_random(tmp_path):
     from stable_baselines3 import PPO
 
     run = tmp_path / "run"
-    argv = [
-        "--algo", "ppo", "--env", ENV, "--steps", "3072", "--seed", "0", "--n-envs", "2",
-        "--max-episode-steps", "100", "--eval-freq", "100000", "--eval-episodes", "1",
-        "--params", "n_steps=128", "--out", str(run), "--no-progress",
-    ]  # fmt: skip
-    assert train.main(argv) == 0
+    cfg = train.TrainConfig(
+        "ppo", run, env_id=ENV, steps=3072, seed=0, n_envs=2, max_episode_steps=100,
+        eval_freq=100_000, eval_episodes=1, params=(("n_steps", 128),), progress=False,
+    )  # fmt: skip
+    assert train.train(cfg)["steps"]["done"] >= 3072
     env = _make(100)
     seeds = seeding.held_out_seeds(5)
     policy, kwargs = train.model_kwargs(
@@ -509,6 +575,14 @@ def test_benchmark_trains_evaluates_and_writes_the_leaderboard(tmp_path):
     ]  # fmt: skip
     assert rows[0]["iqm"] == "0.0" and rows[4]["iqm"] == "1.0"
     assert "| ScanEasy-Fast | raster |" in (out / "leaderboard.md").read_text()
+    # the run and the evaluation record the benchmark's command and their own configs
+    rec = yaml.safe_load((out / "runs" / "ScanEasy-Fast" / "ppo_s0" / "run.yaml").read_text())
+    assert shlex.split(rec["command"]) == ["eventradar", *argv]
+    assert rec["args"]["max_episode_steps"] == 12 and rec["args"]["eval_episodes"] == 1
+    assert rec["args"]["overwrite"] and rec["steps"]["requested"] == 64
+    ev_rec = yaml.safe_load((out / "eval" / "ScanEasy-Fast" / "run.yaml").read_text())
+    assert shlex.split(ev_rec["command"]) == ["eventradar", *argv]
+    assert ev_rec["args"]["policies"][-1].endswith("ppo_s0/model.zip")
     again = _run(*argv)  # resumes: the trained run is kept
     assert again.returncode == 0 and "[benchmark] keep" in again.stdout
 
@@ -601,8 +675,8 @@ def test_action_repeat_is_read_from_the_run_config_and_checked(tmp_path):
         tmp_path / "model.zip"
     )
     spec = f"ppo:{tmp_path / 'model.zip'}"
-    assert isinstance(load_policy(spec, env), SB3Policy)  # no config.yaml beside it
-    (tmp_path / "config.yaml").write_text("action_repeat: 4\nenv_kwargs: {}\n")
+    assert isinstance(load_policy(spec, env), SB3Policy)  # no run config beside it
+    (tmp_path / "config.yaml").write_text("action_repeat: 4\nenv_kwargs: {}\n")  # an old run
     held = load_policy(spec, env)
     assert isinstance(held, HeldPolicy) and held.repeat == 4 and isinstance(held.policy, SB3Policy)
     (tmp_path / "checkpoints").mkdir()  # a checkpoint reads its run's config
@@ -612,6 +686,13 @@ def test_action_repeat_is_read_from_the_run_config_and_checked(tmp_path):
     (tmp_path / "config.yaml").write_text("action_repeat: 0\n")
     with pytest.raises(ValueError, match="action_repeat 0 must be an integer >= 1"):
         load_policy(spec, env)
+    # a run's run.yaml config wins over an old config.yaml; a record without one does not
+    (tmp_path / "run.yaml").write_text("command: x\n")
+    with pytest.raises(ValueError, match="action_repeat 0 must be an integer >= 1"):
+        load_policy(spec, env)
+    (tmp_path / "run.yaml").write_text("command: x\nconfig: {action_repeat: 3, env_kwargs: {}}\n")
+    assert load_policy(spec, env).repeat == 3
+    assert policies.run_config(parse_spec(spec))["action_repeat"] == 3
     conf = tmp_path / "ppo.yaml"
     conf.write_text("default: {policy: MultiInputPolicy, action_repeat: 2.5}\n")
     with pytest.raises(ValueError, match=r"\.action_repeat: 2\.5 must be an integer >= 1"):

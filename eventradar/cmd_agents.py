@@ -1,0 +1,255 @@
+"""The agents' commands: ``demo``, ``train``, ``evaluate``, ``benchmark``.
+
+Each parses its options into the job's frozen config (:class:`agents.demo.DemoConfig`,
+:class:`agents.train.TrainConfig`, :class:`agents.evaluate.EvaluateConfig`,
+:class:`agents.benchmark.BenchmarkConfig`) and calls the library function with the command
+line, which the job records in its ``run.yaml``. A bad input exits with code 2 and one line
+on stderr. :data:`COMMANDS` is what the ``eventradar`` dispatcher registers; the agents
+(stable-baselines3, torch) are imported only when a command runs, so ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from typing import Any
+
+DESCRIPTIONS = {
+    "demo": "Scan policies compared on the default task (what make demo runs; see agents/demo.py).",
+    "train": "Train an SB3 agent on a scan-scheduling env (see agents/train.py).",
+    "evaluate": "Compare scan policies on the same held-out scenario seeds "
+    "(see agents/evaluate.py for the definitions).",
+    "benchmark": "The RL benchmark protocol, run end to end into one leaderboard "
+    "(see docs/benchmark.md).",
+}
+
+
+def _names(text: str) -> tuple[str, ...]:
+    """A comma-separated list, blanks dropped."""
+    return tuple(t.strip() for t in text.split(",") if t.strip())
+
+
+def _fail(name: str, exc: Exception) -> int:
+    print(f"eventradar {name}: {exc}", file=sys.stderr)
+    return 2
+
+
+def _errors() -> tuple[type[Exception], ...]:
+    """The exceptions that mean a bad input (exit 2, one line), not a bug."""
+    import gymnasium as gym
+
+    return (ValueError, FileNotFoundError, FileExistsError, gym.error.Error)
+
+
+# --------------------------------------------------------------------------- train
+def train_parser() -> argparse.ArgumentParser:
+    from typing import get_args
+
+    from agents.train import Algo
+
+    p = argparse.ArgumentParser(prog="eventradar train", description=DESCRIPTIONS["train"])
+    p.add_argument("--algo", required=True, choices=get_args(Algo), help="SB3 algorithm")
+    p.add_argument("--env", default="EventRadar/Scan-v0", help="env id (default Scan-v0)")
+    p.add_argument("--steps", type=int, help="env steps (default: n_timesteps of the YAML)")
+    p.add_argument("--seed", type=int, default=0, help="run seed: torch, workers' scenarios")
+    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--n-envs", type=int, default=2, help="training envs (SubprocVecEnv if > 1)")
+    p.add_argument(
+        "--eval-freq", type=int, default=10_000, help="env steps between evaluations (all envs)"
+    )
+    p.add_argument(
+        "--eval-episodes", type=int, default=5, help="episodes per evaluation (VAL_SEEDS)"
+    )
+    p.add_argument(
+        "--checkpoint-freq", type=int, default=50_000, help="env steps between checkpoints"
+    )
+    p.add_argument("--max-episode-steps", type=int, help="TimeLimit override (default: the id's)")
+    p.add_argument("--conf", help="hyper-parameter YAML (default configs/agents/<algo>.yaml)")
+    p.add_argument(
+        "--params", nargs="*", default=[], metavar="KEY=VALUE",
+        help="hyper-parameter overrides, YAML values, dotted keys: n_steps=64 "
+             "policy_kwargs.net_arch=[32,32]",
+    )  # fmt: skip
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 verbosity")
+    p.add_argument("--no-progress", dest="progress", action="store_false", help="no bar")
+    p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
+    return p
+
+
+def train_config(argv: list[str]) -> Any:
+    """The :class:`agents.train.TrainConfig` of ``eventradar train`` options."""
+    from agents.train import TrainConfig, parse_params
+
+    a = train_parser().parse_args(argv)
+    return TrainConfig(
+        a.algo, a.out, env_id=a.env, steps=a.steps, seed=a.seed, n_envs=a.n_envs,
+        eval_freq=a.eval_freq, eval_episodes=a.eval_episodes,
+        checkpoint_freq=a.checkpoint_freq, max_episode_steps=a.max_episode_steps,
+        conf=a.conf, params=tuple(parse_params(a.params)), device=a.device,
+        verbose=a.verbose, progress=a.progress, overwrite=a.overwrite,
+    )  # fmt: skip
+
+
+def train_command(argv: list[str]) -> int:
+    """``eventradar train``: exit code 0, or 2 with a one-line message for a bad input."""
+    from agents.train import summary, train
+
+    try:
+        record = train(train_config(argv), ["eventradar", "train", *argv])
+    except _errors() as exc:
+        return _fail("train", exc)
+    print(summary(record))
+    return 0
+
+
+# --------------------------------------------------------------------------- evaluate
+def evaluate_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="eventradar evaluate", description=DESCRIPTIONS["evaluate"])
+    p.add_argument(
+        "--policies",
+        required=True,
+        help="comma-separated specs: raster, sector_raster, greedy, random, oracle "
+        "(NAME:key=value,... for options), pretrained, ALGO:PATH (ppo:runs/x/model.zip)",
+    )
+    p.add_argument("--env", default="EventRadar/Scan-v0", help="env id (default Scan-v0)")
+    p.add_argument("--episodes", type=int, help="episodes per policy (default 10)")
+    p.add_argument(
+        "--seeds", help="scenario seeds, e.g. 1000000000-1000000009,1000000042 "
+        "(default: the first --episodes TEST_SEEDS)"
+    )  # fmt: skip
+    p.add_argument("--max-steps", type=int, help="cap episode length [steps] (TimeLimit)")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    p.add_argument(
+        "--workers", type=int, default=1, help="episodes run in parallel processes (default 1)"
+    )
+    p.add_argument("--cache", help="directory of finished episodes to reuse and extend")
+    p.add_argument(
+        "--no-normalise", dest="normalise", action="store_false",
+        help="skip the normalised scores (and the random / oracle runs they need)",
+    )  # fmt: skip
+    p.add_argument("--out", default="out/evaluate", help="output directory")
+    return p
+
+
+def evaluate_config(argv: list[str]) -> Any:
+    """The :class:`agents.evaluate.EvaluateConfig` of ``eventradar evaluate`` options."""
+    from agents.evaluate import EvaluateConfig
+    from agents.policies import split_policies
+    from agents.seeding import parse_seeds
+
+    a = evaluate_parser().parse_args(argv)
+    return EvaluateConfig(
+        tuple(split_policies(a.policies)), env_id=a.env, episodes=a.episodes,
+        seeds=tuple(parse_seeds(a.seeds)) if a.seeds is not None else None,
+        max_steps=a.max_steps, reps=a.reps, workers=a.workers, cache=a.cache,
+        normalise=a.normalise, out=a.out,
+    )  # fmt: skip
+
+
+def evaluate_command(argv: list[str]) -> int:
+    """``eventradar evaluate``: exit code 0, or 2 with a one-line message for a bad input."""
+    from agents.evaluate import evaluate
+
+    try:
+        evaluate(evaluate_config(argv), ["eventradar", "evaluate", *argv])
+    except _errors() as exc:
+        return _fail("evaluate", exc)
+    return 0
+
+
+# --------------------------------------------------------------------------- demo
+def demo_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="eventradar demo", description=DESCRIPTIONS["demo"])
+    p.add_argument("--env", default="EventRadar/Scan-v0", help="env id (default Scan-v0)")
+    p.add_argument(
+        "--policies", default="raster,greedy,pretrained", help="as for eventradar evaluate"
+    )
+    p.add_argument("--episodes", type=int, default=3, help="held-out seeds per policy")
+    p.add_argument("--workers", type=int, default=2, help="parallel episode processes")
+    p.add_argument("--clip-steps", type=int, default=150, help="windows in clip.mp4 (0: none)")
+    p.add_argument("--max-steps", type=int, help="cap episodes [steps] (quick checks)")
+    p.add_argument("--reps", type=int, default=1000, help="bootstrap replications")
+    p.add_argument("--out", default="demo_out", help="output directory")
+    return p
+
+
+def demo_config(argv: list[str]) -> Any:
+    """The :class:`agents.demo.DemoConfig` of ``eventradar demo`` options."""
+    from agents.demo import DemoConfig
+    from agents.policies import split_policies
+
+    a = demo_parser().parse_args(argv)
+    return DemoConfig(
+        a.env, tuple(split_policies(a.policies)), episodes=a.episodes, workers=a.workers,
+        clip_steps=a.clip_steps, max_steps=a.max_steps, reps=a.reps, out=a.out,
+    )  # fmt: skip
+
+
+def demo_command(argv: list[str]) -> int:
+    """``eventradar demo``: exit code 0, or 2 with a one-line message for a bad input."""
+    from agents.demo import demo
+
+    try:
+        demo(demo_config(argv), ["eventradar", "demo", *argv])
+    except _errors() as exc:
+        return _fail("demo", exc)
+    return 0
+
+
+# --------------------------------------------------------------------------- benchmark
+def benchmark_parser() -> argparse.ArgumentParser:
+    from agents.benchmark import TASKS
+
+    p = argparse.ArgumentParser(prog="eventradar benchmark", description=DESCRIPTIONS["benchmark"])
+    p.add_argument("--tasks", default=",".join(TASKS), help="task names (EventRadar/<T>-v0)")
+    p.add_argument("--algos", default="ppo", help="comma-separated SB3 algorithms to train")
+    p.add_argument("--train-seeds", default="0-9", help="training seeds, e.g. 0-9 or 0,3")
+    p.add_argument("--steps", type=int, help="training budget per run (default: the YAML's)")
+    p.add_argument("--n-envs", type=int, default=2, help="training envs per run")
+    p.add_argument("--episodes", type=int, default=10, help="held-out evaluation seeds")
+    p.add_argument("--workers", type=int, default=2, help="parallel evaluation episodes")
+    p.add_argument("--max-steps", type=int, help="cap every episode [steps] (quick checks only)")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    p.add_argument("--out", default="bench_out", help="output directory")
+    return p
+
+
+def benchmark_config(argv: list[str]) -> Any:
+    """The :class:`agents.benchmark.BenchmarkConfig` of ``eventradar benchmark`` options."""
+    from agents.benchmark import BenchmarkConfig
+    from agents.seeding import parse_seeds
+
+    a = benchmark_parser().parse_args(argv)
+    return BenchmarkConfig(
+        _names(a.tasks), _names(a.algos), tuple(parse_seeds(a.train_seeds)), steps=a.steps,
+        n_envs=a.n_envs, episodes=a.episodes, workers=a.workers, max_steps=a.max_steps,
+        reps=a.reps, out=a.out,
+    )  # fmt: skip
+
+
+def benchmark_command(argv: list[str]) -> int:
+    """``eventradar benchmark``: exit code 0, or 2 with a one-line message for a bad input."""
+    from agents.benchmark import benchmark
+
+    try:
+        benchmark(benchmark_config(argv), ["eventradar", "benchmark", *argv])
+    except _errors() as exc:
+        return _fail("benchmark", exc)
+    return 0
+
+
+COMMANDS: dict[str, tuple[str, Callable[[list[str]], int]]] = {
+    "demo": ("compare raster, greedy and the shipped policy on the default task", demo_command),
+    "train": ("train an SB3 agent on a scan-scheduling env (agents.train)", train_command),
+    "evaluate": (
+        "compare scan policies on held-out scenario seeds (agents.evaluate)",
+        evaluate_command,
+    ),
+    "benchmark": (
+        "the RL benchmark: train, evaluate, leaderboard (docs/benchmark.md)",
+        benchmark_command,
+    ),
+}
+"""name -> (one-line help, function taking the remaining argv and returning an exit code)."""
