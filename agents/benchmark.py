@@ -3,7 +3,7 @@
 
 The protocol (``docs/benchmark.md``): for every task id (``EventRadar/<task>-v0``) and
 algorithm, one training (:func:`agents.train.train`) per training seed with the
-hyper-parameters of ``configs/agents/<algo>.yaml`` (budget: its ``n_timesteps`` unless
+hyper-parameters of ``agents/configs/<algo>.yaml`` (budget: its ``n_timesteps`` unless
 ``steps``), into ``OUT/runs/<task>/<algo>_s<seed>``; runs whose ``model.zip`` exists are
 kept (the benchmark resumes). Then one evaluation (:func:`agents.evaluate.evaluate`) per
 task with every baseline (random, raster, sector_raster, greedy, oracle) and every run's
@@ -22,9 +22,9 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any
 
-from agents.train import Algo
+from agents.train import Algo, check_algo
 
 BASELINE_POLICIES = ("random", "raster", "sector_raster", "greedy", "oracle")
 TASKS = ("ScanEasy", "Scan", "ScanHard")
@@ -73,8 +73,7 @@ class BenchmarkConfig:
                 raise TypeError(f"{name}={value!r} must be a sequence, not one string")
             object.__setattr__(self, name, tuple(value))
         for algo in self.algos:
-            if algo not in get_args(Algo):
-                raise ValueError(f"unknown algo {algo!r} (valid: {', '.join(get_args(Algo))})")
+            check_algo(algo)
         if not self.train_seeds:
             raise ValueError("train_seeds=() names no seed")
         object.__setattr__(self, "out", Path(self.out))

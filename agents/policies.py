@@ -41,7 +41,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "a2c": A2C, "dqn": DQN, "sac": SAC}
-"""SB3 algorithms by the name used in specs, ``--algo`` and ``configs/agents/<name>.yaml``."""
+"""SB3 algorithms by the name used in specs, ``--algo`` and ``agents/configs/<name>.yaml``."""
 
 PRETRAINED_PATH = Path(__file__).resolve().parent / "pretrained" / "ppo_scan.zip"
 """The PPO model that the ``pretrained`` spec loads."""
@@ -444,7 +444,7 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {
     "elu": nn.ELU,
     "leaky_relu": nn.LeakyReLU,
 }
-"""``policy_kwargs.activation_fn`` values allowed in ``configs/agents/*.yaml``."""
+"""``policy_kwargs.activation_fn`` values allowed in ``agents/configs/*.yaml``."""
 
 __all__ = [
     "ACTIVATIONS",

@@ -8,7 +8,7 @@ record = train(TrainConfig("ppo", "runs/ppo_easy", env_id="EventRadar/ScanEasy-F
 (``eventradar train --algo ppo --env ... --steps ... --out ...`` builds the same config,
 see :mod:`eventradar.cmd_agents`).
 
-Hyper-parameters come from ``configs/agents/<algo>.yaml`` (RL Zoo layout: per env id over
+Hyper-parameters come from ``agents/configs/<algo>.yaml`` (RL Zoo layout: per env id over
 a ``default`` entry; see the comments in ``ppo.yaml``), then the ``params`` overrides
 (dotted keys reach into mappings). The run directory receives
 
@@ -80,6 +80,12 @@ Algo = Literal["ppo", "a2c", "dqn", "sac"]
 """SB3 algorithms by name: the keys of :data:`agents.policies.ALGOS`."""
 
 
+def check_algo(algo: Any) -> None:
+    """A ValueError naming ``algo`` and the valid names unless it is an :data:`Algo`."""
+    if algo not in get_args(Algo):
+        raise ValueError(f"unknown algo {algo!r} (valid: {', '.join(get_args(Algo))})")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run: everything :func:`train` takes.
@@ -124,8 +130,7 @@ class TrainConfig:
     overwrite: bool = False
 
     def __post_init__(self) -> None:
-        if self.algo not in get_args(Algo):
-            raise ValueError(f"unknown algo {self.algo!r} (valid: {', '.join(get_args(Algo))})")
+        check_algo(self.algo)
         object.__setattr__(self, "out", Path(self.out))
         if self.conf is not None:
             object.__setattr__(self, "conf", Path(self.conf))

@@ -30,16 +30,18 @@ def _names(text: str) -> tuple[str, ...]:
     return tuple(t.strip() for t in text.split(",") if t.strip())
 
 
-def _fail(name: str, exc: Exception) -> int:
-    print(f"eventradar {name}: {exc}", file=sys.stderr)
-    return 2
-
-
-def _errors() -> tuple[type[Exception], ...]:
-    """The exceptions that mean a bad input (exit 2, one line), not a bug."""
+def _run(
+    name: str, argv: list[str], config: Callable[[list[str]], Any], job: Callable
+) -> tuple[int, Any]:
+    """``job(config(argv), command)``: ``(0, its result)``, or ``(2, None)`` with one line
+    on stderr for the exceptions that mean a bad input (not a bug)."""
     import gymnasium as gym
 
-    return (ValueError, FileNotFoundError, FileExistsError, gym.error.Error)
+    try:
+        return 0, job(config(argv), ["eventradar", name, *argv])
+    except (ValueError, FileNotFoundError, FileExistsError, gym.error.Error) as exc:
+        print(f"eventradar {name}: {exc}", file=sys.stderr)
+        return 2, None
 
 
 # --------------------------------------------------------------------------- train
@@ -65,7 +67,7 @@ def train_parser() -> argparse.ArgumentParser:
         "--checkpoint-freq", type=int, default=50_000, help="env steps between checkpoints"
     )
     p.add_argument("--max-episode-steps", type=int, help="TimeLimit override (default: the id's)")
-    p.add_argument("--conf", help="hyper-parameter YAML (default configs/agents/<algo>.yaml)")
+    p.add_argument("--conf", help="hyper-parameter YAML (default agents/configs/<algo>.yaml)")
     p.add_argument(
         "--params", nargs="*", default=[], metavar="KEY=VALUE",
         help="hyper-parameter overrides, YAML values, dotted keys: n_steps=64 "
@@ -96,12 +98,10 @@ def train_command(argv: list[str]) -> int:
     """``eventradar train``: exit code 0, or 2 with a one-line message for a bad input."""
     from agents.train import summary, train
 
-    try:
-        record = train(train_config(argv), ["eventradar", "train", *argv])
-    except _errors() as exc:
-        return _fail("train", exc)
-    print(summary(record))
-    return 0
+    rc, record = _run("train", argv, train_config, train)
+    if rc == 0:
+        print(summary(record))
+    return rc
 
 
 # --------------------------------------------------------------------------- evaluate
@@ -152,11 +152,7 @@ def evaluate_command(argv: list[str]) -> int:
     """``eventradar evaluate``: exit code 0, or 2 with a one-line message for a bad input."""
     from agents.evaluate import evaluate
 
-    try:
-        evaluate(evaluate_config(argv), ["eventradar", "evaluate", *argv])
-    except _errors() as exc:
-        return _fail("evaluate", exc)
-    return 0
+    return _run("evaluate", argv, evaluate_config, evaluate)[0]
 
 
 # --------------------------------------------------------------------------- demo
@@ -191,11 +187,7 @@ def demo_command(argv: list[str]) -> int:
     """``eventradar demo``: exit code 0, or 2 with a one-line message for a bad input."""
     from agents.demo import demo
 
-    try:
-        demo(demo_config(argv), ["eventradar", "demo", *argv])
-    except _errors() as exc:
-        return _fail("demo", exc)
-    return 0
+    return _run("demo", argv, demo_config, demo)[0]
 
 
 # --------------------------------------------------------------------------- benchmark
@@ -233,11 +225,7 @@ def benchmark_command(argv: list[str]) -> int:
     """``eventradar benchmark``: exit code 0, or 2 with a one-line message for a bad input."""
     from agents.benchmark import benchmark
 
-    try:
-        benchmark(benchmark_config(argv), ["eventradar", "benchmark", *argv])
-    except _errors() as exc:
-        return _fail("benchmark", exc)
-    return 0
+    return _run("benchmark", argv, benchmark_config, benchmark)[0]
 
 
 COMMANDS: dict[str, tuple[str, Callable[[list[str]], int]]] = {

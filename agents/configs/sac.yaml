@@ -1,7 +1,7 @@
 # SAC hyper-parameters for `eventradar train --algo sac`; layout and extra keys as in
 # ppo.yaml. SAC needs a Box action, so every entry makes the env with
 # `env_kwargs: {action: continuous}` (Box(-1, 1, (2,)): absolute yaw/pitch over the
-# pointing range); `eventradar evaluate` reads env_kwargs back from the run's config.yaml.
+# pointing range); `eventradar evaluate` reads env_kwargs back from the run's run.yaml.
 #
 # Memory: as for DQN, buffer_size 10000 Dict transitions take ~0.9 GB.
 default:
