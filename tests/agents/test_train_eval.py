@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import math
-import shlex
 import subprocess
 import sys
 import types
@@ -311,7 +310,7 @@ def test_train_and_evaluate_commands_run_end_to_end(tmp_path):
         assert (run / name).is_file(), name
     assert list((run / "tb").iterdir()) and (run / "checkpoints").is_dir()
     rec = yaml.safe_load((run / "run.yaml").read_text())
-    assert shlex.split(rec["command"]) == ["eventradar", *train_args]
+    assert rec["command"] == ["eventradar", *train_args]
     cfg = rec["config"]
     assert cfg["n_steps"] == 64 and cfg["n_timesteps"] == 256 and cfg["features"] == "cnn"
     assert cfg["algo"] == "ppo" and cfg["env_id"] == ENV and cfg["max_episode_steps"] == 40
@@ -338,7 +337,7 @@ def test_train_and_evaluate_commands_run_end_to_end(tmp_path):
                  "scores.csv", "latency_cdf.png", "profile.png", "run.yaml"):  # fmt: skip
         assert (out / name).is_file(), name
     rec = yaml.safe_load((out / "run.yaml").read_text())
-    assert shlex.split(rec["command"]) == ["eventradar", *eval_args]
+    assert rec["command"] == ["eventradar", *eval_args]
     with (out / "episodes.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert {r["policy"] for r in rows} == {"raster", "ppo:run", "random", "oracle"}
@@ -494,11 +493,11 @@ def test_a_run_records_itself_first_and_a_finished_one_is_kept(tmp_path):
     with pytest.raises(ValueError, match=r"with env_kwargs \{.nope.: 1\}: unexpected arguments"):
         train.train(cfg, ["eventradar", "train", "--x"])
     rec = yaml.safe_load((out / "run.yaml").read_text())  # written before the envs
-    assert rec["command"] == "eventradar train --x" and "steps" not in rec
+    assert rec["command"] == ["eventradar", "train", "--x"] and "steps" not in rec
     assert rec["config"]["env_kwargs"] == {"nope": 1} and rec["seeds"]["eval"]
     with pytest.raises(ValueError, match="'nope'"):  # a stopped run does not block a rerun
         train.train(cfg)
-    assert yaml.safe_load((out / "run.yaml").read_text())["command"]  # this process's argv
+    assert yaml.safe_load((out / "run.yaml").read_text())["command"] == sys.orig_argv
     (out / "run.yaml").write_text("steps: {done: 8}\n")  # a finished run
     with pytest.raises(FileExistsError, match="already holds a run"):
         train.train(cfg)
@@ -577,11 +576,11 @@ def test_benchmark_trains_evaluates_and_writes_the_leaderboard(tmp_path):
     assert "| ScanEasy-Fast | raster |" in (out / "leaderboard.md").read_text()
     # the run and the evaluation record the benchmark's command and their own configs
     rec = yaml.safe_load((out / "runs" / "ScanEasy-Fast" / "ppo_s0" / "run.yaml").read_text())
-    assert shlex.split(rec["command"]) == ["eventradar", *argv]
+    assert rec["command"] == ["eventradar", *argv]
     assert rec["args"]["max_episode_steps"] == 12 and rec["args"]["eval_episodes"] == 1
     assert rec["args"]["overwrite"] and rec["steps"]["requested"] == 64
     ev_rec = yaml.safe_load((out / "eval" / "ScanEasy-Fast" / "run.yaml").read_text())
-    assert shlex.split(ev_rec["command"]) == ["eventradar", *argv]
+    assert ev_rec["command"] == ["eventradar", *argv]
     assert ev_rec["args"]["policies"][-1].endswith("ppo_s0/model.zip")
     again = _run(*argv)  # resumes: the trained run is kept
     assert again.returncode == 0 and "[benchmark] keep" in again.stdout
