@@ -8,7 +8,6 @@ results). Jobs write it when they start and again, completed, when they finish.
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -16,19 +15,8 @@ from typing import Any
 
 import yaml
 
-
-def plain(value: Any) -> Any:
-    """``value`` as plain YAML data: dataclasses and mappings as dicts, tuples as lists,
-    paths as strings."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, Mapping):
-        return {k: plain(v) for k, v in value.items()}
-    if isinstance(value, tuple | list):
-        return [plain(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    return value
+from er_core.config import to_mapping
+from er_core.runrecord import write_run_record
 
 
 def write_record(
@@ -51,14 +39,12 @@ def write_record(
         seeds: the seeds the job used.
         **extra: further entries (timings, results).
     """
-    from er_core.runrecord import write_run_record
-
     path = write_run_record(
         out,
         list(command) or list(sys.orig_argv),
-        config=plain(config),
-        seeds=plain(seeds),
-        args=plain(args),
+        config=to_mapping(config),
+        seeds=to_mapping(seeds),
+        args=to_mapping(args),
         **extra,
     )
     return yaml.safe_load(path.read_text())

@@ -16,7 +16,7 @@ import typing
 from collections.abc import Mapping
 from importlib import resources
 from importlib.resources.abc import Traversable
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any, ClassVar, TypeVar
 
 import yaml
@@ -140,7 +140,8 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
 
 
 def to_mapping(cfg: Any) -> dict[str, Any]:
-    """Plain-dict form of a config dataclass (tuples become lists), for writing YAML."""
+    """Plain-data form of a config dataclass for writing YAML: dataclasses and mappings
+    become dicts, tuples lists, paths strings."""
 
     def conv(v: Any) -> Any:
         if dataclasses.is_dataclass(v):
@@ -149,6 +150,8 @@ def to_mapping(cfg: Any) -> dict[str, Any]:
             return {k: conv(x) for k, x in v.items()}
         if isinstance(v, tuple | list):
             return [conv(x) for x in v]
+        if isinstance(v, PurePath):
+            return str(v)
         return v
 
     return conv(cfg)

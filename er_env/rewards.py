@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from er_env.config import RewardConfig
-from er_env.task import StepEvents
+from er_env.types import StepOutcome
 
 
 class WeightedReward:
@@ -22,7 +22,7 @@ class WeightedReward:
             raise ValueError(f"reward.latency_tau_s={cfg.latency_tau_s} must be > 0")
         self.cfg = cfg
 
-    def __call__(self, events: StepEvents, slew_rad: float) -> dict[str, float]:
+    def __call__(self, events: StepOutcome, slew_rad: float) -> dict[str, float]:
         c = self.cfg
         det = sum(p * math.exp(-lat / c.latency_tau_s) for _, p, lat in events.detections)
         return {

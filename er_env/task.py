@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from er_core.pose import angular_distance_rad
 from er_core.tracker import TrackView
 from er_env.config import TaskConfig
-from er_env.types import Truth
+from er_env.types import StepOutcome, Truth
 
 UNSECTORED = "unsectored"
 
@@ -52,17 +52,6 @@ class TargetState:
     @property
     def resolved(self) -> bool:
         return self.detected_us is not None or self.breached
-
-
-@dataclass
-class StepEvents:
-    """What happened in one window (input of the reward)."""
-
-    detections: list[tuple[str, float, float]] = field(
-        default_factory=list
-    )  # (sector, priority, latency_s)
-    false_tracks: int = 0
-    breaches: list[tuple[str, float]] = field(default_factory=list)  # (sector, priority)
 
 
 class TaskBook:
@@ -106,10 +95,10 @@ class TaskBook:
         """Every drone of the episode detected or breached (never with no drone)."""
         return bool(self.targets) and all(t.resolved for t in self.targets.values())
 
-    def update(self, truth: Truth | None, tracks: Iterable[TrackView]) -> StepEvents:
+    def update(self, truth: Truth | None, tracks: Iterable[TrackView]) -> StepOutcome:
         """Book one window: watch entries (at ``truth.t_us``), newly confirmed tracks
         (detections or false tracks), breaches."""
-        ev = StepEvents()
+        ev = StepOutcome()
         if truth is not None:
             for k, tid in enumerate(truth.track_id.tolist()):
                 st = self.targets.setdefault(tid, TargetState(tid))

@@ -8,14 +8,14 @@ labels, and a real gimbal has none (``Frame.truth is None``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from er_core.pose import PoseTrack
 from er_core.sim.types import Truth
 
-__all__ = ["Frame", "GimbalLimits", "GimbalState", "Truth"]
+__all__ = ["Frame", "GimbalLimits", "GimbalState", "StepOutcome", "Truth"]
 
 
 @dataclass(frozen=True)
@@ -56,3 +56,13 @@ class Frame:
     t1_us: int
     gimbal: GimbalState  # at t1_us
     truth: Truth | None = None  # None where nobody knows (a real gimbal)
+
+
+@dataclass
+class StepOutcome:
+    """What the task book saw happen in one window (the reward's input)."""
+
+    detections: list[tuple[str, float, float]] = field(default_factory=list)
+    """One (sector, priority, latency [s]) per drone first confirmed in this window."""
+    false_tracks: int = 0  # confirmed tracks near no drone
+    breaches: list[tuple[str, float]] = field(default_factory=list)  # (sector, priority)
