@@ -136,7 +136,7 @@ def bench_windows(cam, poses, windows, repeats):
     t_scipy = median_s(lambda: slerp(ev0["t"].astype(float)).apply(rays_C), 3)
     t_exact = median_s(lambda: poses.rays_to_world(rays_C, ev0["t"]), 3)
     mem = SceneMemory(cam)
-    t_fast = median_s(lambda: mem._anchor(ev0, poses, 0, 100_000), repeats)
+    t_fast = median_s(lambda: mem.anchor(ev0, poses, 0, 100_000), repeats)
 
     def run(method):
         mem.reset()

@@ -81,8 +81,8 @@ class Candidate:
 
 
 @dataclass
-class _Anchored:
-    """One window's events in world bearings (internal)."""
+class Anchored:
+    """One window's events in world bearings: the anchoring stage's output."""
 
     t: np.ndarray  # (n,) int64 [us]
     pix: np.ndarray  # (n,) int64 flat pixel index y*W + x
@@ -120,7 +120,7 @@ class WindowStats:
     update_s: float = 0.0  # memory, coverage, readout, hot pixels
 
     @classmethod
-    def of(cls, w: _Anchored, hot, explained, prop, stage_s: np.ndarray) -> WindowStats:
+    def of(cls, w: Anchored, hot, explained, prop, stage_s: np.ndarray) -> WindowStats:
         """Counts of an anchored window, and the (4,) wall times [s] of its stages."""
         return cls(
             n_events=int(w.t.size),
@@ -204,7 +204,7 @@ class SceneMemory:
             Candidates ranked by support (largest first).
         """
         clock = [time.perf_counter()]
-        w = self._anchor(events, poses, t0_us, t1_us)
+        w = self.anchor(events, poses, t0_us, t1_us)
         clock.append(time.perf_counter())
         hot = self.hot.is_hot(w.pix)
         p_prior, known, explained = self._explain(w, hot)
@@ -233,7 +233,7 @@ class SceneMemory:
     ) -> None:
         """Anchor a window's events and write them all into the memory, proposing nothing
         (e.g. to pre-load the background from a recorded sweep)."""
-        w = self._anchor(events, poses, t0_us, t1_us)
+        w = self.anchor(events, poses, t0_us, t1_us)
         self._update_cells(w.cells, w.bounds, w.b_first, w.b_last, self.hot.is_hot(w.pix))
         self.coverage.book(poses, self._t_origin_us, w.b_first, w.b_last, w.moving_bins)
 
@@ -260,10 +260,12 @@ class SceneMemory:
             self._t_origin_us = t0_us - t0_us % bin_us
         return t0_us, t1_us
 
-    def _anchor(
+    def anchor(
         self, events: np.ndarray, poses: PoseTrack, t0_us: int | None, t1_us: int | None
-    ) -> _Anchored:
-        """Pixel -> ray (table) -> world (one rotation per sub-window) -> bearing cells."""
+    ) -> Anchored:
+        """The anchoring stage of :meth:`process`: pixel -> ray (table) -> world (one
+        rotation per sub-window) -> bearing cells; sets :attr:`t_us` to the window's
+        reference time. Public so that benchmarks can time it alone."""
         cam, pc = self.camera, self.cfg.persistence
         t0_us, t1_us = self._window_span(events, poses, t0_us, t1_us)
         self.t_us = t_ref = (t0_us + t1_us) // 2
@@ -278,7 +280,7 @@ class SceneMemory:
         az, el = bearings_of_directions(dirs_W)
         cells, coarse = bearing_cells(self.grid, self.coarse, az, el)
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
-        return _Anchored(
+        return Anchored(
             t=t, pix=pix, dirs_W=dirs_W, cells=cells, coarse=coarse, az=az, el=el,
             bounds=searchsorted_left(t, edges), b_first=b_first, b_last=b_last, t0_us=t0_us,
             t1_us=t1_us, t_ref=t_ref, rate=rate, sub_us=int(sub_us),
@@ -301,7 +303,7 @@ class SceneMemory:
         tr0 = np.clip((np.einsum("ij,nij->n", R[0], R) - 1) / 2, -1.0, 1.0)
         return rate, float(np.arccos(tr0).max())
 
-    def _explain(self, w: _Anchored, hot: np.ndarray):
+    def _explain(self, w: Anchored, hot: np.ndarray):
         """Prior persistence (n,) float32, its trust (n,) bool, and whether the memory (as of
         the windows before this one) explains each event as background (n,) bool."""
         pc = self.cfg.persistence
@@ -311,7 +313,7 @@ class SceneMemory:
             pc.min_observed_bins,
         )  # fmt: skip
 
-    def _propose(self, w: _Anchored, poses: PoseTrack, prop, p_prior, known):
+    def _propose(self, w: Anchored, poses: PoseTrack, prop, p_prior, known):
         """Candidates from the ``prop`` events on the motion-compensated image at the
         window's reference attitude, and the (n,) bool mask of their events."""
         cam, cfg = self.camera, self.cfg.proposal
@@ -337,7 +339,7 @@ class SceneMemory:
             )  # fmt: skip
         return candidates, in_cand
 
-    def _protect_candidates(self, w: _Anchored, in_cand: np.ndarray) -> None:
+    def _protect_candidates(self, w: Anchored, in_cand: np.ndarray) -> None:
         """Protect the cells of this window's candidates for ``protect_hold_us``, once per
         cell (a cell protected before keeps its protection, or its release)."""
         if not in_cand.any():
