@@ -12,7 +12,7 @@ terminated or truncated window ends the repeat early.
 
 A policy trained behind this wrapper is deployed on the plain env by holding its action for
 ``repeat`` windows between decisions (``agents.policies.SB3Policy`` does so when the run's
-``config.yaml`` records ``action_repeat``), which sees exactly the observations it was
+``run.yaml`` config records ``action_repeat``), which sees exactly the observations it was
 trained on.
 """
 
