@@ -203,6 +203,14 @@ class ScanEnv(gym.Env):
       a decision exactly at a threshold could flip, so reruns of v0 results may differ in
       rare windows.
 
+    * v0, same results (issue 15, structure): the env config's detector keys became
+      dotted overrides of the pipeline file (``detector.threshold`` ->
+      ``detector.overrides: {pipeline.threshold: 1.2}``, ``freq_tol`` and ``cell_deg``
+      are the pipeline's own ``pipeline.tracker.freq_tol`` and ``sage.grid.cell_deg``,
+      and v0's per-window scoring is ``pipeline.integration.windows: 1``); configs ship
+      in ``er_env/configs``. Rollouts hash identical before and after
+      (``bench/result_hashes.py``), so the id keeps its version.
+
     Version rule: any change that can alter an episode for a given seed and action
     sequence (scenario, task, reward weights, observation content or scaling, detector
     defaults, simulator physics) bumps ``-vN`` of every affected id; pure speed-ups that are
