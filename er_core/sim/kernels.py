@@ -18,6 +18,15 @@ import math
 import numba
 import numpy as np
 
+from er_core.sim.readout import (
+    BYPASS_BIT,
+    T_SHIFT,
+    counting_sort,
+    pack,
+    pack_one,
+    refractory_pack_kernel,
+)
+
 _U16 = 1.0 / 65536.0
 _U8 = 1.0 / 256.0
 # uint64 constants: numba promotes uint64 (op) int64 to float64, so keep the bit arithmetic
@@ -31,12 +40,6 @@ _S16 = np.uint64(16)
 _S32 = np.uint64(32)
 _S40 = np.uint64(40)
 _S48 = np.uint64(48)
-_M12 = np.uint64(0xFFF)
-_ONE = np.uint64(1)
-_ST = np.uint64(25)  # packed event: time bits start here
-_BYPASS = np.uint64(1 << 24)  # packed event flag: skip the dead-time filter
-_SY = np.uint64(12)
-_SX = np.uint64(1)
 
 
 def accept_table(contrast: np.ndarray, c_lo: float) -> np.ndarray:
@@ -107,7 +110,7 @@ def edge_events_kernel(
             if a >= acc[int(yi), int(xi)]:
                 continue
             t = np.uint64(math.floor(t_a[j] + (s if tau < 0 else tau) * dt[j]))
-            out[m] = (t << _ST) | (np.uint64(yi) << _SY) | (np.uint64(xi) << _SX) | pol[j]
+            out[m] = pack_one(t, xi, yi, pol[j])
             kept[j] += 1
             m += 1
     return m
@@ -319,7 +322,7 @@ def silhouette_kernel(
             if acc_bits >= acc[int(yi), int(xi)]:
                 continue
             t = np.uint64(math.floor(t_a + s * dt))
-            out[m] = (t << _ST) | (np.uint64(yi) << _SY) | (np.uint64(xi) << _SX) | pol[j]
+            out[m] = pack_one(t, xi, yi, pol[j])
             kept[j] += 1
             m += 1
     return m
@@ -421,7 +424,7 @@ def pulse_kernel(
                 continue
             p = np.uint64(1) if (frac >= 0.5) == (first_off[j] == 1) else np.uint64(0)
             tt = np.uint64(math.floor(t) - t0_us)
-            out[m] = (tt << _ST) | (np.uint64(yi) << _SY) | (np.uint64(xi) << _SX) | p
+            out[m] = pack_one(tt, xi, yi, p)
             per_obj[o] += 1
             m += 1
     return m
@@ -509,8 +512,8 @@ def noise_kernel(
         pix = pool[start[src] + np.int64(((b2 & _M32) * np.uint64(size[src])) >> _S32)]
         t = ((b2 >> _S32) * w) >> _S32
         on = np.uint64(1) if np.int64((b1 >> _S32) & _M11) < on_thr[src] else np.uint64(0)
-        flag = _BYPASS if src < n_bypass else np.uint64(0)
-        out[i] = (t << _ST) | flag | np.uint64(pix) | on
+        flag = BYPASS_BIT if src < n_bypass else np.uint64(0)
+        out[i] = (t << T_SHIFT) | flag | np.uint64(pix) | on
 
 
 def noise_reference(raw, prob, alias, start, size, on_thr, n_bypass, pool, window_us):
@@ -525,105 +528,8 @@ def noise_reference(raw, prob, alias, start, size, on_thr, n_bypass, pool, windo
     pix = pool[idx.astype(np.intp)].astype(np.uint64)
     t = ((b2 >> s32) * np.uint64(window_us)) >> s32
     on = (((b1 >> s32) & np.uint64(0x7FF)).astype(np.int64) < on_thr[src]).astype(np.uint64)
-    flag = np.where(src < n_bypass, _BYPASS, np.uint64(0))
-    return (t << _ST) | flag | pix | on
-
-
-def pack(t_rel, x, y, p, bypass=0) -> np.ndarray:
-    """Pack events into uint64 keys: ``t_rel << 25 | bypass << 24 | y << 12 | x << 1 | p``.
-
-    One word per event makes the sort a single scatter and keeps the order canonical
-    (time first). Needs ``x < 2048``, ``y < 4096`` and ``0 <= t_rel < 2**39`` [us]. The
-    bypass bit (set for background activity only) skips the dead-time filter.
-    """
-    t = np.asarray(t_rel).astype(np.uint64)
-    return (
-        (t << _ST)
-        | (np.asarray(y).astype(np.uint64) << _SY)
-        | (np.asarray(x).astype(np.uint64) << _SX)
-        | np.asarray(p).astype(np.uint64)
-        | (np.asarray(bypass).astype(np.uint64) << np.uint64(24))
-    )
-
-
-def unpack(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(t_rel int64, x uint16, y uint16, p uint8) of packed keys (the bypass bit dropped)."""
-    k = np.asarray(keys, np.uint64)
-    return (
-        (k >> _ST).astype(np.int64),
-        ((k >> _SX) & np.uint64(0x7FF)).astype(np.uint16),
-        ((k >> _SY) & np.uint64(0xFFF)).astype(np.uint16),
-        (k & np.uint64(1)).astype(np.uint8),
-    )
-
-
-@numba.njit(cache=True, nogil=True)
-def counting_sort(keys: np.ndarray, window_us: int, first: np.ndarray) -> np.ndarray:
-    """Packed events stably sorted by time (counting sort on integer microseconds).
-
-    ``first`` is an int32 scratch array of at least ``window_us + 1`` entries (reused
-    across windows: a fresh 400 kB allocation per window costs page faults).
-    """
-    n = keys.shape[0]
-    first[: window_us + 1] = 0
-    for i in range(n):
-        first[np.int64(keys[i] >> _ST) + 1] += 1
-    for k in range(window_us):
-        first[k + 1] += first[k]
-    out = np.empty(n, np.uint64)
-    for i in range(n):
-        k = np.int64(keys[i] >> _ST)
-        out[first[k]] = keys[i]
-        first[k] += 1
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def refractory_pack_kernel(
-    keys: np.ndarray,  # (n,) uint64 packed events, time-sorted
-    t0_us: int,
-    refractory_us: int,
-    width: int,
-    last_t: np.ndarray,  # (H * W,) int64 time of each pixel's last event [us], updated
-    out_t: np.ndarray,
-    out_x: np.ndarray,
-    out_y: np.ndarray,
-    out_p: np.ndarray,
-) -> int:
-    """Drop events inside a pixel's dead time, in time order; unpack the kept ones.
-
-    Events with the bypass bit pass untouched and do not reset the pixel's dead time.
-    """
-    m = 0
-    for j in range(keys.shape[0]):
-        key = keys[j]
-        t = np.int64(key >> _ST) + t0_us
-        x = np.int64((key >> _SX) & _M11)
-        y = np.int64((key >> _SY) & _M12)
-        if not key & _BYPASS:
-            pix = y * width + x
-            if t - last_t[pix] < refractory_us:
-                continue
-            last_t[pix] = t
-        out_t[m] = t
-        out_x[m] = x
-        out_y[m] = y
-        out_p[m] = key & _ONE
-        m += 1
-    return m
-
-
-def refractory_reference(t_us, x, y, width, refractory_us, last_t):
-    """Python reference of the dead-time filter on time-sorted events: keep mask."""
-    keep = np.zeros(t_us.size, bool)
-    last = {}
-    for i in range(t_us.size):
-        pix = int(y[i]) * width + int(x[i])
-        prev = last.get(pix, int(last_t[pix]))
-        if int(t_us[i]) - prev >= refractory_us:
-            keep[i] = True
-            last[pix] = int(t_us[i])
-    return keep
+    flag = np.where(src < n_bypass, BYPASS_BIT, np.uint64(0))
+    return (t << T_SHIFT) | flag | pix | on
 
 
 def warm_up() -> None:

@@ -26,7 +26,8 @@ import numpy as np
 
 from er_core.camera import CameraModel
 from er_core.sim.config import SensorConfig
-from er_core.sim.kernels import accept_table, alias_table, noise_kernel, pack
+from er_core.sim.kernels import accept_table, alias_table, noise_kernel
+from er_core.sim.readout import pack
 
 N_BA_CLASSES = 16
 _NEVER_US = -(2**62)

@@ -82,14 +82,13 @@ from er_core.sim.generator import DroneGenerator
 from er_core.sim.gimbal import GimbalModel
 from er_core.sim.kernels import (
     TRIANGLE,
-    counting_sort,
     edge_events_kernel,
     edge_jobs,
     pulse_kernel,
-    refractory_pack_kernel,
     silhouette_kernel,
 )
 from er_core.sim.movers import DISTRACTORS, Drone, Insect, Trains, WorldObject, pulse_passes
+from er_core.sim.readout import counting_sort, refractory_pack_kernel
 from er_core.sim.scene import Scene, Segments
 from er_core.sim.sensor import SensorModel, lighting, rate_limit
 from er_core.sim.types import Truth, WindowRecord, WorldStep
@@ -156,7 +155,7 @@ def silhouette_jobs(
 
 
 class _Buffer:
-    """Growable buffer of one window's unsorted packed events (``kernels.pack``)."""
+    """Growable buffer of one window's unsorted packed events (``readout.pack``)."""
 
     def __init__(self, n: int) -> None:
         self.keys = np.empty(n, np.uint64)

@@ -14,23 +14,25 @@ from er_core.sim import SyntheticWorld, load_scenario
 from er_core.sim.config import SCENARIO_DIR, GimbalConfig
 from er_core.sim.gimbal import GimbalModel, track_axis
 from er_core.sim.kernels import (
-    counting_sort,
     edge_events_kernel,
     edge_events_reference,
     edge_jobs,
     edge_jobs_reference,
     noise_kernel,
     noise_reference,
-    pack,
     pulse_kernel,
     pulse_reference,
-    refractory_pack_kernel,
-    refractory_reference,
     silhouette_kernel,
     silhouette_reference,
-    unpack,
 )
 from er_core.sim.movers import pulse_passes
+from er_core.sim.readout import (
+    counting_sort,
+    pack,
+    refractory_pack_kernel,
+    refractory_reference,
+    unpack,
+)
 from er_core.sim.scan import make_scan
 from er_core.sim.sensor import rate_limit
 
