@@ -18,14 +18,8 @@ import math
 import numba
 import numpy as np
 
-from er_core.sim.readout import (
-    BYPASS_BIT,
-    T_SHIFT,
-    counting_sort,
-    pack,
-    pack_one,
-    refractory_pack_kernel,
-)
+from er_core.sim.readout import counting_sort, pack, pack_one, refractory_pack_kernel
+from er_core.sim.sensor import noise_kernel
 
 _U16 = 1.0 / 65536.0
 _U8 = 1.0 / 256.0
@@ -33,22 +27,10 @@ _U8 = 1.0 / 256.0
 # in uint64 throughout
 _M16 = np.uint64(0xFFFF)
 _M8 = np.uint64(0xFF)
-_M11 = np.uint64(0x7FF)
-_M32 = np.uint64(0xFFFFFFFF)
-_S11 = np.uint64(11)
 _S16 = np.uint64(16)
 _S32 = np.uint64(32)
 _S40 = np.uint64(40)
 _S48 = np.uint64(48)
-
-
-def accept_table(contrast: np.ndarray, c_lo: float) -> np.ndarray:
-    """(H, W) uint32 acceptance thresholds for thinning events drawn at threshold ``c_lo``.
-
-    An event drawn at the rate of the lowest threshold ``c_lo`` is kept at a pixel of
-    threshold ``C_p >= c_lo`` with probability ``c_lo / C_p`` (a 16-bit uniform ``< table``).
-    """
-    return np.minimum(np.floor(65536.0 * c_lo / contrast), 65536).astype(np.uint32)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -463,73 +445,6 @@ def pulse_reference(
     tt = np.floor(t[keep]).astype(np.int64) - t0_us
     kept = np.bincount(o[keep], minlength=centre.shape[0])
     return pack(tt, xi[keep], yi[keep], p[keep]), kept
-
-
-def alias_table(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Walker alias table for O(1), branch-light sampling of ``k`` weighted sources.
-
-    Returns ``(prob, alias)``: pick column ``i`` uniformly, keep it if a uniform is below
-    ``prob[i]``, else take ``alias[i]``.
-    """
-    w = np.asarray(weights, np.float64)
-    k = w.size
-    scaled = w * k / w.sum()
-    prob = np.ones(k)
-    alias = np.arange(k, dtype=np.int64)
-    small = [i for i in range(k) if scaled[i] < 1.0]
-    large = [i for i in range(k) if scaled[i] >= 1.0]
-    while small and large:
-        s_, l_ = small.pop(), large.pop()
-        prob[s_] = scaled[s_]
-        alias[s_] = l_
-        scaled[l_] -= 1.0 - scaled[s_]
-        (small if scaled[l_] < 1.0 else large).append(l_)
-    return prob, alias
-
-
-@numba.njit(cache=True, nogil=True)
-def noise_kernel(
-    raw: np.ndarray,  # (n, 2) uint64 random bits
-    prob: np.ndarray,  # (k,) float64 alias-table keep probabilities
-    alias: np.ndarray,  # (k,) int64 alias-table alternatives
-    start: np.ndarray,  # (k,) int64 first index of each source in ``pool``
-    size: np.ndarray,  # (k,) int64 pixels per source
-    on_thr: np.ndarray,  # (k,) int64 ON if 11 random bits < this
-    n_bypass: int,  # sources below this index skip the dead-time filter
-    pool: np.ndarray,  # (P,) uint32 packed pixel keys (y, x bits of :func:`pack`)
-    window_us: int,
-    out: np.ndarray,  # (n,) uint64 packed events
-) -> None:
-    """Background activity and hot pixels: source by rate (alias method), pixel, time, p."""
-    k = np.uint64(prob.shape[0])
-    w = np.uint64(window_us)
-    for i in range(raw.shape[0]):
-        b1 = raw[i, 0]
-        b2 = raw[i, 1]
-        col = np.int64(((b1 & _M32) * k) >> _S32)
-        u = (b1 >> _S32 >> _S11) * (1.0 / 2097152.0)
-        src = col if u < prob[col] else alias[col]
-        pix = pool[start[src] + np.int64(((b2 & _M32) * np.uint64(size[src])) >> _S32)]
-        t = ((b2 >> _S32) * w) >> _S32
-        on = np.uint64(1) if np.int64((b1 >> _S32) & _M11) < on_thr[src] else np.uint64(0)
-        flag = BYPASS_BIT if src < n_bypass else np.uint64(0)
-        out[i] = (t << T_SHIFT) | flag | np.uint64(pix) | on
-
-
-def noise_reference(raw, prob, alias, start, size, on_thr, n_bypass, pool, window_us):
-    """Numpy reference of :func:`noise_kernel`: returns the packed events."""
-    b1, b2 = raw[:, 0].astype(np.uint64), raw[:, 1].astype(np.uint64)
-    m32, s32 = np.uint64(0xFFFFFFFF), np.uint64(32)
-    col = (((b1 & m32) * np.uint64(prob.size)) >> s32).astype(np.intp)
-    u = ((b1 >> s32) >> np.uint64(11)).astype(np.float64) * (1.0 / 2097152.0)
-    src = np.where(u < prob[col], col, alias[col])
-    low = b2 & m32
-    idx = start[src].astype(np.uint64) + ((low * size[src].astype(np.uint64)) >> s32)
-    pix = pool[idx.astype(np.intp)].astype(np.uint64)
-    t = ((b2 >> s32) * np.uint64(window_us)) >> s32
-    on = (((b1 >> s32) & np.uint64(0x7FF)).astype(np.int64) < on_thr[src]).astype(np.uint64)
-    flag = np.where(src < n_bypass, BYPASS_BIT, np.uint64(0))
-    return (t << T_SHIFT) | flag | pix | on
 
 
 def warm_up() -> None:

@@ -18,8 +18,6 @@ from er_core.sim.kernels import (
     edge_events_reference,
     edge_jobs,
     edge_jobs_reference,
-    noise_kernel,
-    noise_reference,
     pulse_kernel,
     pulse_reference,
     silhouette_kernel,
@@ -34,7 +32,7 @@ from er_core.sim.readout import (
     unpack,
 )
 from er_core.sim.scan import make_scan
-from er_core.sim.sensor import rate_limit
+from er_core.sim.sensor import noise_kernel, noise_reference, rate_limit
 
 
 # ----------------------------------------------------------------------------- kernels
