@@ -3,9 +3,9 @@ insects near the lens).
 
 Each object reports, per window, its silhouette (an ellipse: centre track and semi-axes in
 pixels, log contrast) and its periodic pulse trains (propeller blade passes, wing beats,
-kite flutter). The world turns silhouettes into moving-edge events with the same kernel as
-the site's edges (events ~ swept area x |dL| / C, so a still object against a still camera
-emits none) and pulse trains into events directly.
+kite flutter). The world turns silhouettes into moving-edge events like the site's edges
+(:mod:`er_core.sim.edges`: events ~ swept area x |dL| / C, so a still object against a
+still camera emits none) and pulse trains into events directly.
 
 Propeller model (per rotor, per blade pass): a dark blade of area ``A_b = BLADE_AREA_FRAC *
 d_prop^2`` crosses the rotor disk; with optical blur the per-pixel change is small, and with

@@ -26,12 +26,12 @@ order, so reordering them changes every seeded result):
 2. **scene edges** (``_scene_events``, only the clouds in a dwell): per piece and edge (the
    site's segments, the sky gradient, cloud outlines) the expected count is ``swept area
    [px^2] x |dL| / C_lo`` and a Poisson count is drawn; then positions and times are
-   sampled over the swept parallelogram (``kernels.edge_events_kernel``), thinned by the
+   sampled over the swept parallelogram (``edges.edge_events_kernel``), thinned by the
    per-pixel thresholds;
 3. **object views** (``_spawn_insects``, ``_object_views``): every object's image track,
    apparent size and contrast, and its pulse trains (propellers, wing beats, flutter);
 4. **object events** (``_object_events``): the outlines (ellipses,
-   ``kernels.silhouette_kernel``), then the pulse trains (``movers.pulse_passes`` then
+   ``edges.silhouette_kernel``), then the pulse trains (``movers.pulse_passes`` then
    ``kernels.pulse_kernel``);
 5. **noise** (``_noise_events``): background activity and hot pixels;
 6. **emission** (``_emit``): one sort of the packed events (a counting sort on integer
@@ -78,15 +78,17 @@ from er_core.events import EVENTS_DTYPE
 from er_core.io.labels import LABELS_DTYPE
 from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC, ray_of_bearing
 from er_core.sim.config import CameraSection, ScenarioConfig, TargetConfig, load_scenario
-from er_core.sim.generator import DroneGenerator
-from er_core.sim.gimbal import GimbalModel
-from er_core.sim.kernels import (
+from er_core.sim.edges import (
     TRIANGLE,
     edge_events_kernel,
     edge_jobs,
-    pulse_kernel,
+    silhouette_jobs,
     silhouette_kernel,
+    swept_outline,
 )
+from er_core.sim.generator import DroneGenerator
+from er_core.sim.gimbal import GimbalModel
+from er_core.sim.kernels import pulse_kernel
 from er_core.sim.movers import DISTRACTORS, Drone, Insect, Trains, WorldObject, pulse_passes
 from er_core.sim.readout import counting_sort, refractory_pack_kernel
 from er_core.sim.scene import Scene, Segments
@@ -110,48 +112,6 @@ def gimbal_quat_xyzw(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
     cy, sy = np.cos(0.5 * yaw_rad), np.sin(0.5 * yaw_rad)
     cp, sp = np.cos(0.5 * pitch_rad), np.sin(0.5 * pitch_rad)
     return np.stack([cy * sp, sy * cp, -sy * sp, cy * cp], axis=-1)
-
-
-def swept_outline(
-    centre_px: np.ndarray, axes_px: np.ndarray, dL: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Motion and swept contrast of translating ellipses.
-
-    An ellipse of semi-axes (a, b) translating by d sweeps ``|d| W`` pixels on each half of
-    its outline (``W = 2 sqrt(a^2 e_y^2 + b^2 e_x^2)`` its width across the motion
-    ``e = d / |d|``).
-
-    Args:
-        centre_px: (m, K + 1, 2) centres at the sub-step boundaries [px].
-        axes_px: (m, 2) semi-axes [px].
-        dL: (m,) log contrast [log_e].
-
-    Returns:
-        d: (m, K, 2) motion per sub-step [px]; swept: (m, K) ``|d| W dL`` [px^2 log_e].
-    """
-    d = np.diff(centre_px, axis=1)  # (m, K, 2)
-    dist = np.sqrt((d * d).sum(-1))
-    a, b = axes_px[:, 0:1], axes_px[:, 1:2]  # (m, 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ex, ey = d[..., 0] / dist, d[..., 1] / dist
-        width = 2 * np.sqrt(a * a * ey * ey + b * b * ex * ex)
-    return d, np.where(dist > 0, dist * width, 0.0) * dL[:, None]  # (m, K)
-
-
-def silhouette_jobs(
-    centre_px: np.ndarray, d: np.ndarray, axes_px: np.ndarray, t_rel_us: np.ndarray
-) -> np.ndarray:
-    """(m * K * 2, 8) ``kernels.silhouette_kernel`` jobs: per object, sub-step and outline
-    half: start centre (2), motion (2), semi-axes (2), start time and length [us]."""
-    m_, K = d.shape[:2]
-    job = np.empty((m_, K, 2, 8))
-    job[..., 0:2] = centre_px[:, :-1, None, :]
-    job[..., 2:4] = d[:, :, None, :]
-    job[..., 4] = axes_px[:, 0:1][:, :, None]
-    job[..., 5] = axes_px[:, 1:2][:, :, None]
-    job[..., 6] = t_rel_us[None, :-1, None]
-    job[..., 7] = np.diff(t_rel_us)[None, :, None]
-    return job.reshape(-1, 8)
 
 
 class _Buffer:
@@ -635,8 +595,9 @@ class SyntheticWorld:
     def _silhouettes(self, centre, axes, dL, dark, front, t_rel, buf: _Buffer) -> np.ndarray:
         """Moving-outline events of every object; returns events kept per object.
 
-        Expected events per half outline ``|d| W dL / C_lo`` (:func:`swept_outline`),
-        leading half darkening for a dark object (OFF), trailing half brightening (ON).
+        Expected events per half outline ``|d| W dL / C_lo``
+        (:func:`~er_core.sim.edges.swept_outline`), leading half darkening for a dark object
+        (OFF), trailing half brightening (ON).
         """
         sil = np.zeros(centre.shape[0], np.int64)
         draw = np.flatnonzero((dL > 0) & front)

@@ -12,17 +12,16 @@ from er_core.config import ConfigError
 from er_core.events import EVENTS_DTYPE, make_events
 from er_core.sim import SyntheticWorld, load_scenario
 from er_core.sim.config import SCENARIO_DIR, GimbalConfig
-from er_core.sim.gimbal import GimbalModel, track_axis
-from er_core.sim.kernels import (
+from er_core.sim.edges import (
     edge_events_kernel,
     edge_events_reference,
     edge_jobs,
     edge_jobs_reference,
-    pulse_kernel,
-    pulse_reference,
     silhouette_kernel,
     silhouette_reference,
 )
+from er_core.sim.gimbal import GimbalModel, track_axis
+from er_core.sim.kernels import pulse_kernel, pulse_reference
 from er_core.sim.movers import pulse_passes
 from er_core.sim.readout import (
     counting_sort,
