@@ -5,7 +5,7 @@ Each object reports, per window, its silhouette (an ellipse: centre track and se
 pixels, log contrast) and its periodic pulse trains (propeller blade passes, wing beats,
 kite flutter). The world turns silhouettes into moving-edge events like the site's edges
 (:mod:`er_core.sim.edges`: events ~ swept area x |dL| / C, so a still object against a
-still camera emits none) and pulse trains into events directly.
+still camera emits none) and pulse trains into events directly (:mod:`er_core.sim.pulses`).
 
 Propeller model (per rotor, per blade pass): a dark blade of area ``A_b = BLADE_AREA_FRAC *
 d_prop^2`` crosses the rotor disk; with optical blur the per-pixel change is small, and with
@@ -356,40 +356,3 @@ class Insect(WorldObject):
 
 DISTRACTORS: dict[str, type[WorldObject]] = {"bird": Bird, "kite": Kite, "aircraft": Aircraft}
 """Distractor registry keyed by ``DistractorConfig.kind``."""
-
-
-def pulse_passes(
-    trains: list[tuple[int, Trains]], t1_us: int, rng: np.random.Generator
-) -> tuple[np.ndarray, ...]:
-    """Pulses of all trains up to ``t1_us`` (vectorised over trains); advances every train's
-    ``next_us`` in place. Missing pulses are dropped, counts drawn (Poisson).
-
-    Returns:
-        t_pass (P,) [us], counts (P,), train index (P,), per-train parameters (R, 6)
-        (spread_us, offset dx, dy, semi-axes a, b [px], ring), first_off (R,) uint8,
-        owner (R,) object index.
-    """
-    sizes = [tr.period_us.size for _, tr in trains]
-    owner = np.repeat([o for o, _ in trains], sizes)
-    nxt = np.concatenate([tr.next_us for _, tr in trains])
-    per = np.concatenate([tr.period_us for _, tr in trains])
-    par = np.empty((nxt.size, 6))
-    par[:, 0] = np.concatenate([tr.spread_us for _, tr in trains])
-    par[:, 1:3] = np.concatenate([tr.offset_px for _, tr in trains])
-    par[:, 3:5] = np.concatenate([tr.axes_px for _, tr in trains])
-    par[:, 5] = np.repeat([float(tr.ring) for _, tr in trains], sizes)
-    first_off = np.repeat([tr.first_off for _, tr in trains], sizes).astype(np.uint8)
-    mean = np.concatenate([tr.mean_count for _, tr in trains])
-    p_miss = np.concatenate([tr.p_miss for _, tr in trains])
-    n_pass = np.maximum(0, np.ceil((t1_us - nxt) / per)).astype(np.int64)
-    new_next = nxt + n_pass * per
-    pos = 0
-    for (_, tr), k in zip(trains, sizes, strict=True):
-        tr.next_us[:] = new_next[pos : pos + k]
-        pos += k
-    tid = np.repeat(np.arange(nxt.size), n_pass)
-    k = np.arange(tid.size) - np.repeat(np.cumsum(n_pass) - n_pass, n_pass)
-    t_pass = nxt[tid] + k * per[tid]
-    keep = rng.random(tid.size) >= p_miss[tid]
-    counts = np.where(keep, rng.poisson(mean[tid]), 0).astype(np.int64)
-    return t_pass, counts, tid, par, first_off, owner

@@ -31,8 +31,8 @@ order, so reordering them changes every seeded result):
 3. **object views** (``_spawn_insects``, ``_object_views``): every object's image track,
    apparent size and contrast, and its pulse trains (propellers, wing beats, flutter);
 4. **object events** (``_object_events``): the outlines (ellipses,
-   ``edges.silhouette_kernel``), then the pulse trains (``movers.pulse_passes`` then
-   ``kernels.pulse_kernel``);
+   ``edges.silhouette_kernel``), then the pulse trains (``pulses.pulse_passes`` then
+   ``pulses.pulse_kernel``);
 5. **noise** (``_noise_events``): background activity and hot pixels;
 6. **emission** (``_emit``): one sort of the packed events (a counting sort on integer
    microseconds above ~W/8 events, ``np.sort`` below; ties in a deterministic order), the
@@ -88,8 +88,8 @@ from er_core.sim.edges import (
 )
 from er_core.sim.generator import DroneGenerator
 from er_core.sim.gimbal import GimbalModel
-from er_core.sim.kernels import pulse_kernel
-from er_core.sim.movers import DISTRACTORS, Drone, Insect, Trains, WorldObject, pulse_passes
+from er_core.sim.movers import DISTRACTORS, Drone, Insect, Trains, WorldObject
+from er_core.sim.pulses import pulse_kernel, pulse_passes
 from er_core.sim.readout import counting_sort, refractory_pack_kernel
 from er_core.sim.scene import Scene, Segments
 from er_core.sim.sensor import SensorModel, lighting, rate_limit

@@ -21,8 +21,7 @@ from er_core.sim.edges import (
     silhouette_reference,
 )
 from er_core.sim.gimbal import GimbalModel, track_axis
-from er_core.sim.kernels import pulse_kernel, pulse_reference
-from er_core.sim.movers import pulse_passes
+from er_core.sim.pulses import pulse_kernel, pulse_passes, pulse_reference
 from er_core.sim.readout import (
     counting_sort,
     pack,
