@@ -19,8 +19,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from er_core.sim import SyntheticWorld, load_scenario
-from er_core.sim.kernels import warm_up
+from er_core.sim import SyntheticWorld, load_scenario, warm_up
 from er_core.sim.scan import make_scan
 
 
