@@ -81,7 +81,7 @@ def main() -> None:
     u = env.unwrapped
     world = u.backend.world
     strides: dict[int, int] = {}
-    auto = world._substeps
+    auto = world.substeps
 
     def substeps(true, min_stride):
         idx = auto(true, min_stride)
@@ -92,7 +92,7 @@ def main() -> None:
         strides[step] = strides.get(step, 0) + 1
         return idx
 
-    world._substeps = substeps
+    world.substeps = substeps
     env.action_space.seed(args.seed)
     env.reset(seed=args.seed)
     window_us = u.cfg.window_us

@@ -22,7 +22,8 @@ order, so reordering them changes every seeded result):
    the true joint angles at the feedback instants drive the events, the noisy feedback
    becomes the returned pose track. If the camera moved, the window is cut into the
    coarsest power-of-two pieces (down to ``substep_us``) over which the motion is linear
-   within a quarter pixel and turns by at most 1 deg; in a dwell it is one piece;
+   within a quarter pixel and turns by at most 1 deg (``SyntheticWorld.substeps``); in a
+   dwell it is one piece;
 2. **scene edges** (``_scene_events``, only the clouds in a dwell): per piece and edge (the
    site's segments, the sky gradient, cloud outlines) the expected count is ``swept area
    [px^2] x |dL| / C_lo`` and a Poisson count is drawn; then positions and times are
@@ -114,6 +115,31 @@ def gimbal_quat_xyzw(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
     return np.stack([cy * sp, sy * cp, -sy * sp, cy * cp], axis=-1)
 
 
+def linear_substeps(true_rad: np.ndarray, min_stride: int, tol_rad: float) -> np.ndarray:
+    """Sub-step boundaries of a moving window (indices into its feedback instants): the
+    coarsest power-of-two split over which the true angles deviate from linear by <=
+    ``tol_rad`` and turn by <= ``_MAX_SUBSTEP_RAD`` (keeps the perspective error of linear
+    image motion small), in pieces of at least ``min_stride`` feedback samples.
+
+    Args:
+        true_rad: (n + 1, 2) true yaw, pitch at the feedback instants [rad].
+        min_stride: the finest piece [feedback samples].
+        tol_rad: the largest deviation from linear motion [rad].
+    """
+    n = true_rad.shape[0] - 1
+    stride = n
+    grid = np.arange(n + 1)
+    while stride > max(1, min_stride):
+        idx = np.unique(np.r_[np.arange(0, n + 1, stride), n])
+        a = true_rad[idx]
+        if np.abs(np.diff(a, axis=0)).max() <= _MAX_SUBSTEP_RAD:
+            err = max(np.abs(np.interp(grid, idx, a[:, i]) - true_rad[:, i]).max() for i in (0, 1))
+            if err <= tol_rad:
+                return idx
+        stride //= 2
+    return np.unique(np.r_[np.arange(0, n + 1, max(1, min_stride)), n])
+
+
 class _Buffer:
     """Growable buffer of one window's unsorted packed events (``readout.pack``)."""
 
@@ -188,6 +214,11 @@ class SyntheticWorld:
         seed: the first episode's seed (see :meth:`reset`).
         generator: draws the random targets of every episode (default: from
             ``scenario.random_targets``).
+
+    Attributes:
+        substeps: ``substeps(true_rad, min_stride) -> idx``, the linear sub-steps of a moving
+            window (:func:`linear_substeps` within a quarter pixel); assign another to force
+            a split (``bench/clutter_spectrum.py``). Kept across :meth:`reset`.
     """
 
     def __init__(
@@ -209,6 +240,7 @@ class SyntheticWorld:
         self.light = lighting(self.cfg.lighting)
         self.sensor = SensorModel(self.cfg.sensor, self.camera, self.light)
         self.scene = Scene(self.cfg.scene, self.light.contrast_scale)
+        self.substeps = partial(linear_substeps, tol_rad=0.25 * self.camera.ifov_rad)
         self._root = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self._hfov, self._vfov = self.camera.hfov_rad, self.camera.vfov_rad
         K = self.camera.K
@@ -353,32 +385,13 @@ class SyntheticWorld:
         t_fb = t0 + period * np.arange(n_fb + 1, dtype=np.int64)
         moving = bool(np.abs(true - true[0]).max() > 1e-10)
         stride = self.cfg.substep_us // period
-        idx = self._substeps(true, stride) if moving else np.array([0, n_fb])
+        idx = self.substeps(true, stride) if moving else np.array([0, n_fb])
         t_sub = t_fb[idx]
         ang = true[idx]
         R_WC = gimbal_R_WC(ang[:, 0], ang[:, 1])  # (K+1, 3, 3)
         return GimbalMotion(
             t0, t0 + window_us, t_fb, true, fb, moving, t_sub, t_sub - t0, ang, R_WC
         )
-
-    def _substeps(self, true: np.ndarray, min_stride: int) -> np.ndarray:
-        """Sub-step boundaries (indices into the feedback instants): the coarsest power-of-two
-        split over which the true angles deviate from linear by <= a quarter pixel and turn
-        by <= ``_MAX_SUBSTEP_RAD`` (keeps the perspective error of linear image motion small).
-        """
-        n = true.shape[0] - 1
-        tol = 0.25 * self.camera.ifov_rad
-        stride = n
-        grid = np.arange(n + 1)
-        while stride > max(1, min_stride):
-            idx = np.unique(np.r_[np.arange(0, n + 1, stride), n])
-            a = true[idx]
-            if np.abs(np.diff(a, axis=0)).max() <= _MAX_SUBSTEP_RAD:
-                err = max(np.abs(np.interp(grid, idx, a[:, i]) - true[:, i]).max() for i in (0, 1))
-                if err <= tol:
-                    return idx
-            stride //= 2
-        return np.unique(np.r_[np.arange(0, n + 1, max(1, min_stride)), n])
 
     # ----------------------------------------------------------------- 2: scene edges
     def _scene_events(self, motion: GimbalMotion, buf: _Buffer) -> dict[str, int]:

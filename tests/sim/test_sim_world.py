@@ -14,7 +14,7 @@ from er_core.events import validate_events
 from er_core.pose import PoseTrack
 from er_core.sim import SyntheticWorld, load_scenario
 from er_core.sim.scan import make_scan
-from er_core.sim.world import gimbal_quat_xyzw
+from er_core.sim.world import gimbal_quat_xyzw, linear_substeps
 
 
 def run(world: SyntheticWorld, n: int, scan=None):
@@ -234,6 +234,35 @@ def test_pitching_sky_has_no_comb_at_the_sub_step_rate(timing, comb):
     assert len(spectra) > 300
     at_333 = np.median(np.array(spectra), axis=0)[33]  # 10 Hz bins
     assert (at_333 > 10.0) if comb else (at_333 < 1.5)
+
+
+def test_a_forced_substep_split_is_asked_for_only_while_the_camera_turns():
+    """``SyntheticWorld.substeps`` is public so that a diagnostic (bench/clutter_spectrum.py)
+    can force the linear sub-steps; the default is :func:`linear_substeps`."""
+    cfg = load_scenario("default")
+    cfg = replace(cfg, camera=replace(cfg.camera, binning=4))
+    auto, forced = SyntheticWorld(cfg, seed=0), SyntheticWorld(cfg, seed=0)
+    asked = []
+
+    def every_4_ms(true_rad, min_stride):
+        n = true_rad.shape[0] - 1
+        asked.append(n)
+        return np.unique(np.r_[np.arange(0, n + 1, 4), n])
+
+    forced.substeps = every_4_ms
+    forced.reset(seed=1)  # the hook outlives a reset
+    auto.reset(seed=1)
+    assert np.array_equal(auto.step().events, forced.step().events) and asked == []  # a dwell
+    for w in (auto, forced):
+        w.command(deg(10.0), deg(1.5), rate_rad_s=deg(60))
+    a, f = auto.step(), forced.step()
+    assert asked == [100] and a.record.moving
+    assert not np.array_equal(a.events, f.events)  # other pieces, other draws
+    true = a.record.true_angles_rad
+    idx = auto.substeps(true, 1)
+    assert idx.size > 2 and np.array_equal(
+        idx, linear_substeps(true, 1, 0.25 * auto.camera.ifov_rad)
+    )
 
 
 def test_step_returns_the_feedback_and_the_drones_at_the_window_midpoint():
