@@ -29,6 +29,16 @@ from er_core.sim.readout import pack, pack_one
 TRIANGLE = math.sqrt(6.0)  # half-width of a triangular kernel per Gaussian sigma
 
 
+@numba.njit(cache=True, inline="always")
+def _edge_word(bits):
+    """An edge event's random word (module docstring): along-edge position ``u`` and
+    across-sweep fraction ``s`` in (0, 1), triangular ``v`` in (-1, 1), 16 acceptance bits."""
+    u = ((bits & M16) + 0.5) * U16
+    s = (((bits >> S16) & M16) + 0.5) * U16
+    v = ((((bits >> S32) & M8) + ((bits >> S40) & M8)) + 1.0) * U8 - 1.0
+    return u, s, v, bits >> S48
+
+
 # ----------------------------------------------------------------------------- segments
 def edge_jobs_reference(P, front, dL, bright_img, blur_px, t_rel, width, height, c_lo_on,
                         c_lo_off, psf_sigma_px, margin_px=4.0):  # fmt: skip
@@ -184,10 +194,7 @@ def edge_events_kernel(
             if t_free[j]:
                 tau = ((raw[r] & M16) + 0.5) * U16
                 r += 1
-            u = ((bits & M16) + 0.5) * U16
-            s = (((bits >> S16) & M16) + 0.5) * U16
-            v = ((((bits >> S32) & M8) + ((bits >> S40) & M8)) + 1.0) * U8 - 1.0
-            a = bits >> S48
+            u, s, v, a = _edge_word(bits)
             off = blur[j] * v
             xa = x0a + u * (x1a - x0a)
             ya = y0a + u * (y1a - y0a)
@@ -323,10 +330,7 @@ def silhouette_kernel(
         for _ in range(n):
             bits = raw[r]
             r += 1
-            u = ((bits & M16) + 0.5) * U16
-            s = (((bits >> S16) & M16) + 0.5) * U16
-            v = ((((bits >> S32) & M8) + ((bits >> S40) & M8)) + 1.0) * U8 - 1.0
-            acc_bits = bits >> S48
+            u, s, v, acc_bits = _edge_word(bits)
             th = th0 + math.asin(2.0 * u - 1.0)
             c, sn = math.cos(th), math.sin(th)
             nx, ny = b * c, a * sn
