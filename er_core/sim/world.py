@@ -22,17 +22,18 @@ order, so reordering them changes every seeded result):
    the true joint angles at the feedback instants drive the events, the noisy feedback
    becomes the returned pose track. If the camera moved, the window is cut into the
    coarsest power-of-two pieces (down to ``substep_us``) over which the motion is linear
-   within a quarter pixel and turns by at most 1 deg; in a dwell it is one piece;
+   within a quarter pixel and turns by at most 1 deg (``SyntheticWorld.substeps``); in a
+   dwell it is one piece;
 2. **scene edges** (``_scene_events``, only the clouds in a dwell): per piece and edge (the
    site's segments, the sky gradient, cloud outlines) the expected count is ``swept area
    [px^2] x |dL| / C_lo`` and a Poisson count is drawn; then positions and times are
-   sampled over the swept parallelogram (``kernels.edge_events_kernel``), thinned by the
+   sampled over the swept parallelogram (``edges.edge_events_kernel``), thinned by the
    per-pixel thresholds;
 3. **object views** (``_spawn_insects``, ``_object_views``): every object's image track,
    apparent size and contrast, and its pulse trains (propellers, wing beats, flutter);
 4. **object events** (``_object_events``): the outlines (ellipses,
-   ``kernels.silhouette_kernel``), then the pulse trains (``movers.pulse_passes`` then
-   ``kernels.pulse_kernel``);
+   ``edges.silhouette_kernel``), then the pulse trains (``pulses.pulse_passes`` then
+   ``pulses.pulse_kernel``);
 5. **noise** (``_noise_events``): background activity and hot pixels;
 6. **emission** (``_emit``): one sort of the packed events (a counting sort on integer
    microseconds above ~W/8 events, ``np.sort`` below; ties in a deterministic order), the
@@ -78,18 +79,19 @@ from er_core.events import EVENTS_DTYPE
 from er_core.io.labels import LABELS_DTYPE
 from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC, ray_of_bearing
 from er_core.sim.config import CameraSection, ScenarioConfig, TargetConfig, load_scenario
-from er_core.sim.generator import DroneGenerator
-from er_core.sim.gimbal import GimbalModel
-from er_core.sim.kernels import (
+from er_core.sim.edges import (
     TRIANGLE,
-    counting_sort,
     edge_events_kernel,
     edge_jobs,
-    pulse_kernel,
-    refractory_pack_kernel,
+    silhouette_jobs,
     silhouette_kernel,
+    swept_outline,
 )
-from er_core.sim.movers import DISTRACTORS, Drone, Insect, Trains, WorldObject, pulse_passes
+from er_core.sim.generator import DroneGenerator
+from er_core.sim.gimbal import GimbalModel
+from er_core.sim.movers import DISTRACTORS, Drone, Insect, Trains, WorldObject
+from er_core.sim.pulses import pulse_kernel, pulse_passes
+from er_core.sim.readout import counting_sort, refractory_pack_kernel
 from er_core.sim.scene import Scene, Segments
 from er_core.sim.sensor import SensorModel, lighting, rate_limit
 from er_core.sim.types import Truth, WindowRecord, WorldStep
@@ -113,50 +115,33 @@ def gimbal_quat_xyzw(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
     return np.stack([cy * sp, sy * cp, -sy * sp, cy * cp], axis=-1)
 
 
-def swept_outline(
-    centre_px: np.ndarray, axes_px: np.ndarray, dL: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Motion and swept contrast of translating ellipses.
-
-    An ellipse of semi-axes (a, b) translating by d sweeps ``|d| W`` pixels on each half of
-    its outline (``W = 2 sqrt(a^2 e_y^2 + b^2 e_x^2)`` its width across the motion
-    ``e = d / |d|``).
+def linear_substeps(true_rad: np.ndarray, min_stride: int, tol_rad: float) -> np.ndarray:
+    """Sub-step boundaries of a moving window (indices into its feedback instants): the
+    coarsest power-of-two split over which the true angles deviate from linear by <=
+    ``tol_rad`` and turn by <= ``_MAX_SUBSTEP_RAD`` (keeps the perspective error of linear
+    image motion small), in pieces of at least ``min_stride`` feedback samples.
 
     Args:
-        centre_px: (m, K + 1, 2) centres at the sub-step boundaries [px].
-        axes_px: (m, 2) semi-axes [px].
-        dL: (m,) log contrast [log_e].
-
-    Returns:
-        d: (m, K, 2) motion per sub-step [px]; swept: (m, K) ``|d| W dL`` [px^2 log_e].
+        true_rad: (n + 1, 2) true yaw, pitch at the feedback instants [rad].
+        min_stride: the finest piece [feedback samples].
+        tol_rad: the largest deviation from linear motion [rad].
     """
-    d = np.diff(centre_px, axis=1)  # (m, K, 2)
-    dist = np.sqrt((d * d).sum(-1))
-    a, b = axes_px[:, 0:1], axes_px[:, 1:2]  # (m, 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ex, ey = d[..., 0] / dist, d[..., 1] / dist
-        width = 2 * np.sqrt(a * a * ey * ey + b * b * ex * ex)
-    return d, np.where(dist > 0, dist * width, 0.0) * dL[:, None]  # (m, K)
-
-
-def silhouette_jobs(
-    centre_px: np.ndarray, d: np.ndarray, axes_px: np.ndarray, t_rel_us: np.ndarray
-) -> np.ndarray:
-    """(m * K * 2, 8) ``kernels.silhouette_kernel`` jobs: per object, sub-step and outline
-    half: start centre (2), motion (2), semi-axes (2), start time and length [us]."""
-    m_, K = d.shape[:2]
-    job = np.empty((m_, K, 2, 8))
-    job[..., 0:2] = centre_px[:, :-1, None, :]
-    job[..., 2:4] = d[:, :, None, :]
-    job[..., 4] = axes_px[:, 0:1][:, :, None]
-    job[..., 5] = axes_px[:, 1:2][:, :, None]
-    job[..., 6] = t_rel_us[None, :-1, None]
-    job[..., 7] = np.diff(t_rel_us)[None, :, None]
-    return job.reshape(-1, 8)
+    n = true_rad.shape[0] - 1
+    stride = n
+    grid = np.arange(n + 1)
+    while stride > max(1, min_stride):
+        idx = np.unique(np.r_[np.arange(0, n + 1, stride), n])
+        a = true_rad[idx]
+        if np.abs(np.diff(a, axis=0)).max() <= _MAX_SUBSTEP_RAD:
+            err = max(np.abs(np.interp(grid, idx, a[:, i]) - true_rad[:, i]).max() for i in (0, 1))
+            if err <= tol_rad:
+                return idx
+        stride //= 2
+    return np.unique(np.r_[np.arange(0, n + 1, max(1, min_stride)), n])
 
 
 class _Buffer:
-    """Growable buffer of one window's unsorted packed events (``kernels.pack``)."""
+    """Growable buffer of one window's unsorted packed events (``readout.pack``)."""
 
     def __init__(self, n: int) -> None:
         self.keys = np.empty(n, np.uint64)
@@ -229,6 +214,11 @@ class SyntheticWorld:
         seed: the first episode's seed (see :meth:`reset`).
         generator: draws the random targets of every episode (default: from
             ``scenario.random_targets``).
+
+    Attributes:
+        substeps: ``substeps(true_rad, min_stride) -> idx``, the linear sub-steps of a moving
+            window (:func:`linear_substeps` within a quarter pixel); assign another to force
+            a split (``bench/clutter_spectrum.py``). Kept across :meth:`reset`.
     """
 
     def __init__(
@@ -250,6 +240,7 @@ class SyntheticWorld:
         self.light = lighting(self.cfg.lighting)
         self.sensor = SensorModel(self.cfg.sensor, self.camera, self.light)
         self.scene = Scene(self.cfg.scene, self.light.contrast_scale)
+        self.substeps = partial(linear_substeps, tol_rad=0.25 * self.camera.ifov_rad)
         self._root = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self._hfov, self._vfov = self.camera.hfov_rad, self.camera.vfov_rad
         K = self.camera.K
@@ -394,32 +385,13 @@ class SyntheticWorld:
         t_fb = t0 + period * np.arange(n_fb + 1, dtype=np.int64)
         moving = bool(np.abs(true - true[0]).max() > 1e-10)
         stride = self.cfg.substep_us // period
-        idx = self._substeps(true, stride) if moving else np.array([0, n_fb])
+        idx = self.substeps(true, stride) if moving else np.array([0, n_fb])
         t_sub = t_fb[idx]
         ang = true[idx]
         R_WC = gimbal_R_WC(ang[:, 0], ang[:, 1])  # (K+1, 3, 3)
         return GimbalMotion(
             t0, t0 + window_us, t_fb, true, fb, moving, t_sub, t_sub - t0, ang, R_WC
         )
-
-    def _substeps(self, true: np.ndarray, min_stride: int) -> np.ndarray:
-        """Sub-step boundaries (indices into the feedback instants): the coarsest power-of-two
-        split over which the true angles deviate from linear by <= a quarter pixel and turn
-        by <= ``_MAX_SUBSTEP_RAD`` (keeps the perspective error of linear image motion small).
-        """
-        n = true.shape[0] - 1
-        tol = 0.25 * self.camera.ifov_rad
-        stride = n
-        grid = np.arange(n + 1)
-        while stride > max(1, min_stride):
-            idx = np.unique(np.r_[np.arange(0, n + 1, stride), n])
-            a = true[idx]
-            if np.abs(np.diff(a, axis=0)).max() <= _MAX_SUBSTEP_RAD:
-                err = max(np.abs(np.interp(grid, idx, a[:, i]) - true[:, i]).max() for i in (0, 1))
-                if err <= tol:
-                    return idx
-            stride //= 2
-        return np.unique(np.r_[np.arange(0, n + 1, max(1, min_stride)), n])
 
     # ----------------------------------------------------------------- 2: scene edges
     def _scene_events(self, motion: GimbalMotion, buf: _Buffer) -> dict[str, int]:
@@ -636,8 +608,9 @@ class SyntheticWorld:
     def _silhouettes(self, centre, axes, dL, dark, front, t_rel, buf: _Buffer) -> np.ndarray:
         """Moving-outline events of every object; returns events kept per object.
 
-        Expected events per half outline ``|d| W dL / C_lo`` (:func:`swept_outline`),
-        leading half darkening for a dark object (OFF), trailing half brightening (ON).
+        Expected events per half outline ``|d| W dL / C_lo``
+        (:func:`~er_core.sim.edges.swept_outline`), leading half darkening for a dark object
+        (OFF), trailing half brightening (ON).
         """
         sil = np.zeros(centre.shape[0], np.int64)
         draw = np.flatnonzero((dL > 0) & front)
