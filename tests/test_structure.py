@@ -167,3 +167,18 @@ def test_the_checks_see_what_they_look_for(tmp_path):
         "er_core.evidence",
     }
     assert {t for _, t in GRAPH["eventradar.__main__"]} == {"eventradar.cli"}
+
+
+MAX_FUNCTION_LINES = 80
+
+
+def test_no_function_is_longer_than_80_lines():
+    """Long functions hide their stages: split them into named steps instead."""
+    long = []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = node.end_lineno - node.lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(REPO)}:{node.lineno}: {node.name} ({n})")
+    assert not long, "\n".join(long)
