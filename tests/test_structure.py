@@ -175,7 +175,7 @@ MAX_FUNCTION_LINES = 80
 def test_no_function_is_longer_than_80_lines():
     """Long functions hide their stages: split them into named steps instead."""
     long = []
-    for name, path in MODULES.items():
+    for path in MODULES.values():
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 n = node.end_lineno - node.lineno + 1
