@@ -1,0 +1,69 @@
+"""A stream of events read from a file in bounded chunks: what every format decoder returns.
+
+Design notes. A decoder opens its file, reads the header (sensor geometry where the format
+has it) and yields ``EVENTS_DTYPE`` chunks in time order, never the whole file at once, so a
+recording larger than RAM is read with bounded memory. ``read_all`` concatenates for the
+common case of a file that fits. Bad bytes raise :class:`~er_core.io.recording.RecordingError`
+naming the file and the byte offset (:func:`format_error`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from er_core.events import EVENTS_DTYPE
+from er_core.io.recording import RecordingError
+
+CHUNK_EVENTS = 1 << 20
+"""Default events per chunk (16 MB of ``EVENTS_DTYPE``)."""
+
+
+def format_error(path: str | Path, offset: int | None, what: str) -> RecordingError:
+    """``RecordingError("<path>: byte <offset>: <what>")`` (the offset left out if None)."""
+    where = f"{path}: byte {offset}: " if offset is not None else f"{path}: "
+    return RecordingError(where + what)
+
+
+@dataclass
+class EventStream:
+    """Events of one file, chunk by chunk.
+
+    Attributes:
+        path: the file.
+        format: the decoder's name (``evt3``, ``evt2``, ``evt21``, ``dat``, ``npy``, ...).
+        width, height: sensor geometry from the header [px] (None where the format has none).
+        header: the header's key/value pairs (format-specific, e.g. ``% geometry``).
+    """
+
+    path: Path
+    format: str
+    width: int | None
+    height: int | None
+    header: dict[str, Any]
+    chunks: Iterator[np.ndarray]  # (n,) EVENTS_DTYPE each, time order across chunks
+    on_close: Callable[[], None] | None = field(default=None, repr=False)
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return self.chunks
+
+    def read_all(self) -> np.ndarray:
+        """Every remaining event, concatenated (EVENTS_DTYPE)."""
+        parts = list(self.chunks)
+        self.close()
+        return np.concatenate(parts) if parts else np.zeros(0, EVENTS_DTYPE)
+
+    def close(self) -> None:
+        if self.on_close is not None:
+            self.on_close()
+            self.on_close = None
+
+    def __enter__(self) -> EventStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
