@@ -33,6 +33,8 @@ import yaml
 
 from er_core.camera import CameraModel
 from er_core.events import EVENTS_DTYPE, validate_events
+from er_core.io.errors import RecordingError
+from er_core.io.formats import H5_HINT, open_events
 from er_core.io.labels import LABELS_DTYPE, REQUIRED_LABEL_COLUMNS
 from er_core.pose import PoseTrack
 
@@ -43,11 +45,6 @@ POSE_Q_DTYPE = np.dtype([("t_us", "<i8")] + [(c, "<f8") for c in POSE_Q_COLUMNS[
 EVENT_FORMATS = ("npy", "h5")
 FORMAT_VERSION = 1
 _NPY_HEADER_LEN = 512
-_H5_HINT = "reading/writing .h5 events needs h5py: pip install 'eventradar[h5]'"
-
-
-class RecordingError(ValueError):
-    """A recording is missing, incomplete or malformed (the message names the file)."""
 
 
 @dataclass
@@ -164,7 +161,7 @@ class RecordingWriter:
             try:
                 import h5py
             except ImportError as exc:
-                raise ImportError(_H5_HINT) from exc
+                raise ImportError(H5_HINT) from exc
             self._h5 = h5py.File(self.tmp / "events.h5", "w")
             g = self._h5.create_group("events")
             for name in EVENTS_DTYPE.names:
@@ -349,31 +346,10 @@ def _read_poses(path: Path) -> tuple[PoseTrack, np.ndarray]:
 
 
 def _read_events(path: Path, width: int, height: int) -> np.ndarray:
-    if path.suffix == ".npy":
-        try:
-            events = np.load(path, allow_pickle=False)
-        except (ValueError, EOFError, OSError) as exc:
-            raise RecordingError(f"{path}: not a readable .npy event file ({exc})") from exc
-    elif path.suffix == ".h5":
-        try:
-            import h5py
-        except ImportError as exc:
-            raise ImportError(_H5_HINT) from exc
-        try:
-            with h5py.File(path, "r") as f:
-                g = f["events"]
-                n = {g[k].shape[0] for k in EVENTS_DTYPE.names}
-                if len(n) != 1:
-                    raise RecordingError(f"{path}: /events datasets differ in length: {n}")
-                events = np.empty(n.pop(), EVENTS_DTYPE)
-                for k in EVENTS_DTYPE.names:
-                    events[k] = g[k][...]
-        except KeyError as exc:
-            raise RecordingError(f"{path}: missing dataset /events/{{t,x,y,p}} ({exc})") from exc
-        except OSError as exc:
-            raise RecordingError(f"{path}: not a readable HDF5 file ({exc})") from exc
-    else:
-        raise RecordingError(f"{path}: unsupported event format (known: {EVENT_FORMATS})")
+    """The events file of a recording, any format of :mod:`er_core.io.formats`, checked
+    against the camera's geometry."""
+    with open_events(path) as stream:
+        events = stream.read_all()
     try:
         return validate_events(events, width, height, name=str(path))
     except (TypeError, ValueError) as exc:

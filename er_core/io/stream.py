@@ -3,7 +3,7 @@
 Design notes. A decoder opens its file, reads the header (sensor geometry where the format
 has it) and yields ``EVENTS_DTYPE`` chunks in time order, never the whole file at once, so a
 recording larger than RAM is read with bounded memory. ``read_all`` concatenates for the
-common case of a file that fits. Bad bytes raise :class:`~er_core.io.recording.RecordingError`
+common case of a file that fits. Bad bytes raise :class:`~er_core.io.errors.RecordingError`
 naming the file and the byte offset (:func:`format_error`).
 """
 
@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE
-from er_core.io.recording import RecordingError
+from er_core.io.errors import RecordingError
 
 CHUNK_EVENTS = 1 << 20
 """Default events per chunk (16 MB of ``EVENTS_DTYPE``)."""

@@ -1,0 +1,233 @@
+"""Event files of any supported format: ``open_events``, ``read_events``, ``write_events``.
+
+Design notes. A format is a row of :data:`FORMATS`: its extensions, a magic test on the
+file's first bytes, a streaming opener returning an :class:`~er_core.io.stream.EventStream`
+and, where we write it, a writer. ``open_events`` trusts the bytes before the name: the
+magic of every format is tried first (a ``.raw`` holding DAT bytes is read as DAT, and says
+so), the extension only decides between formats without a magic (text). Every reader
+streams in bounded chunks; NumPy files are memory-mapped and HDF5 datasets read by slices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from er_core.events import EVENTS_DTYPE, validate_events
+from er_core.io.errors import RecordingError
+from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error
+
+NPY_MAGIC = b"\x93NUMPY"
+HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
+H5_HINT = "reading/writing .h5 events needs h5py: pip install 'eventradar[h5]'"
+ECF_HINT = (
+    "Metavision's compressed HDF5 (/CD/events, ECF codec) needs the ECF filter plugin "
+    "(Prophesee's hdf5_ecf, on HDF5_PLUGIN_PATH); it is not loadable here"
+)
+
+
+@dataclass(frozen=True)
+class EventFormat:
+    """One file format: how to recognise, stream and (optionally) write it."""
+
+    name: str
+    extensions: tuple[str, ...]
+    magic: Callable[[bytes], bool]  # the file's first 4096 bytes -> is this format
+    open: Callable[..., EventStream]  # (path, *, chunk_events) -> EventStream
+    write: Callable[..., None] | None = None  # (path, events, *, width, height) -> None
+
+
+# --------------------------------------------------------------------------- npy
+def _npy_magic(head: bytes) -> bool:
+    return head.startswith(NPY_MAGIC)
+
+
+def open_npy(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStream:
+    """A ``.npy`` of ``EVENTS_DTYPE``, memory-mapped and yielded in chunks."""
+    path = Path(path)
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (ValueError, EOFError, OSError) as exc:
+        raise format_error(path, None, f"not a readable .npy event file ({exc})") from exc
+    if arr.dtype != EVENTS_DTYPE or arr.ndim != 1:
+        raise format_error(path, None, f"holds {arr.dtype} {arr.shape}, not EVENTS_DTYPE (n,)")
+
+    def chunks():
+        for i in range(0, arr.shape[0], chunk_events):
+            yield np.array(arr[i : i + chunk_events])
+
+    return EventStream(path, "npy", None, None, {}, chunks())
+
+
+def write_npy(path: str | Path, events: np.ndarray, **_: Any) -> None:
+    _atomic(path, lambda tmp: np.save(tmp, np.ascontiguousarray(events, EVENTS_DTYPE)))
+
+
+# --------------------------------------------------------------------------- hdf5
+def _h5_magic(head: bytes) -> bool:
+    return head.startswith(HDF5_MAGIC)
+
+
+def _h5py():
+    try:
+        import h5py
+    except ImportError as exc:
+        raise ImportError(H5_HINT) from exc
+    return h5py
+
+
+def open_h5(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStream:
+    """The plain ``/events/{t,x,y,p}`` layout, read by slices; Metavision's ``/CD/events``
+    where its codec plugin loads (a clear error naming the plugin where not)."""
+    path = Path(path)
+    h5py = _h5py()
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise format_error(path, None, f"not a readable HDF5 file ({exc})") from exc
+    if "events" in f and all(k in f["events"] for k in EVENTS_DTYPE.names):
+        g = f["events"]
+        sizes = {g[k].shape[0] for k in EVENTS_DTYPE.names}
+        if len(sizes) != 1:
+            f.close()
+            raise format_error(path, None, f"/events datasets differ in length: {sizes}")
+        n = sizes.pop()
+
+        def read(i, j):
+            out = np.empty(j - i, EVENTS_DTYPE)
+            for k in EVENTS_DTYPE.names:
+                out[k] = g[k][i:j]
+            return out
+
+    elif "CD" in f and "events" in f["CD"]:
+        d = f["CD"]["events"]
+        n = d.shape[0]
+
+        def read(i, j):
+            try:
+                rec = d[i:j]
+            except OSError as exc:
+                raise format_error(path, None, f"{ECF_HINT} ({exc})") from exc
+            out = np.empty(j - i, EVENTS_DTYPE)
+            out["t"], out["x"], out["y"] = rec["t"], rec["x"], rec["y"]
+            out["p"] = rec["p"] > 0
+            return out
+
+    else:
+        f.close()
+        raise format_error(path, None, "no /events/{t,x,y,p} and no /CD/events dataset")
+    width = f.attrs.get("width")
+    height = f.attrs.get("height")
+
+    def chunks():
+        for i in range(0, n, chunk_events):
+            yield read(i, min(n, i + chunk_events))
+
+    return EventStream(
+        path, "h5", None if width is None else int(width), None if height is None else int(height),
+        {k: f.attrs[k] for k in f.attrs}, chunks(), on_close=f.close,
+    )  # fmt: skip
+
+
+def write_h5(
+    path: str | Path, events: np.ndarray, *, width: int | None = None, height: int | None = None
+) -> None:
+    h5py = _h5py()
+
+    def write(tmp: Path) -> None:
+        with h5py.File(tmp, "w") as f:
+            g = f.create_group("events")
+            for k in EVENTS_DTYPE.names:
+                g.create_dataset(k, data=events[k], chunks=True)
+            if width is not None and height is not None:
+                f.attrs["width"], f.attrs["height"] = int(width), int(height)
+
+    _atomic(path, write, suffix=".h5")
+
+
+# --------------------------------------------------------------------------- registry
+def _atomic(path: str | Path, write: Callable[[Path], None], suffix: str = ".npy") -> None:
+    """``write(tmp)`` beside ``path``, then rename onto it; refuses to overwrite."""
+    path = Path(path)
+    if path.exists():
+        raise FileExistsError(f"{path}: exists (event files are never overwritten)")
+    tmp = path.with_name(f".{path.name}.partial{suffix}")
+    try:
+        write(tmp)
+        tmp.rename(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+FORMATS: dict[str, EventFormat] = {
+    "npy": EventFormat("npy", (".npy",), _npy_magic, open_npy, write_npy),
+    "h5": EventFormat("h5", (".h5", ".hdf5"), _h5_magic, open_h5, write_h5),
+}
+"""Event file formats by name (decoders of further formats register here)."""
+
+
+def detect_format(path: str | Path) -> str:
+    """The format of a file: by its first bytes, then by its extension."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot read ({exc.strerror})") from exc
+    for name, fmt in FORMATS.items():
+        if fmt.magic(head):
+            return name
+    for name, fmt in FORMATS.items():
+        if path.suffix.lower() in fmt.extensions:
+            return name
+    known = ", ".join(sorted({e for f in FORMATS.values() for e in f.extensions}))
+    raise format_error(path, 0, f"not an event file of a known format (extensions: {known})")
+
+
+def open_events(
+    path: str | Path, *, format: str | None = None, chunk_events: int = CHUNK_EVENTS
+) -> EventStream:
+    """Stream an event file of any supported format (``format`` None: detected)."""
+    name = format or detect_format(path)
+    if name not in FORMATS:
+        raise ValueError(f"unknown event format {name!r} (valid: {', '.join(FORMATS)})")
+    return FORMATS[name].open(Path(path), chunk_events=chunk_events)
+
+
+def read_events(path: str | Path, *, format: str | None = None) -> np.ndarray:
+    """Every event of a file (``EVENTS_DTYPE``), validated against the header's geometry."""
+    with open_events(path, format=format) as stream:
+        events = stream.read_all()
+        try:
+            return validate_events(events, stream.width, stream.height, name=str(path))
+        except (TypeError, ValueError) as exc:
+            raise RecordingError(str(exc)) from exc
+
+
+def write_events(
+    path: str | Path,
+    events: np.ndarray,
+    format: str | None = None,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+) -> Path:
+    """Write ``events`` (EVENTS_DTYPE) as ``format`` (None: from the extension); formats with
+    a geometry header need ``width`` and ``height``. Never overwrites."""
+    path = Path(path)
+    if format is None:
+        matches = [n for n, f in FORMATS.items() if path.suffix.lower() in f.extensions]
+        if not matches:
+            raise ValueError(f"{path}: no event format writes {path.suffix!r}; pass format=")
+        format = matches[0]
+    fmt = FORMATS.get(format)
+    if fmt is None or fmt.write is None:
+        writable = [n for n, f in FORMATS.items() if f.write is not None]
+        raise ValueError(f"format={format!r} cannot be written (writable: {', '.join(writable)})")
+    events = validate_events(np.asarray(events), width, height, name=str(path))
+    fmt.write(path, events, width=width, height=height)
+    return path

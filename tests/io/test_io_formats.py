@@ -1,0 +1,102 @@
+"""er_core.io.formats: detection by bytes, streaming in bounded chunks, round trips, errors;
+``eventradar convert``."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from er_core.events import EVENTS_DTYPE, make_events
+from er_core.io import (
+    FORMATS,
+    RecordingError,
+    detect_format,
+    open_events,
+    read_events,
+    write_events,
+)
+
+
+def generated(n: int = 5000, seed: int = 0, width: int = 1280, height: int = 720) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.integers(0, 3_000_000, n))
+    return make_events(t, rng.integers(0, width, n), rng.integers(0, height, n),
+                       rng.integers(0, 2, n))  # fmt: skip
+
+
+@pytest.mark.parametrize("fmt", ["npy", "h5"])
+def test_round_trip_and_bounded_chunks(tmp_path, fmt):
+    if fmt == "h5":
+        pytest.importorskip("h5py")
+    ev = generated()
+    path = write_events(tmp_path / f"e.{fmt}", ev, width=1280, height=720)
+    assert detect_format(path) == fmt
+    np.testing.assert_array_equal(read_events(path), ev)
+    with open_events(path, chunk_events=1000) as stream:
+        chunks = list(stream)
+    assert [c.size for c in chunks] == [1000] * 5 and all(c.dtype == EVENTS_DTYPE for c in chunks)
+    np.testing.assert_array_equal(np.concatenate(chunks), ev)
+    empty = write_events(tmp_path / f"empty.{fmt}", ev[:0])
+    assert read_events(empty).size == 0
+
+
+def test_bytes_decide_over_the_extension(tmp_path):
+    ev = generated(100)
+    path = write_events(tmp_path / "e.npy", ev)
+    renamed = path.rename(tmp_path / "e.h5")  # NumPy bytes behind an HDF5 name
+    assert detect_format(renamed) == "npy"
+    np.testing.assert_array_equal(read_events(renamed), ev)
+
+
+def test_unknown_and_bad_files_name_the_file(tmp_path):
+    junk = tmp_path / "junk.bin"
+    junk.write_bytes(b"\x00\x01garbage")
+    with pytest.raises(RecordingError, match=r"junk\.bin: byte 0: not an event file"):
+        read_events(junk)
+    wrong = tmp_path / "wrong.npy"
+    np.save(wrong, np.zeros(3))
+    with pytest.raises(RecordingError, match=r"wrong\.npy: holds float64 \(3,\), not EVENTS_DTYPE"):
+        read_events(wrong)
+    truncated = tmp_path / "cut.npy"
+    truncated.write_bytes(write_events(tmp_path / "full.npy", generated(50)).read_bytes()[:200])
+    with pytest.raises(RecordingError, match=r"cut\.npy: not a readable \.npy event file"):
+        read_events(truncated)
+    with pytest.raises(RecordingError, match=r"missing\.npy: cannot read"):
+        read_events(tmp_path / "missing.npy")
+
+
+def test_writers_refuse_to_overwrite_and_name_bad_input(tmp_path):
+    ev = generated(10)
+    write_events(tmp_path / "e.npy", ev)
+    with pytest.raises(FileExistsError, match="never overwritten"):
+        write_events(tmp_path / "e.npy", ev)
+    with pytest.raises(ValueError, match=r"no event format writes '\.xyz'"):
+        write_events(tmp_path / "e.xyz", ev)
+    with pytest.raises(ValueError, match=r"format='nope' cannot be written"):
+        write_events(tmp_path / "f.npy", ev, "nope")
+    with pytest.raises(ValueError, match=r"x\[\d+\]=\d+ outside the sensor"):
+        write_events(tmp_path / "g.npy", ev, width=10, height=10)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.npy"]  # nothing partial left
+
+
+def test_every_format_has_a_magic_or_an_extension():
+    for name, fmt in FORMATS.items():
+        assert fmt.extensions and fmt.name == name
+
+
+def test_convert_command_between_formats(tmp_path):
+    pytest.importorskip("h5py")
+    ev = generated(2000)
+    src = write_events(tmp_path / "in.npy", ev)
+    exe = [sys.executable, "-m", "eventradar", "convert"]
+    res = subprocess.run([*exe, str(src), str(tmp_path / "out.h5"), "--width", "1280",
+                          "--height", "720"], capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "2000 events, sensor 1280x720" in res.stdout
+    np.testing.assert_array_equal(read_events(tmp_path / "out.h5"), ev)
+    again = subprocess.run([*exe, str(src), str(tmp_path / "out.h5")], capture_output=True,
+                           text=True)  # fmt: skip
+    assert again.returncode == 2 and "never overwritten" in again.stderr
