@@ -121,7 +121,7 @@ def write_dat(path: str | Path, events: np.ndarray, *, width: int, height: int) 
             f.write(header)
             for i in range(0, events.size, CHUNK_EVENTS):
                 f.write(pack_records(events[i : i + CHUNK_EVENTS]).tobytes())
-        _rename_new(tmp, path)
+        rename_new(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
@@ -260,7 +260,7 @@ def _check(ev, path, offset, t_prev, width, height) -> None:
         raise format_error(path, offset + i * RECORD_BYTES, what)
 
 
-def _rename_new(tmp: Path, path: Path) -> None:
+def rename_new(tmp: Path, path: Path) -> None:
     """Move ``tmp`` to ``path`` unless ``path`` exists (a hard link fails if it does)."""
     try:
         os.link(tmp, path)
