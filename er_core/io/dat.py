@@ -6,6 +6,7 @@ Layout::
     % Version 2
     % Width 1280                          (or "% geometry 1280x720"; optional: old files
     % Height 720                           such as N-CARS have no geometry)
+    % T0 960                              optional (faery): time origin [us] added to t
     <type u8> <size u8>                   0x0C EventCD or 0x00 Event2d; size 8
     <t u32 LE> <w u32 LE> ...             8-byte records: t [us]; x = w bits 0..13,
                                           y = bits 14..27, p = bits 28..31
@@ -15,9 +16,11 @@ Design notes. The timestamp is a 32-bit count of microseconds, so a DAT file spa
 decrease means (faery clamps it to the previous time, expelliarmus passes it through), so a
 decreasing timestamp here is **an error**, never an implicit wrap: a silently re-based
 timeline would be a wrong result. For the same reason the writer refuses timestamps beyond
-2^32 - 1 us instead of truncating them. Records are read in blocks of ``chunk_events``
-(8 bytes each) with plain reads; the file size is checked against the record size before the
-first chunk, so a truncated file fails at open, not after most of it has been consumed.
+2^32 - 1 us instead of truncating them. faery stores times relative to a ``% T0`` header
+line (its first timestamp); the reader adds T0 back, the writer writes absolute times.
+Records are read in blocks of ``chunk_events`` (8 bytes each) with plain reads; the file size
+is checked against the record size before the first chunk, so a truncated file fails at
+open, not after most of it has been consumed.
 """
 
 from __future__ import annotations
@@ -71,6 +74,7 @@ def open_dat(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStre
     f = open(path, "rb")  # noqa: SIM115 - the stream owns it and closes it
     try:
         header, (width, height), start = _read_header(f, path)
+        t0_us = _t0(header, path, start)
         _type_and_size(f, path, start, strict=True)
         first = start + 2
         n_bytes = os.fstat(f.fileno()).st_size - first
@@ -82,7 +86,8 @@ def open_dat(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStre
     except BaseException:
         f.close()
         raise
-    chunks = _chunks(f, path, first, n_bytes // RECORD_BYTES, chunk_events, width, height)
+    n = n_bytes // RECORD_BYTES
+    chunks = _chunks(f, path, first, n, chunk_events, (width, height), t0_us)
 
     def close() -> None:
         chunks.close()
@@ -199,6 +204,13 @@ def _geometry(header: dict, path: str | Path, offset: int) -> tuple[int | None, 
     return wh[0], wh[1]
 
 
+def _t0(header: dict, path: str | Path, offset: int) -> int:
+    text = header.get("T0", "0")
+    if not text.isdigit():
+        raise format_error(path, offset, f"header: T0 {text!r} is not a time in us")
+    return int(text)
+
+
 def _type_and_size(f: BinaryIO, path: str | Path, start: int, strict: bool = False):
     f.seek(start)
     ts = f.read(2)
@@ -220,9 +232,10 @@ def _chunks(
     first: int,
     n: int,
     chunk_events: int,
-    width: int | None,
-    height: int | None,
+    geometry: tuple[int | None, int | None],
+    t0_us: int,
 ) -> Iterator[np.ndarray]:
+    width, height = geometry
     t_prev = 0
     try:
         for i0 in range(0, n, chunk_events):
@@ -234,6 +247,7 @@ def _chunks(
             ev = unpack_records(np.frombuffer(buf, _RECORD))
             _check(ev, path, first + i0 * RECORD_BYTES, t_prev, width, height)
             t_prev = int(ev["t"][-1])
+            ev["t"] += t0_us
             yield ev
     finally:
         f.close()
