@@ -34,7 +34,7 @@ from typing import BinaryIO
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE, validate_events
-from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error
+from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error, rename_new
 
 EVENT_TYPES = {0x00: "Event2d", 0x0C: "EventCD"}
 """DAT event types that carry CD events (0x0E EventExtTrigger and others are refused)."""
@@ -272,15 +272,3 @@ def _check(ev, path, offset, t_prev, width, height) -> None:
     if bad:
         i, what = min(bad)
         raise format_error(path, offset + i * RECORD_BYTES, what)
-
-
-def rename_new(tmp: Path, path: Path) -> None:
-    """Move ``tmp`` to ``path`` unless ``path`` exists (a hard link fails if it does)."""
-    try:
-        os.link(tmp, path)
-    except FileExistsError:
-        raise FileExistsError(f"{path}: appeared while writing; not overwritten") from None
-    except OSError:  # no hard links on this file system
-        if path.exists():
-            raise FileExistsError(f"{path}: appeared while writing; not overwritten") from None
-        os.rename(tmp, path)

@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE, validate_events
+from er_core.io import dat, text
 from er_core.io.errors import RecordingError
-from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error
+from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error, rename_new
 
 NPY_MAGIC = b"\x93NUMPY"
 HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
@@ -36,7 +37,7 @@ class EventFormat:
 
     name: str
     extensions: tuple[str, ...]
-    magic: Callable[[bytes], bool]  # the file's first 4096 bytes -> is this format
+    magic: Callable[[Path, bytes], bool]  # (path, its first 4096 bytes) -> is this format
     open: Callable[..., EventStream]  # (path, *, chunk_events) -> EventStream
     write: Callable[..., None] | None = None  # (path, events, *, width, height) -> None
 
@@ -151,22 +152,30 @@ def write_h5(
 
 # --------------------------------------------------------------------------- registry
 def _atomic(path: str | Path, write: Callable[[Path], None], suffix: str = ".npy") -> None:
-    """``write(tmp)`` beside ``path``, then rename onto it; refuses to overwrite."""
+    """``write(tmp)`` beside ``path``, then move it there; refuses to overwrite."""
     path = Path(path)
     if path.exists():
         raise FileExistsError(f"{path}: exists (event files are never overwritten)")
     tmp = path.with_name(f".{path.name}.partial{suffix}")
     try:
         write(tmp)
-        tmp.rename(path)
+        rename_new(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
 
 
+def _by_head(test: Callable[[bytes], bool]) -> Callable[[Path, bytes], bool]:
+    return lambda _path, head: test(head)
+
+
 FORMATS: dict[str, EventFormat] = {
-    "npy": EventFormat("npy", (".npy",), _npy_magic, open_npy, write_npy),
-    "h5": EventFormat("h5", (".h5", ".hdf5"), _h5_magic, open_h5, write_h5),
-}
+    "dat": EventFormat("dat", (".dat",), lambda path, _head: dat.sniff(path), dat.open_dat,
+                       dat.write_dat),
+    "npy": EventFormat("npy", (".npy",), _by_head(_npy_magic), open_npy, write_npy),
+    "h5": EventFormat("h5", (".h5", ".hdf5"), _by_head(_h5_magic), open_h5, write_h5),
+    "text": EventFormat("text", (".csv", ".txt"), lambda _path, _head: False, text.open_text,
+                        lambda path, events, **_: text.write_text(path, events)),
+}  # fmt: skip
 """Event file formats by name (decoders of further formats register here)."""
 
 
@@ -179,7 +188,7 @@ def detect_format(path: str | Path) -> str:
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read ({exc.strerror})") from exc
     for name, fmt in FORMATS.items():
-        if fmt.magic(head):
+        if fmt.magic(path, head):
             return name
     for name, fmt in FORMATS.items():
         if path.suffix.lower() in fmt.extensions:

@@ -36,8 +36,7 @@ from typing import BinaryIO
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE, validate_events
-from er_core.io.dat import rename_new
-from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error
+from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error, rename_new
 
 COLUMN_NAMES = (
     ("t", "t_us", "ts", "timestamp"),

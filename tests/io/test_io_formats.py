@@ -100,3 +100,16 @@ def test_convert_command_between_formats(tmp_path):
     again = subprocess.run([*exe, str(src), str(tmp_path / "out.h5")], capture_output=True,
                            text=True)  # fmt: skip
     assert again.returncode == 2 and "never overwritten" in again.stderr
+
+
+def test_dat_and_text_through_the_dispatch(tmp_path):
+    ev = generated(3000)
+    dat = write_events(tmp_path / "e.dat", ev, width=1280, height=720)
+    txt = write_events(tmp_path / "e.csv", ev)
+    assert detect_format(dat) == "dat" and detect_format(txt) == "text"
+    with open_events(dat) as stream:
+        assert (stream.format, stream.width, stream.height) == ("dat", 1280, 720)
+        np.testing.assert_array_equal(stream.read_all(), ev)
+    np.testing.assert_array_equal(read_events(txt), ev)
+    disguised = dat.rename(tmp_path / "e.npy")  # DAT bytes behind a NumPy name
+    assert detect_format(disguised) == "dat"
