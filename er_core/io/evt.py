@@ -80,7 +80,7 @@ def read_header(f: IO[bytes] | str | Path) -> tuple[dict[str, Any], int]:
 
     Returns:
         ``(header, data_offset)``. ``header`` holds every line's key and value as text, plus
-        ``"format"`` normalised to ``evt3``/``evt2``/``evt21``, ``"format_options"`` (the
+        ``"evt_format"``: ``evt3``/``evt2``/``evt21``, ``"format_options"`` (the
         ``;key=value`` parts of ``% format``) and ``"width"``/``"height"`` [px] (None when
         neither ``% format``, ``% geometry`` nor a known ``plugin_name`` gives them).
 
@@ -109,7 +109,7 @@ def read_header(f: IO[bytes] | str | Path) -> tuple[dict[str, Any], int]:
     fmt, options = _format_of(lines)
     if fmt is None:
         raise format_error(name, offset, "header names no EVT format (no '% evt' or '% format')")
-    header["format"], header["format_options"] = fmt, options
+    header["evt_format"], header["format_options"] = fmt, options
     header["width"], header["height"] = _geometry_of(lines, options)
     return header, offset
 
@@ -142,7 +142,7 @@ def sniff(path: str | Path) -> str | None:
         with open(path, "rb") as f:
             if f.read(1) != b"%":
                 return None
-            return read_header(f)[0]["format"]
+            return read_header(f)[0]["evt_format"]
     except (OSError, ValueError):
         return None
 
@@ -400,7 +400,7 @@ def open_evt(
         f.close()
         raise
     f.seek(offset)
-    fmt = header["format"]
+    fmt = header["evt_format"]
     chunks = _chunks(f, path, fmt, header, offset, chunk_events, block_bytes)
 
     def close() -> None:
@@ -437,7 +437,7 @@ def _chunks(
                 words, i, state, out["t"], out["x"], out["y"], out["p"], n, width, height
             )
             if err:
-                word = int.from_bytes(buf[err_i * size : err_i * size + 4], "little")
+                word = int.from_bytes(buf[err_i * size : err_i * size + min(size, 4)], "little")
                 raise format_error(path, pos + err_i * size, _error_text(fmt, err, word))
             if n + per_word > chunk_events:
                 yield out[:n]
@@ -466,7 +466,7 @@ def read_evt_reference(path: str | Path) -> np.ndarray:
         header, offset = read_header(f)
         f.seek(offset)
         buf = f.read()
-    fmt = header["format"]
+    fmt = header["evt_format"]
     size = _SPEC[fmt][1]
     width = header["width"] or _NO_LIMIT
     height = header["height"] or _NO_LIMIT
@@ -474,7 +474,7 @@ def read_evt_reference(path: str | Path) -> np.ndarray:
     ref = {"evt3": _ref_evt3, "evt2": _ref_evt2, "evt21": _ref_evt21}[fmt]
     events, err, err_i = ref(words, width, height)
     if err:
-        word = int.from_bytes(buf[err_i * size : err_i * size + 4], "little")
+        word = int.from_bytes(buf[err_i * size : err_i * size + min(size, 4)], "little")
         raise format_error(path, offset + err_i * size, _error_text(fmt, err, word))
     if len(buf) % size:
         used = len(buf) - len(buf) % size
