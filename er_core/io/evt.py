@@ -392,7 +392,10 @@ def open_evt(
         raise ValueError(f"{chunk_events=} must be at least 32")
     if block_bytes < 8:
         raise ValueError(f"{block_bytes=} must be at least 8")
-    path = Path(path)
+    return _open(Path(path), chunk_events, block_bytes, grow=False)
+
+
+def _open(path: Path, chunk_events: int, block_bytes: int, *, grow: bool) -> EventStream:
     f = open(path, "rb")  # noqa: SIM115 - closed by the stream
     try:
         header, offset = read_header(f)
@@ -401,7 +404,7 @@ def open_evt(
         raise
     f.seek(offset)
     fmt = header["evt_format"]
-    chunks = _chunks(f, path, fmt, header, offset, chunk_events, block_bytes)
+    chunks = _chunks(f, path, fmt, header, offset, chunk_events, block_bytes, grow)
 
     def close() -> None:
         chunks.close()
@@ -418,7 +421,9 @@ def _chunks(
     offset: int,
     chunk_events: int,
     block_bytes: int,
+    grow: bool,
 ) -> Iterator[np.ndarray]:
+    """Decoded chunks; with ``grow`` one chunk, the buffer doubled whenever it is full."""
     kernel, size, per_word = _SPEC[fmt]
     legacy = _legacy(header)
     width = header["width"] or _NO_LIMIT
@@ -439,7 +444,11 @@ def _chunks(
             if err:
                 word = int.from_bytes(buf[err_i * size : err_i * size + min(size, 4)], "little")
                 raise format_error(path, pos + err_i * size, _error_text(fmt, err, word))
-            if n + per_word > chunk_events:
+            if n + per_word > out.size and grow:
+                bigger = np.empty(2 * out.size, EVENTS_DTYPE)
+                bigger[:n] = out[:n]
+                out = bigger
+            elif n + per_word > out.size:
                 yield out[:n]
                 out, n = np.empty(chunk_events, EVENTS_DTYPE), 0
         used = words.shape[0] * size
@@ -449,13 +458,27 @@ def _chunks(
             break
     if carry:
         raise format_error(path, pos, f"truncated final word ({len(carry)} of {size} bytes)")
-    if n:
+    if grow:
+        out.resize(n, refcheck=False)  # owns its data and no view of it is alive: no copy
+        yield out
+    elif n:
         yield out[:n].copy()
 
 
 def read_evt(path: str | Path) -> np.ndarray:
-    """Every CD event of a RAW file (``EVENTS_DTYPE``); see :func:`open_evt`."""
-    return open_evt(path).read_all()
+    """Every CD event of a RAW file (``EVENTS_DTYPE``); see :func:`open_evt`.
+
+    Decodes into one buffer sized from the file (one event per word to start, doubled when
+    full) instead of concatenating chunks, which would copy every event once more.
+    """
+    path = Path(path)
+    with open(path, "rb") as f:
+        header, offset = read_header(f)
+    size = _SPEC[header["evt_format"]][1]
+    guess = max(64, (path.stat().st_size - offset) // size + 32)
+    with _open(path, guess, BLOCK_BYTES, grow=True) as stream:
+        (events,) = stream.chunks  # read_all would copy it once more in np.concatenate
+    return events
 
 
 # --------------------------------------------------------------------------- numpy reference

@@ -379,3 +379,14 @@ def test_fuzz_mutated_files_raise_or_decode_valid(tmp_path, stream):
         np.testing.assert_array_equal(read_evt_reference(path), ev)
 
     check()
+
+
+def test_read_evt_grows_its_buffer_past_one_event_per_word(tmp_path):
+    """Full 32-px rows give 32 events per 6 words: read_evt's first guess is too small."""
+    ev = np.zeros(32 * 1000, EVENTS_DTYPE)
+    ev["t"] = np.repeat(np.arange(1000) * 3, 32)
+    ev["x"] = np.tile(np.arange(32), 1000) + 64
+    ev["y"] = np.repeat(np.arange(1000) % H, 32)
+    write_evt3(tmp_path / "a.raw", ev, width=W, height=H)
+    assert evt3_words(tmp_path / "a.raw").size < ev.size / 4
+    np.testing.assert_array_equal(read_evt(tmp_path / "a.raw"), ev)
