@@ -96,10 +96,10 @@ def read_header(f: IO[bytes] | str | Path) -> tuple[dict[str, Any], int]:
     offset = 0
     while True:
         line = f.readline(MAX_HEADER_BYTES)
-        if not line.startswith(b"%") or offset + len(line) > MAX_HEADER_BYTES:
+        if not line.startswith(b"% ") or offset + len(line) > MAX_HEADER_BYTES:
             break
         offset += len(line)
-        text = line[1:].decode("latin-1").strip()
+        text = line[2:].decode("latin-1").strip()
         if text == "end":
             break
         key, _, value = text.partition(" ")

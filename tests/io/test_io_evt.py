@@ -351,14 +351,15 @@ def test_fuzz_mutated_files_raise_or_decode_valid(tmp_path, stream):
     st = hypothesis.strategies
     write_evt3(tmp_path / "v3.raw", stream[:300], width=W, height=H)
     write_evt2(tmp_path / "v2.raw", stream[:300], width=W, height=H)
-    originals = {k: (tmp_path / f"v{k}.raw").read_bytes() for k in "32"}
-    offsets = {k: read_header(tmp_path / f"v{k}.raw")[1] for k in "32"}
+    (tmp_path / "v1.raw").write_bytes(encode_evt21(stream[:300], W, H))
+    originals = {k: (tmp_path / f"v{k}.raw").read_bytes() for k in "321"}
+    offsets = {k: read_header(tmp_path / f"v{k}.raw")[1] for k in "321"}
 
     @hypothesis.settings(max_examples=300, deadline=None)
     @hypothesis.given(
-        which=st.sampled_from("32"),
+        which=st.sampled_from("321"),
         edits=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=6),
-        cut=st.integers(0, 7),
+        cut=st.integers(0, 9),
     )
     def check(which, edits, cut):
         data = bytearray(originals[which])
