@@ -47,7 +47,7 @@ import numba
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE, validate_events
-from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error
+from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error, rename_new
 
 BLOCK_BYTES = 16 << 20
 """Bytes read from the file per decoder call."""
@@ -745,7 +745,7 @@ def _write(path: str | Path, events: np.ndarray, width: int, height: int, fmt: s
         with open(tmp, "wb") as f:
             f.write(_raw_header(fmt, int(width), int(height)))
             f.write(words.astype(words.dtype.newbyteorder("<"), copy=False).tobytes())
-        os.link(tmp, path)  # fails if the target appeared meanwhile: never overwrite
+        rename_new(tmp, path)  # fails if the target appeared meanwhile: never overwrite
     finally:
         tmp.unlink(missing_ok=True)
 

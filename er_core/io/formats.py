@@ -12,13 +12,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE, validate_events
-from er_core.io import dat, text
+from er_core.io import dat, evt, text
 from er_core.io.errors import RecordingError
 from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error, rename_new
 
@@ -164,11 +165,19 @@ def _atomic(path: str | Path, write: Callable[[Path], None], suffix: str = ".npy
         tmp.unlink(missing_ok=True)
 
 
+def _evt_magic(name: str, path: Path, _head: bytes) -> bool:
+    return evt.sniff(path) == name
+
+
 def _by_head(test: Callable[[bytes], bool]) -> Callable[[Path, bytes], bool]:
     return lambda _path, head: test(head)
 
 
 FORMATS: dict[str, EventFormat] = {
+    **{
+        name: EventFormat(name, (".raw",), partial(_evt_magic, name), evt.open_evt, writer)
+        for name, writer in (("evt3", evt.write_evt3), ("evt2", evt.write_evt2), ("evt21", None))
+    },
     "dat": EventFormat("dat", (".dat",), lambda path, _head: dat.sniff(path), dat.open_dat,
                        dat.write_dat),
     "npy": EventFormat("npy", (".npy",), _by_head(_npy_magic), open_npy, write_npy),

@@ -113,3 +113,19 @@ def test_dat_and_text_through_the_dispatch(tmp_path):
     np.testing.assert_array_equal(read_events(txt), ev)
     disguised = dat.rename(tmp_path / "e.npy")  # DAT bytes behind a NumPy name
     assert detect_format(disguised) == "dat"
+
+
+@pytest.mark.parametrize("fmt", ["evt3", "evt2"])
+def test_raw_through_the_dispatch_and_convert_to_dat(tmp_path, fmt):
+    ev = generated(4000)
+    raw = write_events(tmp_path / f"{fmt}.raw", ev, fmt, width=1280, height=720)
+    assert detect_format(raw) == fmt
+    with open_events(raw) as stream:
+        assert (stream.format, stream.width, stream.height) == (fmt, 1280, 720)
+        np.testing.assert_array_equal(stream.read_all(), ev)
+    res = subprocess.run([sys.executable, "-m", "eventradar", "convert", str(raw),
+                          str(tmp_path / "out.dat")], capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    np.testing.assert_array_equal(read_events(tmp_path / "out.dat"), ev)
+    assert write_events(tmp_path / "default.raw", ev, width=1280, height=720).is_file()
+    assert detect_format(tmp_path / "default.raw") == "evt3"  # .raw is written as EVT 3.0
