@@ -1,9 +1,12 @@
-"""Prophesee RAW throughput on one core: EVT 3.0 / 2.0 decode and write [M events/s].
+"""Event-file throughput on one core: EVT 3.0 / 2.0, DAT, NumPy, HDF5 decode and write.
 
 A generated ~5 M event stream over 20 s (crosses one EVT 3.0 2^24 us wrap; half noise, half
 horizontal edge bursts of 2-24 px) is written to a temporary directory; decoding is timed
 for ``er_core.io.evt`` and, on the same file in the same run, for the ``evt3`` package when
-it is importable. Prints medians of ``--repeats`` runs (the machine is shared).
+it is importable. DAT, ``.npy`` and HDF5 go through ``er_core.io.read_events`` /
+``write_events`` (the dispatch), beside a plain read of the ``.npy`` file's bytes (the
+disk-speed reference: the page cache, as every file here is freshly written). Prints
+medians of ``--repeats`` runs (the machine is shared).
 
     NUMBA_NUM_THREADS=1 python bench/bench_io.py [--events N] [--repeats R]
 """
@@ -22,6 +25,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE
+from er_core.io import read_events, write_events
 from er_core.io.evt import read_evt, write_evt2, write_evt3
 
 W, H = 1280, 720
@@ -54,6 +58,33 @@ def median_s(run: Callable[[], object], repeats: int) -> float:
         run()
         times.append(time.perf_counter() - start)
     return float(np.median(times))
+
+
+def dispatch_rows(events: np.ndarray, tmp: Path, repeats: int) -> list[tuple]:
+    """DAT, .npy and HDF5 through the dispatch, and the .npy file's bytes read as they are."""
+    n, rows = events.size, []
+    formats = ["dat", "npy"]
+    try:
+        import h5py  # noqa: F401
+
+        formats.append("h5")
+    except ImportError:
+        rows.append(("h5", "h5py not installed", float("nan"), None))
+    for fmt in formats:
+        path = tmp / f"d.{fmt}"
+
+        def write(path: Path = path) -> None:
+            path.unlink(missing_ok=True)
+            write_events(path, events, width=W, height=H)
+
+        s = median_s(write, repeats)
+        rows.append((f"{fmt} write", "er_core.io", n / s / 1e6, path.stat().st_size / n))
+        assert np.array_equal(read_events(path), events), f"{fmt} round trip differs"
+        s = median_s(lambda path=path: read_events(path), repeats)
+        rows.append((f"{fmt} decode", "er_core.io", n / s / 1e6, None))
+    s = median_s(lambda: (tmp / "d.npy").read_bytes(), repeats)
+    rows.append(("npy bytes", "Path.read_bytes", n / s / 1e6, None))
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
                     continue
                 s = median_s(lambda: evt3.decode_file(str(paths["evt3"])), args.repeats)
                 rows.append(("EVT3 decode", f"evt3 {evt3.__version__}", n / s / 1e6, None))
+        rows += dispatch_rows(events, Path(tmp), args.repeats)
     print(f"{n:,} events over 20 s, medians of {args.repeats} runs, one core")
     print(f"{'op':<14} {'by':<22} {'M ev/s':>8} {'B/event':>8}")
     for op, by, rate, size in rows:

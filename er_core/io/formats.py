@@ -41,6 +41,8 @@ class EventFormat:
     magic: Callable[[Path, bytes], bool]  # (path, its first 4096 bytes) -> is this format
     open: Callable[..., EventStream]  # (path, *, chunk_events) -> EventStream
     write: Callable[..., None] | None = None  # (path, events, *, width, height) -> None
+    # (path) -> all events at once, where that is faster than concatenating the chunks
+    read: Callable[[Path], np.ndarray] | None = None
 
 
 # --------------------------------------------------------------------------- npy
@@ -63,6 +65,11 @@ def open_npy(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStre
             yield np.array(arr[i : i + chunk_events])
 
     return EventStream(path, "npy", None, None, {}, chunks())
+
+
+def read_npy(path: Path) -> np.ndarray:
+    """The whole ``.npy`` in one read (``read_events`` opened it first: header checked)."""
+    return np.load(path, allow_pickle=False)
 
 
 def write_npy(path: str | Path, events: np.ndarray, **_: Any) -> None:
@@ -175,12 +182,13 @@ def _by_head(test: Callable[[bytes], bool]) -> Callable[[Path, bytes], bool]:
 
 FORMATS: dict[str, EventFormat] = {
     **{
-        name: EventFormat(name, (".raw",), partial(_evt_magic, name), evt.open_evt, writer)
+        name: EventFormat(name, (".raw",), partial(_evt_magic, name), evt.open_evt, writer,
+                          evt.read_evt)
         for name, writer in (("evt3", evt.write_evt3), ("evt2", evt.write_evt2), ("evt21", None))
     },
     "dat": EventFormat("dat", (".dat",), lambda path, _head: dat.sniff(path), dat.open_dat,
                        dat.write_dat),
-    "npy": EventFormat("npy", (".npy",), _by_head(_npy_magic), open_npy, write_npy),
+    "npy": EventFormat("npy", (".npy",), _by_head(_npy_magic), open_npy, write_npy, read_npy),
     "h5": EventFormat("h5", (".h5", ".hdf5"), _by_head(_h5_magic), open_h5, write_h5),
     "text": EventFormat("text", (".csv", ".txt"), lambda _path, _head: False, text.open_text,
                         lambda path, events, **_: text.write_text(path, events)),
@@ -218,12 +226,15 @@ def open_events(
 
 def read_events(path: str | Path, *, format: str | None = None) -> np.ndarray:
     """Every event of a file (``EVENTS_DTYPE``), validated against the header's geometry."""
-    with open_events(path, format=format) as stream:
-        events = stream.read_all()
-        try:
-            return validate_events(events, stream.width, stream.height, name=str(path))
-        except (TypeError, ValueError) as exc:
-            raise RecordingError(str(exc)) from exc
+    name = format or detect_format(path)
+    with open_events(path, format=name) as stream:
+        width, height = stream.width, stream.height
+        read = FORMATS[name].read
+        events = read(Path(path)) if read is not None else stream.read_all()
+    try:
+        return validate_events(events, width, height, name=str(path))
+    except (TypeError, ValueError) as exc:
+        raise RecordingError(str(exc)) from exc
 
 
 def write_events(
