@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE, validate_events
-from er_core.io import dat, evt, text
+from er_core.io import aedat, dat, evt, text
 from er_core.io.errors import RecordingError
 from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error, rename_new
 
@@ -180,6 +180,8 @@ FORMATS: dict[str, EventFormat] = {
     },
     "dat": EventFormat("dat", (".dat",), lambda path, _head: dat.sniff(path), dat.open_dat,
                        dat.write_dat),
+    "aedat4": EventFormat("aedat4", (".aedat4",), lambda path, _head: aedat.sniff(path),
+                          aedat.open_aedat),
     "npy": EventFormat("npy", (".npy",), _by_head(_npy_magic), open_npy, write_npy),
     "h5": EventFormat("h5", (".h5", ".hdf5"), _by_head(_h5_magic), open_h5, write_h5),
     "text": EventFormat("text", (".csv", ".txt"), lambda _path, _head: False, text.open_text,
