@@ -7,8 +7,9 @@ import struct
 
 import numpy as np
 import pytest
+from io_fuzz import fuzz_decoder
 
-from er_core.events import EVENTS_DTYPE, make_events, validate_events
+from er_core.events import EVENTS_DTYPE, make_events
 from er_core.io import FORMATS, detect_format, open_events, read_events
 from er_core.io.aedat import MAGIC, open_aedat, sniff
 from er_core.io.recording import RecordingError
@@ -205,29 +206,8 @@ def _drop_table(b: bytes) -> bytes:
 
 
 def test_fuzz_mutated_files(tmp_path):
-    hypothesis = pytest.importorskip("hypothesis")
-    st = hypothesis.strategies
     good = valid_bytes(tmp_path, n=12)
-
-    @hypothesis.settings(max_examples=200, deadline=None)
-    @hypothesis.given(
-        st.lists(st.tuples(st.integers(0, len(good) - 1), st.integers(0, 255)), max_size=6),
-        st.integers(0, len(good)),
-    )
-    def check(flips, cut):
-        b = bytearray(good[:cut])
-        for i, v in flips:
-            if i < len(b):
-                b[i] = v
-        try:
-            s = open_aedat(_write(tmp_path / "fz.aedat4", bytes(b)), chunk_events=5)
-            ev = s.read_all()
-        except RecordingError as e:
-            assert "byte" in str(e)
-            return
-        validate_events(ev, s.width, s.height)
-
-    check()
+    fuzz_decoder(good, tmp_path / "fz.aedat4", lambda p: open_aedat(p, chunk_events=5), 200)
 
 
 def _write(p, b: bytes):

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from io_fuzz import fuzz_decoder
 from tests_paths import SHARED_REAL
 
-from er_core.events import EVENTS_DTYPE, make_events, validate_events
+from er_core.events import EVENTS_DTYPE, make_events
 from er_core.io.dat import T_MAX_US, open_dat, pack_records, sniff, write_dat
 from er_core.io.recording import RecordingError
 
@@ -197,34 +198,8 @@ def test_text_file_mislabelled_as_dat(tmp_path):
 
 
 def test_fuzz_mutations_raise_or_decode_valid(tmp_path):
-    hypothesis = pytest.importorskip("hypothesis")
-    st = hypothesis.strategies
     good = valid_bytes(tmp_path, n=12)
-
-    @hypothesis.settings(max_examples=300, deadline=None)
-    @hypothesis.given(
-        st.lists(st.tuples(st.integers(0, len(good) - 1), st.integers(0, 255)), max_size=6),
-        st.integers(0, len(good)),
-    )
-    def check(flips, cut):
-        b = bytearray(good[:cut])
-        for i, v in flips:
-            if i < len(b):
-                b[i] = v
-        try:
-            s = open_dat(_write(tmp_path / "fz.dat", bytes(b)), chunk_events=5)
-            ev = s.read_all()
-        except RecordingError as e:
-            assert "byte" in str(e)
-            return
-        validate_events(ev, s.width, s.height)
-
-    check()
-
-
-def _write(p, b: bytes):
-    p.write_bytes(b)
-    return p
+    fuzz_decoder(good, tmp_path / "fz.dat", lambda p: open_dat(p, chunk_events=5), 300)
 
 
 # --------------------------------------------------------------------------- bounded memory

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from io_fuzz import fuzz_decoder
 
-from er_core.events import EVENTS_DTYPE, make_events, validate_events
+from er_core.events import EVENTS_DTYPE, make_events
 from er_core.io.recording import RecordingError
 from er_core.io.text import open_text, write_text
 
@@ -99,29 +100,9 @@ def test_overlong_line_is_refused_in_bounded_memory(tmp_path):
 
 
 def test_fuzz_mutations_raise_or_decode_valid(tmp_path):
-    hypothesis = pytest.importorskip("hypothesis")
-    st = hypothesis.strategies
     write_text(tmp_path / "v.csv", sample(12, seed=4))
     good = (tmp_path / "v.csv").read_bytes()
-
-    @hypothesis.settings(max_examples=300, deadline=None)
-    @hypothesis.given(
-        st.lists(st.tuples(st.integers(0, len(good) - 1), st.integers(0, 255)), max_size=6),
-        st.integers(0, len(good)),
-    )
-    def check(flips, cut):
-        b = bytearray(good[:cut])
-        for i, v in flips:
-            if i < len(b):
-                b[i] = v
-        try:
-            ev = read(tmp_path, bytes(b), chunk_events=5)
-        except RecordingError as e:
-            assert "byte" in str(e)
-            return
-        validate_events(ev)
-
-    check()
+    fuzz_decoder(good, tmp_path / "fz.csv", lambda p: open_text(p, chunk_events=5), 300)
 
 
 @pytest.mark.parametrize("chunk", [1, 7, 1000, 4096])
