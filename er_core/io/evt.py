@@ -239,6 +239,19 @@ def _evt3_kernel(words, i, state, out_t, out_x, out_y, out_p, n, width, height):
     return i, n, err, i
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _evt2_time_high(w, started, high, loops):  # pragma: no cover
+    """An EVT 2.0/2.1 TIME_HIGH word: (time high, loops, error 2 if it stepped back without
+    a wrap, else 0). A fall by 2^27 steps or more is the 28-bit counter's wrap."""
+    new = w & 0xFFFFFFF
+    if started:
+        if high >= new + (1 << 27):
+            loops += 1
+        elif new < high:
+            return high, loops, 2
+    return new, loops, 0
+
+
 @numba.njit(cache=True, nogil=True)
 def _evt2_kernel(words, i, state, out_t, out_x, out_y, out_p, n, width, height):
     """EVT 2.0 (32-bit words); same contract as :func:`_evt3_kernel`."""
@@ -267,14 +280,9 @@ def _evt2_kernel(words, i, state, out_t, out_x, out_y, out_p, n, width, height):
                 n += 1
                 last_t = t
         elif kind == 0x8:
-            new = w & 0xFFFFFFF
-            if started:
-                if high >= new + (1 << 27):
-                    loops += 1
-                elif new < high:
-                    err = 2
-                    break
-            high = new
+            high, loops, err = _evt2_time_high(w, started, high, loops)
+            if err:
+                break
             started = 1
         elif not (kind == 0xA or kind == 0xD or kind == 0xE or kind == 0xF):
             err = 1
@@ -318,14 +326,9 @@ def _evt21_kernel(words, i, state, out_t, out_x, out_y, out_p, n, width, height)
                         n += 1
                 last_t = t
         elif kind == 0x8:
-            new = w & 0xFFFFFFF
-            if started:
-                if high >= new + (1 << 27):
-                    loops += 1
-                elif new < high:
-                    err = 2
-                    break
-            high = new
+            high, loops, err = _evt2_time_high(w, started, high, loops)
+            if err:
+                break
             started = 1
         elif not (kind == 0xA or kind == 0xE or kind == 0xF):
             err = 1
