@@ -18,6 +18,7 @@ types (``Frame``, ``GimbalState``, ``GimbalLimits``, ``Truth``) are in :mod:`er_
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any, ClassVar, Protocol
 
@@ -27,6 +28,7 @@ from er_core.camera import CameraModel
 from er_core.sim import DroneGenerator, SyntheticWorld
 from er_core.sim.config import ScenarioConfig, load_scenario
 from er_env.config import IntruderConfig
+from er_env.replay import ReplayBackend
 from er_env.types import Frame, GimbalLimits, GimbalState, Truth
 
 # the value types live in er_env.types; importing them from here keeps working
@@ -36,6 +38,7 @@ __all__ = [
     "Frame",
     "GimbalLimits",
     "GimbalState",
+    "ReplayBackend",
     "SyntheticBackend",
     "Truth",
 ]
@@ -118,7 +121,16 @@ class SyntheticBackend:
     def read(self, window_us: int) -> Frame:
         step = self.world.step(window_us)
         gimbal = GimbalState.from_feedback(step.feedback_t_us, step.feedback_rad)
-        return Frame(step.events, step.poses, step.t0_us, step.t1_us, gimbal, step.truth)
+        return Frame(
+            step.events,
+            step.poses,
+            step.t0_us,
+            step.t1_us,
+            gimbal,
+            step.truth,
+            feedback=(step.feedback_t_us, step.feedback_rad),
+            labels=functools.partial(getattr, step.record, "labels"),
+        )
 
     def truth_at_reset(self) -> Truth:
         """The drones at the episode's start (before the first window)."""
@@ -138,14 +150,13 @@ class _Later:
     def __call__(self, *args: Any, **kwargs: Any) -> Backend:
         raise NotImplementedError(
             f"backend={self.name!r} ({self.what}) is not built yet: it comes with the "
-            f"{self.name} backend issue that follows issue 6 (the env). Only 'synthetic' "
-            "is available now."
+            f"{self.name} backend issue (issue 18). Available now: 'synthetic', 'replay'."
         )
 
 
 BACKENDS: dict[str, Any] = {
     "synthetic": SyntheticBackend,
-    "replay": _Later("replay", "recorded events + poses, ignores commands"),
+    "replay": ReplayBackend,
     "gimbal": _Later("gimbal", "a real gimbal over a serial port"),
 }
 """Backends by ``type``; each takes its own keyword arguments."""

@@ -99,6 +99,9 @@ class BackendConfig(Defaults):
     type: Literal["synthetic", "replay", "gimbal"]  # er_env.backends.BACKENDS
     scenario: str  # er_core/configs/scenarios/<name>.yaml (synthetic backend)
     binning: int  # camera binning override: 0 = the scenario's; 4 = the -Fast variants
+    # keyword arguments of the backend (replay: recording, mode, crop, ...), overridden by
+    # those given to the env's constructor
+    options: dict[str, Any]
 
 
 @dataclass(frozen=True)

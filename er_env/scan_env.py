@@ -23,6 +23,7 @@ from er_env.actions import ACTIONS, PointingRange
 from er_env.backends import BACKENDS, Backend
 from er_env.config import EnvConfig, load_env_config
 from er_env.observations import OBSERVATIONS
+from er_env.recorder import EpisodeRecorder
 from er_env.rewards import REWARDS
 from er_env.task import TaskBook
 from er_env.types import Frame, GimbalState
@@ -230,6 +231,7 @@ class ScanEnv(gym.Env):
         observation: Any = None,
         reward: Any = None,
         binning: int | None = None,
+        record_to: str | Path | None = None,
         **backend_kwargs: Any,
     ) -> None:
         cfg = config if isinstance(config, EnvConfig) else load_env_config(config)
@@ -253,6 +255,7 @@ class ScanEnv(gym.Env):
             if backend is not None and not isinstance(backend, str)
             else self._make_backend(cfg, backend_kwargs)
         )
+        cfg = self.cfg = self._backend_field(cfg, self.backend)
         cam = self.backend.camera
         self.detector = detector if detector is not None else build_detector(cfg, cam)
         self.task = TaskBook(cfg.task)
@@ -280,6 +283,45 @@ class ScanEnv(gym.Env):
         self._window = None
         self.snapshot = self.detector.snapshot()
         """The detector's state after the latest window (a frozen ``DetectorSnapshot``)."""
+        self.recorder = None if record_to is None else EpisodeRecorder(record_to, self._meta())
+        """Writes every episode as a recording (``record_to=DIR``; ``er_env.recorder``)."""
+
+    def _meta(self) -> dict[str, Any]:
+        """What an episode recording's ``meta.yaml`` says of this env."""
+        f, b = self.cfg.field, self.cfg.backend
+        return {
+            "camera": self.backend.camera.to_dict(),
+            "source": f"er_env.ScanEnv ({b.type} backend)",
+            "env": {
+                "name": self.cfg.name,
+                "window_us": self.window_us,
+                "field_deg": [list(f.az_deg), list(f.el_deg)],
+                "backend": b.type,
+                "scenario": b.scenario if b.type == "synthetic" else None,
+            },
+        }
+
+    @staticmethod
+    def _backend_field(cfg: EnvConfig, backend: Backend) -> EnvConfig:
+        """The config with the field of regard of a backend that has its own (a replay:
+        what the recording covers); a warning when no protected sector overlaps it."""
+        own = getattr(backend, "field_deg", None)
+        if own is None:
+            return cfg
+        (a0, a1), (e0, e1) = own
+        field = dataclasses.replace(cfg.field, az_deg=(a0, a1), el_deg=(e0, e1))
+        if not any(
+            s.az_deg[0] < a1 and a0 < s.az_deg[1] and s.el_deg[0] < e1 and e0 < s.el_deg[1]
+            for s in cfg.task.sectors
+        ):
+            warnings.warn(
+                f"no protected sector of {cfg.name!r} overlaps the backend's field of regard "
+                f"(az {a0:.2f}..{a1:.2f}, el {e0:.2f}..{e1:.2f} deg): no latency will be "
+                "booked; give the env a config whose task.sectors lie inside it",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return dataclasses.replace(cfg, field=field)
 
     # ----------------------------------------------------------------- construction
     @classmethod
@@ -296,14 +338,15 @@ class ScanEnv(gym.Env):
             return make(
                 cfg.backend.scenario, intruders=cfg.task.intruders, binning=cfg.backend.binning
             )
-        return make(**kwargs)
+        return make(**{**cfg.backend.options, **kwargs})
 
     # ----------------------------------------------------------------- episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         if options:
             raise ValueError(f"reset options are not supported, got {sorted(options)}")
-        gimbal = self.backend.reset(int(self.np_random.integers(2**63 - 1)))
+        backend_seed = int(self.np_random.integers(2**63 - 1))
+        gimbal = self.backend.reset(backend_seed)
         self.detector.reset()
         self.task.reset()
         self.observation.reset()
@@ -312,6 +355,8 @@ class ScanEnv(gym.Env):
         self._steps, self._return = 0, 0.0
         self._path = [(gimbal.yaw_rad, gimbal.pitch_rad)]
         self._last_frame = None
+        if self.recorder is not None:
+            self.recorder.begin(seed, backend_seed, gimbal)
         peek = getattr(self.backend, "truth_at_reset", None)
         self._reset_truth = peek() if peek is not None else None
         self.snapshot = self.detector.snapshot()
@@ -339,6 +384,9 @@ class ScanEnv(gym.Env):
         rewards = self.reward(outcome, slew_rad)
         reward = float(sum(rewards.values()))
         terminated = self.task.done
+        truncated = frame.stop is not None
+        if self.recorder is not None:
+            self.recorder.add(frame, action, target, reward)
 
         self._steps += 1
         self._return += reward
@@ -347,9 +395,12 @@ class ScanEnv(gym.Env):
         self._last_frame = frame
         self._keep_memory()
         info = self._info(frame, view.detections, rewards)
+        info.update(frame.info)
+        if truncated:
+            info["stop"] = frame.stop
         if self.render_mode == "human":
             self.render()
-        return obs, reward, terminated, False, info
+        return obs, reward, terminated, truncated, info
 
     _path: list | None = None
 
@@ -460,4 +511,6 @@ class ScanEnv(gym.Env):
 
             cv2.destroyWindow("EventRadar")
             self._window = None
+        if self.recorder is not None:
+            self.recorder.end()
         self.backend.close()

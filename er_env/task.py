@@ -103,10 +103,11 @@ class TaskBook:
             for k, tid in enumerate(truth.track_id.tolist()):
                 st = self.targets.setdefault(tid, TargetState(tid))
                 sec = self.sector_of(float(truth.az_rad[k]), float(truth.el_rad[k]))
+                # an unknown (NaN) range counts as in range: a recording without ranges
                 if (
                     st.watched_us is None
                     and sec is not None
-                    and truth.range_m[k] <= self.cfg.watch_range_m
+                    and not truth.range_m[k] > self.cfg.watch_range_m
                 ):
                     st.watched_us, st.sector = truth.t_us, sec
         for tr in tracks:

@@ -8,14 +8,59 @@ labels, and a real gimbal has none (``Frame.truth is None``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from er_core.pose import PoseTrack
 from er_core.sim.types import Truth
 
-__all__ = ["Frame", "GimbalLimits", "GimbalState", "StepOutcome", "Truth"]
+__all__ = [
+    "TRUTH_DTYPE",
+    "Frame",
+    "GimbalLimits",
+    "GimbalState",
+    "StepOutcome",
+    "Truth",
+    "truth_from_rows",
+    "truth_rows",
+]
+
+TRUTH_DTYPE = np.dtype(
+    [
+        ("t_us", "<i8"),
+        ("track_id", "<i8"),
+        ("az_rad", "<f8"),
+        ("el_rad", "<f8"),
+        ("range_m", "<f8"),
+        ("in_view", "u1"),
+    ]
+)
+"""Rows of an episode recording's ``truth.csv``: :class:`Truth` of every window, one row
+per drone (floats written in their shortest round-trip form, so they read back bit for bit)."""
+
+
+def truth_rows(truth: Truth) -> np.ndarray:
+    """:class:`Truth` as :data:`TRUTH_DTYPE` rows."""
+    rows = np.zeros(truth.track_id.size, TRUTH_DTYPE)
+    rows["t_us"] = truth.t_us
+    for name in ("track_id", "az_rad", "el_rad", "range_m", "in_view"):
+        rows[name] = getattr(truth, name)
+    return rows
+
+
+def truth_from_rows(t_us: int, rows: np.ndarray) -> Truth:
+    """The :class:`Truth` at ``t_us`` of :data:`TRUTH_DTYPE` rows (those of that window)."""
+    return Truth(
+        int(t_us),
+        rows["track_id"].astype(np.int64),
+        rows["az_rad"].astype(np.float64),
+        rows["el_rad"].astype(np.float64),
+        rows["range_m"].astype(np.float64),
+        rows["in_view"].astype(bool),
+    )
 
 
 @dataclass(frozen=True)
@@ -56,6 +101,16 @@ class Frame:
     t1_us: int
     gimbal: GimbalState  # at t1_us
     truth: Truth | None = None  # None where nobody knows (a real gimbal)
+    feedback: tuple[np.ndarray, np.ndarray] | None = None
+    """The joint feedback behind ``poses``, ``(t_us (k,), yaw/pitch (k, 2) [rad])``, where
+    the backend has joint angles (what an episode recording stores as ``poses.csv``)."""
+    labels: Callable[[], np.ndarray] | None = None
+    """The window's label rows (``er_core.io.LABELS_DTYPE``, every object), built on call."""
+    info: dict[str, Any] = field(default_factory=dict)
+    """Backend-specific entries merged into the step's ``info`` (``replay``, ``link``)."""
+    stop: str | None = None
+    """Why the source cannot give another window (a recording's end, a lost link): the
+    env truncates the episode with ``info["stop"]`` set to it."""
 
 
 @dataclass

@@ -216,6 +216,13 @@ class RecordingWriter:
             _write_csv(self.tmp / "labels.csv", labels.dtype.names, labels, "w" if first else "a")
             self.n_labels += labels.size
 
+    def write_table(self, name: str, rows: np.ndarray) -> None:
+        """A sidecar CSV ``name`` of the structured array ``rows`` (header from its fields),
+        e.g. the env's ``truth.csv`` and ``actions.csv``; read back with :func:`read_table`."""
+        if name in ("meta.yaml", "poses.csv", "labels.csv") or name.startswith("events."):
+            raise ValueError(f"{name!r} is a file of the recording itself, not a sidecar")
+        _write_csv(self.tmp / name, rows.dtype.names, rows, "w")
+
     def close(self) -> None:
         if self.format == "npy":
             self._ev.seek(0)
@@ -239,13 +246,17 @@ class RecordingWriter:
             raise FileExistsError(f"{self.path}: appeared while writing; left {self.tmp}")
         os.rename(self.tmp, self.path)
 
+    def abort(self) -> None:
+        """Discard what was written (the final path is never created)."""
+        with contextlib.suppress(Exception):
+            (self._ev if self.format == "npy" else self._h5).close()
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
             self.close()
             return
-        with contextlib.suppress(Exception):
-            (self._ev if self.format == "npy" else self._h5).close()
-        shutil.rmtree(self.tmp, ignore_errors=True)
+        self.abort()
 
 
 def write_recording(
@@ -319,7 +330,10 @@ def _read_csv(path: Path, kinds: dict[str, str], required: tuple[str, ...] | Non
     return np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype)
 
 
-def _read_poses(path: Path) -> tuple[PoseTrack, np.ndarray]:
+def read_poses(path: str | Path) -> tuple[PoseTrack, np.ndarray]:
+    """A ``poses.csv``: the attitude track and its rows as stored (:data:`POSE_YP_DTYPE`
+    or :data:`POSE_Q_DTYPE`)."""
+    path = Path(path)
     if not path.exists():
         raise RecordingError(f"{path}: missing")
     with open(path) as f:
@@ -377,6 +391,36 @@ def read_meta(path: str | Path) -> dict[str, Any]:
     return meta
 
 
+def events_file(path: str | Path, meta: dict[str, Any]) -> Path:
+    """The events file of the recording directory ``path`` (``meta.yaml``'s
+    ``events_file``, else its one ``events.<ext>``)."""
+    path = Path(path)
+    ev_name = meta.get("events_file")
+    if ev_name is None:
+        found = sorted(path.glob("events.*"))
+        if len(found) != 1:
+            raise RecordingError(f"{path}: expected one events.<ext> file, found {found}")
+        return found[0]
+    ev_path = path / str(ev_name)
+    if not ev_path.exists():
+        raise RecordingError(f"{ev_path}: missing (named by meta.yaml events_file)")
+    return ev_path
+
+
+def read_labels(path: str | Path) -> np.ndarray | None:
+    """The ``labels.csv`` of a recording directory (None where it has none)."""
+    p = Path(path) / "labels.csv"
+    if not p.exists():
+        return None
+    return _read_csv(p, dict(LABELS_DTYPE.descr), REQUIRED_LABEL_COLUMNS)
+
+
+def read_table(path: str | Path, dtype: np.dtype) -> np.ndarray:
+    """A CSV with a header into a structured array of ``dtype``; every field of ``dtype``
+    must be a column (a sidecar table such as ``truth.csv``)."""
+    return _read_csv(Path(path), dict(dtype.descr), tuple(dtype.names))
+
+
 def read_recording(path: str | Path) -> Recording:
     """Read a recording directory; errors name the file and the line or field at fault."""
     path = Path(path)
@@ -384,21 +428,10 @@ def read_recording(path: str | Path) -> Recording:
         raise RecordingError(f"{path}: not a recording directory")
     meta = read_meta(path)
     cam = CameraModel.from_dict(meta["camera"])
-    ev_name = meta.get("events_file")
-    if ev_name is None:
-        found = sorted(path.glob("events.*"))
-        if len(found) != 1:
-            raise RecordingError(f"{path}: expected one events.<ext> file, found {found}")
-        ev_path = found[0]
-    else:
-        ev_path = path / str(ev_name)
-        if not ev_path.exists():
-            raise RecordingError(f"{ev_path}: missing (named by meta.yaml events_file)")
+    ev_path = events_file(path, meta)
     events = _read_events(ev_path, cam.width, cam.height)
-    poses, pose_rows = _read_poses(path / "poses.csv")
-    labels = None
-    if (path / "labels.csv").exists():
-        labels = _read_csv(path / "labels.csv", dict(LABELS_DTYPE.descr), REQUIRED_LABEL_COLUMNS)
+    poses, pose_rows = read_poses(path / "poses.csv")
+    labels = read_labels(path)
     counts = meta.get("counts", {})
     if "events" in counts and counts["events"] != events.size:
         raise RecordingError(

@@ -77,7 +77,7 @@ from er_core.camera import (
 )
 from er_core.events import EVENTS_DTYPE
 from er_core.io.labels import LABELS_DTYPE
-from er_core.pose import PoseTrack, bearing_of, gimbal_R_WC, ray_of_bearing
+from er_core.pose import PoseTrack, bearing_of, gimbal_quat_xyzw, gimbal_R_WC, ray_of_bearing
 from er_core.sim.config import CameraSection, ScenarioConfig, TargetConfig, load_scenario
 from er_core.sim.edges import (
     TRIANGLE,
@@ -105,14 +105,6 @@ def camera_for(cfg: CameraSection) -> CameraModel:
     f = cfg.focal_mm * 1e3 / EVK4_PIXEL_UM / b
     w, h = EVK4_WIDTH // b, EVK4_HEIGHT // b
     return CameraModel(w, h, [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
-
-
-def gimbal_quat_xyzw(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
-    """(n, 4) quaternions of ``R_y(yaw) @ R_x(pitch)`` (``er_core.pose.gimbal_R_WC``), in
-    closed form: 10x cheaper than building matrices and converting them."""
-    cy, sy = np.cos(0.5 * yaw_rad), np.sin(0.5 * yaw_rad)
-    cp, sp = np.cos(0.5 * pitch_rad), np.sin(0.5 * pitch_rad)
-    return np.stack([cy * sp, sy * cp, -sy * sp, cy * cp], axis=-1)
 
 
 def linear_substeps(true_rad: np.ndarray, min_stride: int, tol_rad: float) -> np.ndarray:

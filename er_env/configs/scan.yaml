@@ -28,9 +28,10 @@ task:
     speed_m_s: [15.0, 25.0]    # straight at the site [m/s]
 
 backend:
-  type: synthetic              # synthetic (replay, gimbal: later issues)
+  type: synthetic              # synthetic | replay (gimbal: a later issue)
   scenario: scan_site          # configs/scenarios/<name>.yaml
   binning: 0                   # 0 = the scenario's camera; 4 = 320x180 (-Fast ids)
+  options: {}                  # backend keyword arguments (replay: recording, mode, ...)
 
 detector:
   pipeline: default            # er_core/configs/pipeline/<name>.yaml (or a path)

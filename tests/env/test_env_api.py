@@ -15,6 +15,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import er_env
+from er_core.io import RecordingError
 from er_env import ScanEnv
 
 torch.set_num_threads(1)
@@ -172,10 +173,10 @@ def test_bad_discrete_actions_raise(bad):
         env.step(bad)
 
 
-def test_replay_and_gimbal_backends_name_their_later_issue():
-    with pytest.raises(NotImplementedError, match=r"backend='replay'.*follows issue 6"):
+def test_gimbal_backend_names_its_issue_and_a_missing_recording_is_named():
+    with pytest.raises(RecordingError, match=r"path/to/rec: no such recording or event file"):
         gym.make("EventRadar/Scan-v0", backend="replay", recording="path/to/rec")
-    with pytest.raises(NotImplementedError, match="backend='gimbal'"):
+    with pytest.raises(NotImplementedError, match=r"backend='gimbal'.*issue 18"):
         gym.make("EventRadar/Scan-v0", backend="gimbal", port="/dev/ttyACM0")
 
 
