@@ -749,7 +749,7 @@ def _play_all(cfg: EvaluateConfig, entries: list[Entry], seeds: list[int]) -> li
     return [s.name for s in sectors]
 
 
-def _write_tables(
+def write_tables(
     cfg: EvaluateConfig,
     asked: list[Entry],
     entries: list[Entry],
@@ -825,7 +825,7 @@ def evaluate(cfg: EvaluateConfig, command: Sequence[str] = ()) -> dict[str, Any]
     head = f"{cfg.env_id}, {len(seeds)} seeds" + (
         f", episodes capped at {cfg.max_steps} steps" if cfg.max_steps else ""
     )
-    tables = _write_tables(cfg, asked, entries, sector_names, notes, head)
+    tables = write_tables(cfg, asked, entries, sector_names, notes, head)
     record = write_record(
         cfg.out, command, cfg, config=config, seeds=seeds,
         wall_time_s=round(time.perf_counter() - t_start, 3),

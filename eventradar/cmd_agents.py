@@ -1,11 +1,12 @@
-"""The agents' commands: ``demo``, ``train``, ``evaluate``, ``benchmark``.
+"""The agents' commands: ``demo``, ``train``, ``evaluate``, ``benchmark``, ``replay``.
 
 Each parses its options into the job's frozen config (:class:`agents.demo.DemoConfig`,
 :class:`agents.train.TrainConfig`, :class:`agents.evaluate.EvaluateConfig`,
-:class:`agents.benchmark.BenchmarkConfig`) and calls the library function with the command
-line, which the job records in its ``run.yaml``. A bad input exits with code 2 and one line
-on stderr. :data:`COMMANDS` is what the ``eventradar`` dispatcher registers; the agents
-(stable-baselines3, torch) are imported only when a command runs, so ``--help`` stays fast.
+:class:`agents.benchmark.BenchmarkConfig`, :class:`agents.replay.ReplayConfig`) and calls
+the library function with the command line, which the job records in its ``run.yaml``. A
+bad input exits with code 2 and one line on stderr. :data:`COMMANDS` is what the
+``eventradar`` dispatcher registers; the agents (stable-baselines3, torch) are imported
+only when a command runs, so ``--help`` stays fast.
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ DESCRIPTIONS = {
     "(see agents/evaluate.py for the definitions).",
     "benchmark": "The RL benchmark protocol, run end to end into one leaderboard "
     "(see docs/benchmark.md).",
+    "replay": "Scan policies on a recording: per-sector detection latencies of a recorded "
+    "session (follow) or of a virtual gimbal inside a wide recording (crop); see "
+    "agents/replay.py.",
 }
 
 
@@ -228,6 +232,61 @@ def benchmark_command(argv: list[str]) -> int:
     return _run("benchmark", argv, benchmark_config, benchmark)[0]
 
 
+# --------------------------------------------------------------------------- replay
+def replay_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="eventradar replay", description=DESCRIPTIONS["replay"])
+    p.add_argument("recording", help="a recording directory or an event file")
+    p.add_argument(
+        "--policy", "--policies", dest="policies", required=True,
+        help="comma-separated policy specs, as for eventradar evaluate",
+    )  # fmt: skip
+    p.add_argument("--mode", choices=("follow", "crop"), default="follow", help="replay mode")
+    p.add_argument("--env-config", default="scan", help="env config name or YAML (sectors, ...)")
+    p.add_argument("--seeds", default="0", help="episode seeds, e.g. 0-4 (default 0)")
+    p.add_argument("--crop", help="crop mode: the virtual camera's WIDTHxHEIGHT [px]")
+    p.add_argument("--hfov-deg", type=float, help="a bare event file's horizontal FOV [deg]")
+    p.add_argument("--start-s", type=float, default=0.0, help="skip this much [s]")
+    p.add_argument("--duration-s", type=float, help="replay at most this much [s]")
+    p.add_argument("--out", default="out/replay", help="output directory")
+    return p
+
+
+def _crop_size(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--crop {text!r}: expected WIDTHxHEIGHT, e.g. 640x360") from None
+    return w, h
+
+
+def replay_config(argv: list[str]) -> Any:
+    """The :class:`agents.replay.ReplayConfig` of ``eventradar replay`` options."""
+    from agents.policies import split_policies
+    from agents.replay import ReplayConfig
+    from agents.seeding import parse_seeds
+
+    a = replay_parser().parse_args(argv)
+    backend: dict[str, Any] = {"start_s": a.start_s}
+    for key, value in (
+        ("crop", _crop_size(a.crop)), ("hfov_deg", a.hfov_deg), ("duration_s", a.duration_s),
+    ):  # fmt: skip
+        if value is not None:
+            backend[key] = value
+    return ReplayConfig(
+        a.recording, tuple(split_policies(a.policies)), mode=a.mode, env_config=a.env_config,
+        backend=backend, seeds=tuple(parse_seeds(a.seeds)), out=a.out,
+    )  # fmt: skip
+
+
+def replay_command(argv: list[str]) -> int:
+    """``eventradar replay``: exit code 0, or 2 with a one-line message for a bad input."""
+    from agents.replay import replay
+
+    return _run("replay", argv, replay_config, replay)[0]
+
+
 COMMANDS: dict[str, tuple[str, Callable[[list[str]], int]]] = {
     "demo": ("compare raster, greedy and the shipped policy on the default task", demo_command),
     "train": ("train an SB3 agent on a scan-scheduling env (agents.train)", train_command),
@@ -238,6 +297,10 @@ COMMANDS: dict[str, tuple[str, Callable[[list[str]], int]]] = {
     "benchmark": (
         "the RL benchmark: train, evaluate, leaderboard (docs/benchmark.md)",
         benchmark_command,
+    ),
+    "replay": (
+        "scan policies on a recording, per-sector latencies (agents.replay)",
+        replay_command,
     ),
 }
 """name -> (one-line help, function taking the remaining argv and returning an exit code)."""
