@@ -112,7 +112,7 @@ class ScanEnv(gym.Env):
     A gimbal points an event camera (EVK4 HD behind a 30 mm lens: 11.8 x 6.7 deg) over a
     field of regard of protected airspace. Drones spawn beyond detection range and fly at
     the site. Every step is one decision window (100 ms): the action becomes a gimbal
-    command, the backend (the synthetic world now; replay and a real gimbal later) returns
+    command, the backend (the synthetic world, a recording replayed, a real gimbal later) returns
     the window's events and pose track, and the EventRadar detector (SAGE bearing memory ->
     CHG-LISTA verifier -> M-of-N tracker) turns them into detections and confirmed tracks.
     The policy sees SAGE's polar memory, the window's candidates and the gimbal state, and
@@ -169,7 +169,9 @@ class ScanEnv(gym.Env):
 
     Terminated when every drone of the episode is resolved (detected or breached); an
     episode without drones never terminates. Truncated by the registered ``TimeLimit``
-    (``max_episode_steps``: 1200 steps = 120 s for the shipped tasks). The env has no autoreset.
+    (``max_episode_steps``: 1200 steps = 120 s for the shipped tasks), or when the backend
+    has no further window (a replay's end of recording; ``info["stop"]`` says why). The env
+    has no autoreset.
 
     ## Arguments
 
@@ -180,8 +182,12 @@ class ScanEnv(gym.Env):
 
     * ``config``: an :class:`EnvConfig`, a name in ``er_env/configs`` or a YAML path.
     * ``backend``, ``detector``, ``action``, ``observation``, ``reward``: an instance to
-      inject, or a ``type`` name overriding the config (``backend="replay"`` raises
-      ``NotImplementedError`` until its issue is built).
+      inject, or a ``type`` name overriding the config. ``backend="replay"`` takes
+      ``recording=PATH, mode="follow"|"crop"`` and the options of
+      :class:`er_env.replay.ReplayBackend` as further keywords (or ``backend.options`` in
+      the config); its field of regard replaces the config's.
+    * ``record_to``: a directory; every episode is written there as a recording
+      (:mod:`er_env.recorder`) that the replay backend plays back.
     * ``binning``: camera binning override (4 = the ``-Fast`` variants).
     * ``render_mode``: ``"rgb_array"`` (the panel of ``er_env.render``) or ``"human"``
       (an OpenCV window where the OpenCV build has a GUI).
@@ -211,6 +217,11 @@ class ScanEnv(gym.Env):
       and v0's per-window scoring is ``pipeline.integration.windows: 1``); configs ship
       in ``er_env/configs``. Rollouts hash identical before and after
       (``bench/result_hashes.py``), so the id keeps its version.
+
+    * v0, same results (issue 17, replay): ``Frame`` gained optional fields (joint
+      feedback, labels, backend info, a stop reason), the backend config gained
+      ``options``, and the task book reads an unknown (NaN) range as in range (synthetic
+      ranges are always finite). Rollouts hash identical (``bench/result_hashes.py``).
 
     Version rule: any change that can alter an episode for a given seed and action
     sequence (scenario, task, reward weights, observation content or scaling, detector
