@@ -12,7 +12,7 @@ import importlib
 import sys
 from collections.abc import Callable, Sequence
 
-GROUPS = ("cmd_agents", "cmd_sim", "cmd_detector", "cmd_io", "cmd_bench")
+GROUPS = ("cmd_agents", "cmd_sim", "cmd_detector", "cmd_io", "cmd_bench", "cmd_gimbal")
 """Command-group modules of this package, in the order ``--help`` lists them."""
 
 Command = tuple[str, Callable[[list[str]], int]]
