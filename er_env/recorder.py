@@ -12,7 +12,8 @@ half-written episode never appears under its final name):
 * ``truth.csv``: the env's own per-window :class:`~er_env.types.Truth` (what the task book
   scored against), so a replay scores exactly as the live episode did;
 * ``actions.csv``: per step, the action as given (``a0..ak``), the gimbal target it became,
-  and the reward.
+  and the reward;
+* ``detections.csv``: the detector's verified candidates of every window (``info["detections"]``).
 
 An episode ends at the next ``reset`` or at ``close``. Replaying it in ``follow`` mode with
 the same env config feeds the detector the same events and attitude samples window by
@@ -30,6 +31,13 @@ import numpy as np
 from er_core.io import RecordingWriter
 from er_core.io.recording import POSE_YP_DTYPE
 from er_env.types import TRUTH_DTYPE, Frame, GimbalState, truth_rows
+
+DETECTION_DTYPE = np.dtype(
+    [("t_us", "<i8"), ("track_id", "<i8"), ("x0", "<i4"), ("y0", "<i4"), ("x1", "<i4"),
+     ("y1", "<i4"), ("az_rad", "<f8"), ("el_rad", "<f8"), ("freq_hz", "<f8"),
+     ("confidence", "<f8"), ("support", "<i8"), ("accepted", "u1")]
+)  # fmt: skip
+"""Rows of ``detections.csv``: one per verified candidate, ``t_us`` the window's end."""
 
 
 def _next_index(root: Path) -> int:
@@ -64,9 +72,17 @@ class EpisodeRecorder:
         self._truth: list[np.ndarray] = []
         self._has_truth = False
         self._actions: list[tuple] = []
+        self._detections: list[tuple] = []
 
-    def add(self, frame: Frame, action: Any, target: tuple[float, float], reward: float) -> None:
-        """One window and the action that led to it."""
+    def add(
+        self,
+        frame: Frame,
+        action: Any,
+        target: tuple[float, float],
+        reward: float,
+        detections: list[dict[str, Any]] = (),
+    ) -> None:
+        """One window, the action that led to it and the detections made in it."""
         w = self._writer
         if w is None:
             return
@@ -80,6 +96,12 @@ class EpisodeRecorder:
         if frame.truth is not None:
             self._has_truth = True
             self._truth.append(truth_rows(frame.truth))
+        for d in detections:
+            x0, y0, x1, y1 = d["bbox"]
+            self._detections.append(
+                (frame.t1_us, d["track_id"], x0, y0, x1, y1, d["az_rad"], d["el_rad"],
+                 d["freq_hz"], d["confidence"], d["support"], d["accepted"])
+            )  # fmt: skip
         a = np.asarray(action, dtype=np.float64).ravel()
         self._actions.append((len(self._actions), frame.t1_us, a, *target, reward))
 
@@ -108,6 +130,7 @@ class EpisodeRecorder:
             truth = np.concatenate(self._truth) if self._truth else np.zeros(0, TRUTH_DTYPE)
             w.write_table("truth.csv", truth)
         w.write_table("actions.csv", self._action_rows())
+        w.write_table("detections.csv", np.array(self._detections, DETECTION_DTYPE))
         w.close()
         self.written.append(w.path)
         return w.path

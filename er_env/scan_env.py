@@ -349,6 +349,9 @@ class ScanEnv(gym.Env):
             return make(
                 cfg.backend.scenario, intruders=cfg.task.intruders, binning=cfg.backend.binning
             )
+        if cfg.backend.type == "gimbal":  # the sim source renders the config's site
+            sim = {"scenario": cfg.backend.scenario, "intruders": cfg.task.intruders}
+            kwargs = {**sim, "binning": cfg.backend.binning, **kwargs}
         return make(**{**cfg.backend.options, **kwargs})
 
     # ----------------------------------------------------------------- episode
@@ -396,8 +399,6 @@ class ScanEnv(gym.Env):
         reward = float(sum(rewards.values()))
         terminated = self.task.done
         truncated = frame.stop is not None
-        if self.recorder is not None:
-            self.recorder.add(frame, action, target, reward)
 
         self._steps += 1
         self._return += reward
@@ -407,6 +408,8 @@ class ScanEnv(gym.Env):
         self._keep_memory()
         info = self._info(frame, view.detections, rewards)
         info.update(frame.info)
+        if self.recorder is not None:
+            self.recorder.add(frame, action, target, reward, info["detections"])
         if truncated:
             info["stop"] = frame.stop
         if self.render_mode == "human":

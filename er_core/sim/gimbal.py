@@ -159,3 +159,42 @@ class GimbalModel:
 def pose_track(t_us: np.ndarray, angles_rad: np.ndarray) -> PoseTrack:
     """PoseTrack of (n, 2) yaw/pitch samples at ``t_us``."""
     return PoseTrack.from_gimbal(t_us, angles_rad[:, 0], angles_rad[:, 1])
+
+
+class FollowedGimbal:
+    """A gimbal whose attitude comes from outside (a real or emulated device's reports):
+    the world renders the events for the attitude the device *reports*, so a gimbal can be
+    tested in closed loop without a camera (hardware in the loop).
+
+    Before each ``SyntheticWorld.step`` call :meth:`follow` with the window's attitudes at
+    the world's feedback instants; the reported attitude is both the true one (it drives
+    the events) and the feedback (the device's encoders already carry their own noise).
+    """
+
+    def __init__(self, period_us: int, yaw_rad: float, pitch_rad: float) -> None:
+        self.period_us = int(period_us)
+        self.angles = np.array([yaw_rad, pitch_rad], dtype=np.float64)
+        self.feedback = self.angles.copy()
+        self._next: np.ndarray | None = None
+
+    def follow(self, angles_rad: np.ndarray) -> None:
+        """(n + 1, 2) yaw, pitch [rad] at the next window's feedback instants t0..t1."""
+        a = np.asarray(angles_rad, dtype=np.float64)
+        if a.ndim != 2 or a.shape[1] != 2 or not np.all(np.isfinite(a)):
+            raise ValueError(f"angles_rad: expected finite (n + 1, 2) yaw/pitch, got {a.shape}")
+        self._next = a
+
+    def command(self, yaw_rad: float, pitch_rad: float, rate_rad_s: float | None = None) -> None:
+        """Commands go to the device, not here."""
+
+    def advance(self, n: int) -> np.ndarray:
+        if self._next is None or self._next.shape[0] != n + 1:
+            got = None if self._next is None else self._next.shape[0]
+            raise RuntimeError(f"follow() {n + 1} attitudes before the window (got {got})")
+        out, self._next = self._next, None
+        self.angles = out[-1].copy()
+        return out
+
+    def feedback_samples(self, true_rad: np.ndarray) -> np.ndarray:
+        self.feedback = true_rad[-1].copy()
+        return true_rad.copy()
