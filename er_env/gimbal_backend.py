@@ -14,8 +14,9 @@ are enforced below the device's.
 Real time, stated rule: the loop never queues windows. When ``read`` is called after its
 window has ended by more than a whole window (processing was slow), the windows that ended
 meanwhile are skipped: the next window is the most recent complete one, the skipped count
-is in ``info["link"]["skipped_windows"]`` and the lateness of every window in
-``info["link"]["late_ms"]``.
+is in ``info["link"]["skipped_windows"]``, the lateness of every window (how long after its
+end ``read`` got to it) in ``info["link"]["late_ms"]`` and the time ``read`` slept waiting
+for the window to end in ``info["link"]["wait_ms"]``.
 
 Faults: when the link turns unhealthy (no feedback for the protocol's timeout, a device
 fault flag, the port gone) the link itself stops commanding motion; the window in which it
@@ -134,6 +135,7 @@ class GimbalBackend:
         now = time.monotonic_ns()
         if now < end_ns:
             time.sleep((end_ns - now) * 1e-9)
+            self._waited_s += (time.monotonic_ns() - now) * 1e-9
             now = time.monotonic_ns()
         return (now - end_ns) * 1e-9
 
@@ -154,6 +156,7 @@ class GimbalBackend:
         return t.astype(np.int64), ang
 
     def read(self, window_us: int) -> Frame:
+        self._waited_s = 0.0
         t0 = self._t_us
         late = self._wait_for(t0 + window_us)
         behind = int(late * 1e6) // window_us
@@ -180,7 +183,9 @@ class GimbalBackend:
             w = self.source.window(t0, t1, t_fb, ang)
             events, truth, labels = w.events, w.truth, w.labels
         status = self.link.status()
-        status.update(late_ms=late * 1e3, skipped_windows=self.skipped)
+        status.update(
+            late_ms=late * 1e3, wait_ms=self._waited_s * 1e3, skipped_windows=self.skipped
+        )
         return Frame(
             events, poses, t0, t1, GimbalState.from_feedback(t_fb, ang), truth,
             feedback=(t_fb, ang), labels=labels, info={"link": status}, stop=stop,

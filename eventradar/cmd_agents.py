@@ -1,8 +1,10 @@
-"""The agents' commands: ``demo``, ``train``, ``evaluate``, ``benchmark``, ``replay``.
+"""The agents' commands: ``demo``, ``train``, ``evaluate``, ``benchmark``, ``replay``,
+``drive``.
 
 Each parses its options into the job's frozen config (:class:`agents.demo.DemoConfig`,
 :class:`agents.train.TrainConfig`, :class:`agents.evaluate.EvaluateConfig`,
-:class:`agents.benchmark.BenchmarkConfig`, :class:`agents.replay.ReplayConfig`) and calls
+:class:`agents.benchmark.BenchmarkConfig`, :class:`agents.replay.ReplayConfig`,
+:class:`agents.drive.DriveConfig`) and calls
 the library function with the command line, which the job records in its ``run.yaml``. A
 bad input exits with code 2 and one line on stderr. :data:`COMMANDS` is what the
 ``eventradar`` dispatcher registers; the agents (stable-baselines3, torch) are imported
@@ -23,6 +25,8 @@ DESCRIPTIONS = {
     "(see agents/evaluate.py for the definitions).",
     "benchmark": "The RL benchmark protocol, run end to end into one leaderboard "
     "(see docs/benchmark.md).",
+    "drive": "Drive a real (or emulated) gimbal with a scan policy in real time: the detector "
+    "on 100 ms windows, a live status line, the session recorded (see agents/drive.py).",
     "replay": "Scan policies on a recording: per-sector detection latencies of a recorded "
     "session (follow) or of a virtual gimbal inside a wide recording (crop); see "
     "agents/replay.py.",
@@ -287,6 +291,58 @@ def replay_command(argv: list[str]) -> int:
     return _run("replay", argv, replay_config, replay)[0]
 
 
+# --------------------------------------------------------------------------- drive
+def drive_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="eventradar drive", description=DESCRIPTIONS["drive"])
+    p.add_argument("--protocol", choices=("gbl1", "mavlink"), required=True)
+    p.add_argument("--port", required=True, help="device path or pyserial URL (socket://...)")
+    p.add_argument(
+        "--policy", required=True,
+        help="raster, sector_raster, greedy, pretrained, ppo:PATH (as for eventradar evaluate)",
+    )  # fmt: skip
+    p.add_argument(
+        "--source", default="sim", help="sim | replay:REC | camera:metavision[:SERIAL] | camera:dv"
+    )
+    p.add_argument("--env-config", default="scan", help="env config name or YAML")
+    p.add_argument("--duration", default="60s", help="how long, e.g. 60s, 5min")
+    p.add_argument("--record", help="write the session as a recording into this directory")
+    p.add_argument("--out", default="out/drive", help="run record directory")
+    p.add_argument("--binning", type=int, default=0, help="sim source: camera binning")
+    p.add_argument("--hfov-deg", type=float, help="replay / camera source: horizontal FOV")
+    p.add_argument("--shutdown", choices=("park", "relax"), default="park")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no status line")
+    return p
+
+
+def drive_config(argv: list[str]) -> Any:
+    """The :class:`agents.drive.DriveConfig` of ``eventradar drive`` options."""
+    from agents.drive import DriveConfig
+    from er_core.io import parse_duration_us
+
+    a = drive_parser().parse_args(argv)
+    options = {"hfov_deg": a.hfov_deg} if a.hfov_deg is not None else {}
+    return DriveConfig(
+        a.protocol, a.port, a.policy, source=a.source, env_config=a.env_config,
+        duration_s=parse_duration_us(a.duration) * 1e-6, record=a.record, out=a.out,
+        binning=a.binning, shutdown=a.shutdown, seed=a.seed, source_options=options,
+        quiet=a.quiet,
+    )  # fmt: skip
+
+
+def drive_command(argv: list[str]) -> int:
+    """``eventradar drive``: exit code 0, or 2 with a one-line message for a bad input or
+    a device that does not answer."""
+    from agents.drive import drive
+    from er_core.gimbal import LinkError
+
+    try:
+        return _run("drive", argv, drive_config, drive)[0]
+    except (LinkError, ImportError) as exc:
+        print(f"eventradar drive: {exc}", file=sys.stderr)
+        return 2
+
+
 COMMANDS: dict[str, tuple[str, Callable[[list[str]], int]]] = {
     "demo": ("compare raster, greedy and the shipped policy on the default task", demo_command),
     "train": ("train an SB3 agent on a scan-scheduling env (agents.train)", train_command),
@@ -302,5 +358,6 @@ COMMANDS: dict[str, tuple[str, Callable[[list[str]], int]]] = {
         "scan policies on a recording, per-sector latencies (agents.replay)",
         replay_command,
     ),
+    "drive": ("a scan policy on a real or emulated gimbal, in real time", drive_command),
 }
 """name -> (one-line help, function taking the remaining argv and returning an exit code)."""
