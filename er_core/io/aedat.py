@@ -41,7 +41,7 @@ from typing import BinaryIO
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE
-from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error
+from er_core.io.stream import CHUNK_EVENTS, BadBytes, EventStream, format_error
 
 MAGIC = b"#!AER-DAT4.0\r\n"
 COMPRESSIONS = ("NONE", "LZ4", "LZ4_HIGH", "ZSTD", "ZSTD_HIGH")
@@ -108,7 +108,7 @@ def open_aedat(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventSt
 # --------------------------------------------------------------------------- FlatBuffers
 class _Table:
     """A FlatBuffers table in ``buf`` at ``pos``; field reads are bounds-checked and raise
-    ``ValueError(what, relative offset)`` for the caller to turn into a RecordingError."""
+    ``BadBytes(relative offset, what)`` for the caller to turn into a RecordingError."""
 
     def __init__(self, buf: bytes, pos: int):
         self.buf = buf
@@ -116,7 +116,7 @@ class _Table:
         vt = pos - _i32(buf, pos)
         self.vt_size = _u16(buf, vt)
         if self.vt_size < 4 or self.vt_size % 2:
-            raise _Bad(f"vtable size {self.vt_size} is not even and >= 4", vt)
+            raise BadBytes(vt, f"vtable size {self.vt_size} is not even and >= 4")
         _need(buf, vt, self.vt_size)
         self.vt = vt
 
@@ -143,15 +143,9 @@ class _Table:
         return p + 4, n
 
 
-class _Bad(ValueError):
-    def __init__(self, what: str, offset: int):
-        super().__init__(what)
-        self.what, self.offset = what, offset
-
-
 def _need(buf: bytes, pos: int, n: int) -> None:
     if pos < 0 or pos + n > len(buf):
-        raise _Bad(f"offset {pos}+{n} outside the {len(buf)}-byte FlatBuffer", max(pos, 0))
+        raise BadBytes(max(pos, 0), f"offset {pos}+{n} outside the {len(buf)}-byte FlatBuffer")
 
 
 def _i32(buf: bytes, pos: int) -> int:
@@ -194,9 +188,9 @@ def _read_header(f: BinaryIO, path: Path, size: int) -> tuple[dict, int]:
         table_pos = -1 if p is None else struct.unpack_from("<q", buf, p)[0]
         s, k = t.vector(2, 1)
         if k == 0:
-            raise _Bad("IOHeader has no info node (stream descriptions)", t.pos)
+            raise BadBytes(t.pos, "IOHeader has no info node (stream descriptions)")
         xml = bytes(buf[s : s + k])
-    except _Bad as e:
+    except BadBytes as e:
         raise format_error(path, start + e.offset, f"IOHeader: {e.what}") from None
     if not 0 <= code < len(COMPRESSIONS):
         raise format_error(path, start, f"IOHeader: compression {code} is not one of 0..4")
@@ -344,10 +338,10 @@ def _packets(f, path, offset, end, header, decompress) -> Iterator[tuple[int, np
         try:
             prefix = _u32(raw, 0)  # packets are size-prefixed FlatBuffers
             if prefix != len(raw) - 4:
-                raise _Bad(f"size prefix {prefix} is not the packet size {len(raw)} - 4", 0)
+                raise BadBytes(0, f"size prefix {prefix} is not the packet size {len(raw)} - 4")
             s, k = _root(raw[4:]).vector(0, EVENT_BYTES)
             s += 4
-        except _Bad as e:
+        except BadBytes as e:
             raise format_error(path, offset + 8, f"event packet: {e.what}") from None
         rec = np.frombuffer(raw, _EVENT, count=k, offset=s) if k else np.zeros(0, _EVENT)
         yield offset, _to_events(rec, path, offset, w, h)

@@ -2,10 +2,12 @@
 
 Design notes. A RAW file is a ``% key value`` text header followed by little-endian words
 (``research/events_sim_formats.md`` 3.4). :func:`open_evt` reads the data in blocks of
-``block_bytes`` and runs a compiled, stateful kernel per block; the decoder state (time
-high, loop count, low, y, vector base x and polarity, last event time) lives in a small
-int64 array carried from block to block, and a word split across a block boundary is carried
-as bytes into the next block. The kernel stops when the chunk could not hold the next word's
+``block_bytes`` and feeds them to an :class:`EvtDecoder`, which runs a compiled, stateful
+kernel per block; the decoder state (time high, loop count, low, y, vector base x and
+polarity, last event time) lives in a small int64 array carried from block to block, and a
+word split across a block boundary is carried as bytes into the next block. The same
+decoder reads the EVT payloads of ROS 2 event messages (:mod:`er_core.io.rosbag`), one
+message after the other. The kernel stops when the chunk could not hold the next word's
 events, so no chunk exceeds ``chunk_events``. The plain-numpy functions ``_ref_*`` decode a
 whole buffer with forward fills instead of a loop: an independent implementation the tests
 compare bit for bit against the kernels, errors included.
@@ -47,7 +49,7 @@ import numba
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE, validate_events
-from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error, rename_new
+from er_core.io.stream import CHUNK_EVENTS, BadBytes, EventStream, format_error, rename_new
 
 BLOCK_BYTES = 16 << 20
 """Bytes read from the file per decoder call."""
@@ -372,6 +374,92 @@ def _legacy(header: dict[str, Any]) -> bool:
     return "format" not in header or options.get("endianness", "").lower() == "legacy"
 
 
+# --------------------------------------------------------------------------- decoder
+class EvtDecoder:
+    """One EVT 2.0 / 2.1 / 3.0 word stream, fed in pieces of any size.
+
+    The decoder state (time high, loop count, time low, row, vector base x and polarity,
+    last event time) and a word split between two pieces carry over from one :meth:`feed`
+    to the next, so a stream cut into file blocks or into ROS messages decodes exactly as
+    if it were whole.
+
+    Args:
+        fmt: ``"evt3"``, ``"evt2"`` or ``"evt21"``.
+        width, height: sensor geometry [px]; events outside it are an error (None: no
+            bound beyond the word's bits).
+        legacy: EVT 2.1 only: the IMX636 half-word order (see the module notes).
+        chunk_events: most events per yielded chunk (at least 32).
+        grow: yield nothing from :meth:`feed`; one buffer, doubled whenever it is full,
+            returned whole by :meth:`finish`.
+    """
+
+    def __init__(
+        self,
+        fmt: str,
+        width: int | None,
+        height: int | None,
+        *,
+        legacy: bool = True,
+        chunk_events: int = CHUNK_EVENTS,
+        grow: bool = False,
+    ):
+        if fmt not in _SPEC:
+            raise ValueError(f"{fmt=} is not one of {', '.join(_SPEC)}")
+        self.fmt, self.legacy, self.grow = fmt, legacy, grow
+        self.kernel, self.word_bytes, self.per_word = _SPEC[fmt]
+        self.width = width or _NO_LIMIT
+        self.height = height or _NO_LIMIT
+        self.chunk_events = chunk_events
+        self.state = _new_state()
+        self.out, self.n = np.empty(chunk_events, EVENTS_DTYPE), 0
+        self.carry = b""  # the bytes of a word not complete yet
+        self.fed = 0  # bytes fed so far
+
+    def feed(self, data: bytes) -> Iterator[np.ndarray]:
+        """Decode ``data``; yield every chunk that fills up.
+
+        Raises:
+            BadBytes: an undefined word, time going backwards, an event outside the
+                geometry (the offset counts from the first byte ever fed).
+        """
+        size = self.word_bytes
+        buf = self.carry + data if self.carry else data
+        pos = self.fed - len(self.carry)  # stream offset of buf[0]
+        self.fed += len(data)
+        words = _as_words(buf, self.fmt, self.legacy)
+        i = 0
+        while i < words.shape[0]:
+            out = self.out
+            i, self.n, err, err_i = self.kernel(
+                words, i, self.state, out["t"], out["x"], out["y"], out["p"], self.n,
+                self.width, self.height,
+            )  # fmt: skip
+            if err:
+                word = int.from_bytes(buf[err_i * size : err_i * size + min(size, 4)], "little")
+                raise BadBytes(pos + err_i * size, _error_text(self.fmt, err, word))
+            if self.n + self.per_word > out.size and self.grow:
+                self.out = np.empty(2 * out.size, EVENTS_DTYPE)
+                self.out[: self.n] = out[: self.n]
+            elif self.n + self.per_word > out.size:
+                yield out[: self.n]
+                self.out, self.n = np.empty(self.chunk_events, EVENTS_DTYPE), 0
+        self.carry = bytes(buf[words.shape[0] * size :])
+
+    def finish(self) -> np.ndarray:
+        """The events not yielded yet (with ``grow``: all of them, without a copy).
+
+        Raises:
+            BadBytes: the stream ends inside a word.
+        """
+        if self.carry:
+            what = f"truncated final word ({len(self.carry)} of {self.word_bytes} bytes)"
+            raise BadBytes(self.fed - len(self.carry), what)
+        if self.grow:
+            self.out.resize(self.n, refcheck=False)  # owns its data, no view alive: no copy
+            return self.out
+        return self.out[: self.n].copy()
+
+
 # --------------------------------------------------------------------------- reader
 def open_evt(
     path: str | Path, *, chunk_events: int = CHUNK_EVENTS, block_bytes: int = BLOCK_BYTES
@@ -427,45 +515,18 @@ def _chunks(
     grow: bool,
 ) -> Iterator[np.ndarray]:
     """Decoded chunks; with ``grow`` one chunk, the buffer doubled whenever it is full."""
-    kernel, size, per_word = _SPEC[fmt]
-    legacy = _legacy(header)
-    width = header["width"] or _NO_LIMIT
-    height = header["height"] or _NO_LIMIT
-    state = _new_state()
-    out, n = np.empty(chunk_events, EVENTS_DTYPE), 0
-    carry = b""
-    pos = offset  # file offset of carry[0]
-    while True:
-        block = f.read(block_bytes)
-        buf = carry + block if carry else block
-        words = _as_words(buf, fmt, legacy)
-        i = 0
-        while i < words.shape[0]:
-            i, n, err, err_i = kernel(
-                words, i, state, out["t"], out["x"], out["y"], out["p"], n, width, height
-            )
-            if err:
-                word = int.from_bytes(buf[err_i * size : err_i * size + min(size, 4)], "little")
-                raise format_error(path, pos + err_i * size, _error_text(fmt, err, word))
-            if n + per_word > out.size and grow:
-                bigger = np.empty(2 * out.size, EVENTS_DTYPE)
-                bigger[:n] = out[:n]
-                out = bigger
-            elif n + per_word > out.size:
-                yield out[:n]
-                out, n = np.empty(chunk_events, EVENTS_DTYPE), 0
-        used = words.shape[0] * size
-        carry = buf[used:]
-        pos += used
-        if not block:
-            break
-    if carry:
-        raise format_error(path, pos, f"truncated final word ({len(carry)} of {size} bytes)")
-    if grow:
-        out.resize(n, refcheck=False)  # owns its data and no view of it is alive: no copy
-        yield out
-    elif n:
-        yield out[:n].copy()
+    decoder = EvtDecoder(
+        fmt, header["width"], header["height"], legacy=_legacy(header),
+        chunk_events=chunk_events, grow=grow,
+    )  # fmt: skip
+    try:
+        while block := f.read(block_bytes):
+            yield from decoder.feed(block)
+        last = decoder.finish()
+    except BadBytes as e:
+        raise format_error(path, offset + e.offset, e.what) from None
+    if grow or last.size:
+        yield last
 
 
 def read_evt(path: str | Path) -> np.ndarray:

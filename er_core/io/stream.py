@@ -30,6 +30,16 @@ def format_error(path: str | Path, offset: int | None, what: str) -> RecordingEr
     return RecordingError(where + what)
 
 
+class BadBytes(RecordingError):
+    """Bad bytes ``offset`` bytes into a buffer (a FlatBuffer, a word stream, a message)
+    whose place in the file only the caller knows: it re-raises ``what`` with
+    :func:`format_error` and that place."""
+
+    def __init__(self, offset: int, what: str):
+        super().__init__(f"byte {offset}: {what}")
+        self.offset, self.what = offset, what
+
+
 @dataclass
 class EventStream:
     """Events of one file, chunk by chunk.
