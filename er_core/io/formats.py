@@ -10,6 +10,8 @@ streams in bounded chunks; NumPy files are memory-mapped and HDF5 datasets read 
 
 from __future__ import annotations
 
+import tokenize
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -21,11 +23,16 @@ import numpy as np
 from er_core.events import EVENTS_DTYPE, validate_events
 from er_core.io import aedat, dat, evt, text
 from er_core.io.errors import RecordingError
-from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error, rename_new
+from er_core.io.stream import CHUNK_EVENTS, EventStream, checked_chunks, format_error, rename_new
 
 NPY_MAGIC = b"\x93NUMPY"
+# what np.load raises on a corrupted header (it parses the header as a Python literal)
+NPY_ERRORS = (ValueError, TypeError, EOFError, OSError, OverflowError, SyntaxError,
+              tokenize.TokenError)  # fmt: skip
 HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 H5_HINT = "reading/writing .h5 events needs h5py: pip install 'eventradar[h5]'"
+# what h5py raises on a corrupted file (it maps libhdf5's errors onto builtin types)
+H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError)
 ECF_HINT = (
     "Metavision's compressed HDF5 (/CD/events, ECF codec) needs the ECF filter plugin "
     "(Prophesee's hdf5_ecf, on HDF5_PLUGIN_PATH); it is not loadable here"
@@ -54,9 +61,12 @@ def open_npy(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStre
     """A ``.npy`` of ``EVENTS_DTYPE``, memory-mapped and yielded in chunks."""
     path = Path(path)
     try:
-        arr = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (ValueError, EOFError, OSError) as exc:
-        raise format_error(path, None, f"not a readable .npy event file ({exc})") from exc
+        with warnings.catch_warnings():  # a corrupted header's "\s" is no user's concern
+            warnings.simplefilter("ignore", DeprecationWarning)
+            warnings.simplefilter("ignore", SyntaxWarning)
+            arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except NPY_ERRORS as exc:
+        raise format_error(path, None, f"not a readable .npy event file ({exc!r})") from exc
     if arr.dtype != EVENTS_DTYPE or arr.ndim != 1:
         raise format_error(path, None, f"holds {arr.dtype} {arr.shape}, not EVENTS_DTYPE (n,)")
 
@@ -64,7 +74,7 @@ def open_npy(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStre
         for i in range(0, arr.shape[0], chunk_events):
             yield np.array(arr[i : i + chunk_events])
 
-    return EventStream(path, "npy", None, None, {}, chunks())
+    return EventStream(path, "npy", None, None, {}, checked_chunks(path, chunks(), None, None))
 
 
 def read_npy(path: Path) -> np.ndarray:
@@ -96,15 +106,39 @@ def open_h5(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStrea
     h5py = _h5py()
     try:
         f = h5py.File(path, "r")
-    except OSError as exc:
-        raise format_error(path, None, f"not a readable HDF5 file ({exc})") from exc
+    except H5_ERRORS as exc:
+        raise format_error(path, None, f"not a readable HDF5 file ({exc!r})") from exc
+    try:
+        n, read = _h5_layout(f, path)
+        width, height = (_h5_size(f.attrs.get(k), k, path) for k in ("width", "height"))
+        header = {k: f.attrs[k] for k in f.attrs}
+    except BaseException as exc:
+        f.close()
+        if isinstance(exc, H5_ERRORS) and not isinstance(exc, RecordingError):
+            raise format_error(path, None, f"corrupted HDF5 file ({exc!r})") from exc
+        raise
+
+    def chunks():
+        for i in range(0, n, chunk_events):
+            try:
+                chunk = read(i, min(n, i + chunk_events))
+            except RecordingError:
+                raise
+            except H5_ERRORS as exc:
+                raise format_error(path, None, f"events {i}..: unreadable ({exc!r})") from exc
+            yield chunk
+
+    events = checked_chunks(path, chunks(), width, height)
+    return EventStream(path, "h5", width, height, header, events, on_close=f.close)
+
+
+def _h5_layout(f, path: Path) -> tuple[int, Callable[[int, int], np.ndarray]]:
+    """(number of events, read(i, j) -> EVENTS_DTYPE) of an open HDF5 event file."""
     if "events" in f and all(k in f["events"] for k in EVENTS_DTYPE.names):
         g = f["events"]
         sizes = {g[k].shape[0] for k in EVENTS_DTYPE.names}
         if len(sizes) != 1:
-            f.close()
             raise format_error(path, None, f"/events datasets differ in length: {sizes}")
-        n = sizes.pop()
 
         def read(i, j):
             out = np.empty(j - i, EVENTS_DTYPE)
@@ -112,9 +146,9 @@ def open_h5(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStrea
                 out[k] = g[k][i:j]
             return out
 
-    elif "CD" in f and "events" in f["CD"]:
+        return sizes.pop(), read
+    if "CD" in f and "events" in f["CD"]:
         d = f["CD"]["events"]
-        n = d.shape[0]
 
         def read(i, j):
             try:
@@ -126,20 +160,16 @@ def open_h5(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStrea
             out["p"] = rec["p"] > 0
             return out
 
-    else:
-        f.close()
-        raise format_error(path, None, "no /events/{t,x,y,p} and no /CD/events dataset")
-    width = f.attrs.get("width")
-    height = f.attrs.get("height")
+        return d.shape[0], read
+    raise format_error(path, None, "no /events/{t,x,y,p} and no /CD/events dataset")
 
-    def chunks():
-        for i in range(0, n, chunk_events):
-            yield read(i, min(n, i + chunk_events))
 
-    return EventStream(
-        path, "h5", None if width is None else int(width), None if height is None else int(height),
-        {k: f.attrs[k] for k in f.attrs}, chunks(), on_close=f.close,
-    )  # fmt: skip
+def _h5_size(value: Any, key: str, path: Path) -> int | None:
+    if value is None:
+        return None
+    if np.ndim(value) != 0 or not 0 < int(value) <= 1 << 16:
+        raise format_error(path, None, f"attribute {key}={value!r} is not a size in px")
+    return int(value)
 
 
 def write_h5(

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from er_core.events import EVENTS_DTYPE
+from er_core.events import EVENTS_DTYPE, validate_events
 from er_core.io.errors import RecordingError
 
 CHUNK_EVENTS = 1 << 20
@@ -63,9 +63,11 @@ class EventStream:
         return self.chunks
 
     def read_all(self) -> np.ndarray:
-        """Every remaining event, concatenated (EVENTS_DTYPE)."""
-        parts = list(self.chunks)
-        self.close()
+        """Every remaining event, concatenated (EVENTS_DTYPE); the stream is closed after."""
+        try:
+            parts = list(self.chunks)
+        finally:
+            self.close()
         return np.concatenate(parts) if parts else np.zeros(0, EVENTS_DTYPE)
 
     def close(self) -> None:
@@ -78,6 +80,26 @@ class EventStream:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def checked_chunks(
+    path: str | Path, chunks: Iterator[np.ndarray], width: int | None, height: int | None
+) -> Iterator[np.ndarray]:
+    """``chunks`` checked as they pass (``validate_events``, and time order from one chunk
+    to the next), for formats whose bytes hold any values (NumPy, HDF5): a bad event is a
+    ``RecordingError`` naming the file and the event's index, never a silent bad chunk."""
+    done, last_t = 0, None
+    for chunk in chunks:
+        try:
+            validate_events(chunk, width, height, name=f"{path}: events from {done}")
+        except ValueError as exc:
+            raise RecordingError(str(exc)) from None
+        if chunk.size and last_t is not None and chunk["t"][0] < last_t:
+            t = int(chunk["t"][0])
+            raise RecordingError(f"{path}: event {done}: t={t} < previous t={last_t} [us]")
+        if chunk.size:
+            done, last_t = done + chunk.size, int(chunk["t"][-1])
+        yield chunk
 
 
 def rename_new(tmp: Path, path: Path) -> None:

@@ -129,3 +129,19 @@ def test_raw_through_the_dispatch_and_convert_to_dat(tmp_path, fmt):
     np.testing.assert_array_equal(read_events(tmp_path / "out.dat"), ev)
     assert write_events(tmp_path / "default.raw", ev, width=1280, height=720).is_file()
     assert detect_format(tmp_path / "default.raw") == "evt3"  # .raw is written as EVT 3.0
+
+
+def test_npy_stream_refuses_unsorted_events(tmp_path):
+    ev = generated(10)
+    ev["t"][7] = 0
+    np.save(tmp_path / "u.npy", ev)
+    with open_events(tmp_path / "u.npy", chunk_events=4) as stream:
+        assert stream.format == "npy"
+        with pytest.raises(RecordingError, match=r"u\.npy: events from 4: timestamps not sorted: "
+                           r"t\[3\]=0"):  # fmt: skip
+            stream.read_all()
+    ev = generated(10)
+    ev["t"][4:] -= ev["t"][4] - ev["t"][0]  # sorted inside each chunk, not across them
+    np.save(tmp_path / "v.npy", ev)
+    with pytest.raises(RecordingError, match=r"v\.npy: event 4: t=\d+ < previous t=\d+ \[us\]"):
+        open_events(tmp_path / "v.npy", chunk_events=4).read_all()

@@ -140,7 +140,9 @@ def test_truncated_or_unsorted_events_are_rejected(tmp_path):
     ev, _poses, _labels, _meta = sample()
     ev["t"][10], ev["t"][11] = ev["t"][11] + 5, ev["t"][11]
     np.save(rec / "events.npy", ev)
-    with pytest.raises(RecordingError, match=r"events\.npy: timestamps not sorted: t\[11\]"):
+    with pytest.raises(
+        RecordingError, match=r"events\.npy: events from 0: timestamps not sorted: t\[11\]"
+    ):
         read_recording(rec)
     np.save(rec / "events.npy", sample()[0][:-3])
     with pytest.raises(
