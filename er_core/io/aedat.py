@@ -26,7 +26,9 @@ are skipped by their size without being decoded, which also means a POSE stream 
 make the file unreadable (it does in the ``aedat`` and ``faery`` packages). Time must not
 go backwards, within a packet or across packets: AEDAT4 timestamps are 64-bit absolute
 microseconds, so a decrease is corruption, not a wrap. LZ4 and ZSTD packets need the
-``lz4`` and ``zstandard`` packages, imported only when a compressed file is opened.
+``lz4`` and ``zstandard`` packages, imported only when a compressed file is opened; a
+packet is decompressed to at most :data:`MAX_DECOMPRESSED_BYTES`, so that a small packet
+built to inflate without end (a decompression bomb) fails at that bound.
 """
 
 from __future__ import annotations
@@ -53,6 +55,9 @@ _EVENT = np.dtype(
 )  # the FlatBuffers Event struct, 16 bytes
 _MAX_HEADER_BYTES = 1 << 24
 _MAX_PACKET_BYTES = 1 << 30
+MAX_DECOMPRESSED_BYTES = 1 << 28
+"""Largest packet after decompression [bytes] (16 M events; DV writes far smaller ones): a
+larger one is refused, not inflated (a compressed packet of a few kB can claim gigabytes)."""
 _HINTS = {
     "lz4": "reading LZ4-compressed AEDAT4 needs the lz4 package: pip install lz4",
     "zstd": "reading ZSTD-compressed AEDAT4 needs the zstandard package: pip install zstandard",
@@ -246,7 +251,9 @@ def _size(node: ET.Element, key: str, path: Path, offset: int) -> int | None:
     return int(text)
 
 
-def _decompressor(name: str) -> Callable[[bytes], bytes] | None:
+def _decompressor(name: str) -> Callable[[bytes, int], bytes] | None:
+    """``decompress(packet, limit)``: the packet's bytes, at most ``limit + 1`` of them (so
+    that a packet inflating past ``limit`` is found without inflating it whole)."""
     if name == "NONE":
         return None
     if name.startswith("LZ4"):
@@ -254,13 +261,31 @@ def _decompressor(name: str) -> Callable[[bytes], bytes] | None:
             import lz4.frame
         except ImportError as exc:
             raise ImportError(_HINTS["lz4"]) from exc
-        return lz4.frame.decompress
+
+        def lz4_frame(raw: bytes, limit: int) -> bytes:
+            d = lz4.frame.LZ4FrameDecompressor()
+            out = d.decompress(raw, max_length=limit + 1)
+            if len(out) <= limit and not d.eof:
+                raise ValueError("truncated LZ4 frame")
+            return out
+
+        return lz4_frame
     try:
         import zstandard
     except ImportError as exc:
         raise ImportError(_HINTS["zstd"]) from exc
-    # streaming reader: DV writes frames without a content size, which ``decompress`` refuses
-    return lambda b: zstandard.ZstdDecompressor().stream_reader(b).read()
+
+    def zstd_frames(raw: bytes, limit: int) -> bytes:
+        # a streaming reader: DV writes frames without a content size, which
+        # ``decompress`` refuses
+        reader = zstandard.ZstdDecompressor().stream_reader(raw)
+        parts, n = [], 0
+        while n <= limit and (part := reader.read(limit + 1 - n)):
+            parts.append(part)
+            n += len(part)
+        return b"".join(parts)
+
+    return zstd_frames
 
 
 def _read_i32(f: BinaryIO, path: Path, offset: int, what: str) -> int:
@@ -277,7 +302,7 @@ def _chunks(
     first: int,
     end: int,
     header: dict,
-    decompress: Callable[[bytes], bytes] | None,
+    decompress: Callable[[bytes, int], bytes] | None,
     chunk_events: int,
 ) -> Iterator[np.ndarray]:
     pending: list[np.ndarray] = []
@@ -330,11 +355,14 @@ def _packets(f, path, offset, end, header, decompress) -> Iterator[tuple[int, np
             raise format_error(path, offset + 8, "file shrank")
         if decompress is not None:
             try:
-                raw = decompress(raw)
+                raw = decompress(raw, MAX_DECOMPRESSED_BYTES)
             except Exception as exc:  # lz4/zstandard raise their own error types
                 raise format_error(
                     path, offset + 8, f"packet does not decompress ({exc})"
                 ) from None
+            if len(raw) > MAX_DECOMPRESSED_BYTES:
+                what = "packet decompresses to more than MAX_DECOMPRESSED_BYTES = "
+                raise format_error(path, offset + 8, f"{what}{MAX_DECOMPRESSED_BYTES} bytes")
         try:
             prefix = _u32(raw, 0)  # packets are size-prefixed FlatBuffers
             if prefix != len(raw) - 4:

@@ -244,3 +244,24 @@ def test_dispatch(tmp_path):
     # the bytes decide, not the name
     q = _write(tmp_path / "a.dat", p.read_bytes())
     assert detect_format(q) == "aedat4"
+
+
+# --------------------------------------------------------------------------- bombs
+@pytest.mark.parametrize(
+    ("compression", "module"), [(("lz4", 1), "lz4.frame"), (("zstd", 3), "zstandard")]
+)
+def test_decompression_is_bounded(tmp_path, monkeypatch, compression, module):
+    """A packet inflating past MAX_DECOMPRESSED_BYTES is refused at the bound (here 64 kB:
+    a small bomb of 10^4 identical events, 160 kB of structs in 1-2 kB), not inflated."""
+    pytest.importorskip(module)
+    import er_core.io.aedat as aedat
+
+    assert aedat.MAX_DECOMPRESSED_BYTES == 1 << 28
+    ev = make_events(np.full(10_000, 5), np.zeros(10_000), np.zeros(10_000), np.ones(10_000))
+    p = write_faery(tmp_path / "b.aedat4", [ev], compression, triggers=False)
+    assert p.stat().st_size < 4096
+    np.testing.assert_array_equal(open_aedat(p).read_all(), ev)
+    monkeypatch.setattr(aedat, "MAX_DECOMPRESSED_BYTES", 1 << 16)
+    with pytest.raises(RecordingError, match=r"b\.aedat4: byte \d+: packet decompresses to "
+                       r"more than MAX_DECOMPRESSED_BYTES = 65536 bytes"):  # fmt: skip
+        open_aedat(p).read_all()
