@@ -7,7 +7,7 @@ import struct
 
 import numpy as np
 import pytest
-from io_fuzz import fuzz_decoder
+from io_fuzz import FUZZ_CASES, fuzz_decoder
 
 from er_core.events import EVENTS_DTYPE, make_events
 from er_core.io import FORMATS, detect_format, open_events, read_events
@@ -205,9 +205,19 @@ def _drop_table(b: bytes) -> bytes:
     return b[:start] + bytes(buf)
 
 
-def test_fuzz_mutated_files(tmp_path):
-    good = valid_bytes(tmp_path, n=12)
-    fuzz_decoder(good, tmp_path / "fz.aedat4", lambda p: open_aedat(p, chunk_events=5), 200)
+@pytest.mark.parametrize(
+    ("compression", "module"),
+    [(None, "struct"), (("lz4", 1), "lz4.frame"), (("zstd", 3), "zstandard")],
+    ids=["none", "lz4", "zstd"],
+)
+def test_fuzz_mutated_files(tmp_path, compression, module):
+    """The format's cases are shared between its three packet codings."""
+    pytest.importorskip(module)
+    ev = sample(12, seed=4)
+    good = write_faery(tmp_path / "v.aedat4", packets_of(ev, [6, 6]), compression).read_bytes()
+    name = f"aedat4-{compression[0] if compression else 'none'}"
+    fuzz_decoder(name, good, tmp_path / "fz.aedat4", lambda p: open_aedat(p, chunk_events=5),
+                 cases=-(-FUZZ_CASES // 3))  # fmt: skip
 
 
 def _write(p, b: bytes):

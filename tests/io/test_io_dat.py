@@ -199,7 +199,7 @@ def test_text_file_mislabelled_as_dat(tmp_path):
 
 def test_fuzz_mutations_raise_or_decode_valid(tmp_path):
     good = valid_bytes(tmp_path, n=12)
-    fuzz_decoder(good, tmp_path / "fz.dat", lambda p: open_dat(p, chunk_events=5), 300)
+    fuzz_decoder("dat", good, tmp_path / "fz.dat", lambda p: open_dat(p, chunk_events=5))
 
 
 # --------------------------------------------------------------------------- bounded memory

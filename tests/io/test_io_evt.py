@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from io_fuzz import fuzz_decoder
 from tests_paths import SHARED_REAL
 
 from er_core.events import EVENTS_DTYPE
@@ -346,40 +347,15 @@ def test_events_before_the_first_time_high_are_dropped(tmp_path):
     assert ev.tolist() == [(4096, 2, 0, 0)]
 
 
-def test_fuzz_mutated_files_raise_or_decode_valid(tmp_path, stream):
-    hypothesis = pytest.importorskip("hypothesis")
-    st = hypothesis.strategies
-    write_evt3(tmp_path / "v3.raw", stream[:300], width=W, height=H)
-    write_evt2(tmp_path / "v2.raw", stream[:300], width=W, height=H)
-    (tmp_path / "v1.raw").write_bytes(encode_evt21(stream[:300], W, H))
-    originals = {k: (tmp_path / f"v{k}.raw").read_bytes() for k in "321"}
-    offsets = {k: read_header(tmp_path / f"v{k}.raw")[1] for k in "321"}
-
-    @hypothesis.settings(max_examples=300, deadline=None)
-    @hypothesis.given(
-        which=st.sampled_from("321"),
-        edits=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=6),
-        cut=st.integers(0, 9),
-    )
-    def check(which, edits, cut):
-        data = bytearray(originals[which])
-        for pos, value in edits:
-            data[offsets[which] + pos % (len(data) - offsets[which])] = value
-        path = tmp_path / "m.raw"
-        path.write_bytes(bytes(data[: len(data) - cut]))
-        try:
-            ev = read_evt(path)
-        except RecordingError as error:
-            assert "byte" in str(error)
-            with pytest.raises(RecordingError) as ref_error:
-                read_evt_reference(path)
-            assert str(ref_error.value) == str(error)
-            return
-        assert np.all(np.diff(ev["t"]) >= 0)
-        assert np.all(ev["x"] < W) and np.all(ev["y"] < H) and np.all(ev["p"] <= 1)
-        np.testing.assert_array_equal(read_evt_reference(path), ev)
-
-    check()
+@pytest.mark.parametrize("fmt", ["evt3", "evt2", "evt21"])
+def test_fuzz_mutated_files_raise_or_decode_as_the_reference(tmp_path, stream, fmt):
+    path = tmp_path / "v.raw"
+    if fmt == "evt21":
+        path.write_bytes(encode_evt21(stream[:120], W, H))
+    else:
+        {"evt3": write_evt3, "evt2": write_evt2}[fmt](path, stream[:120], width=W, height=H)
+    fuzz_decoder(fmt, path.read_bytes(), tmp_path / "fz.raw",
+                 lambda p: open_evt(p, chunk_events=128), reference=read_evt_reference)  # fmt: skip
 
 
 def test_read_evt_grows_its_buffer_past_one_event_per_word(tmp_path):

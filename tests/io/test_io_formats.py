@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from io_fuzz import FUZZ_CASES, fuzz_decoder
 
 from er_core.events import EVENTS_DTYPE, make_events
 from er_core.io import (
@@ -129,6 +130,22 @@ def test_raw_through_the_dispatch_and_convert_to_dat(tmp_path, fmt):
     np.testing.assert_array_equal(read_events(tmp_path / "out.dat"), ev)
     assert write_events(tmp_path / "default.raw", ev, width=1280, height=720).is_file()
     assert detect_format(tmp_path / "default.raw") == "evt3"  # .raw is written as EVT 3.0
+
+
+@pytest.mark.parametrize("fmt", ["npy", "h5"])
+def test_fuzz_mutated_files(tmp_path, fmt):
+    """The bytes are any values here (no format-level checks): the stream checks them. An
+    HDF5 file's bytes are parsed by libhdf5, not by us, at 2.5 ms a case: a tenth of the
+    cases checks that its errors come out as RecordingError."""
+    cases = FUZZ_CASES
+    if fmt == "h5":
+        pytest.importorskip("h5py")
+        cases //= 10
+    good = write_events(tmp_path / f"v.{fmt}", generated(12, width=64, height=48), width=64,
+                        height=48).read_bytes()  # fmt: skip
+    opener = FORMATS[fmt].open
+    fuzz_decoder(fmt, good, tmp_path / f"fz.{fmt}", lambda p: opener(p, chunk_events=5),
+                 cases=cases, located=False)  # fmt: skip
 
 
 def test_npy_stream_refuses_unsorted_events(tmp_path):

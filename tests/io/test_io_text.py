@@ -102,7 +102,7 @@ def test_overlong_line_is_refused_in_bounded_memory(tmp_path):
 def test_fuzz_mutations_raise_or_decode_valid(tmp_path):
     write_text(tmp_path / "v.csv", sample(12, seed=4))
     good = (tmp_path / "v.csv").read_bytes()
-    fuzz_decoder(good, tmp_path / "fz.csv", lambda p: open_text(p, chunk_events=5), 300)
+    fuzz_decoder("text", good, tmp_path / "fz.csv", lambda p: open_text(p, chunk_events=5))
 
 
 @pytest.mark.parametrize("chunk", [1, 7, 1000, 4096])
