@@ -4,7 +4,8 @@ Design notes. A format is a row of :data:`FORMATS`: its extensions, a magic test
 file's first bytes, a streaming opener returning an :class:`~er_core.io.stream.EventStream`
 and, where we write it, a writer. ``open_events`` trusts the bytes before the name: the
 magic of every format is tried first (a ``.raw`` holding DAT bytes is read as DAT, and says
-so), the extension only decides between formats without a magic (text). Every reader
+so), the extension only decides between formats without a magic (text); a directory is
+recognised by its contents (a ROS 2 bag by its ``metadata.yaml``). Every reader
 streams in bounded chunks; NumPy files are memory-mapped and HDF5 datasets read by slices.
 """
 
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE, validate_events
-from er_core.io import aedat, dat, evt, text
+from er_core.io import aedat, dat, evt, rosbag, text
 from er_core.io.errors import RecordingError
 from er_core.io.stream import CHUNK_EVENTS, EventStream, checked_chunks, format_error, rename_new
 
@@ -220,6 +221,8 @@ FORMATS: dict[str, EventFormat] = {
                        dat.write_dat),
     "aedat4": EventFormat("aedat4", (".aedat4",), lambda path, _head: aedat.sniff(path),
                           aedat.open_aedat),
+    "rosbag": EventFormat("rosbag", (".db3",), lambda path, _head: rosbag.sniff(path),
+                          rosbag.open_rosbag),
     "npy": EventFormat("npy", (".npy",), _by_head(_npy_magic), open_npy, write_npy, read_npy),
     "h5": EventFormat("h5", (".h5", ".hdf5"), _by_head(_h5_magic), open_h5, write_h5),
     "text": EventFormat("text", (".csv", ".txt"), lambda _path, _head: False, text.open_text,
@@ -229,16 +232,22 @@ FORMATS: dict[str, EventFormat] = {
 
 
 def detect_format(path: str | Path) -> str:
-    """The format of a file: by its first bytes, then by its extension."""
+    """The format of a file (or of a directory such as a ROS 2 bag): by its first bytes,
+    then by its extension."""
     path = Path(path)
+    is_dir = path.is_dir()
+    head = b""
     try:
-        with open(path, "rb") as f:
-            head = f.read(4096)
+        if not is_dir:
+            with open(path, "rb") as f:
+                head = f.read(4096)
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read ({exc.strerror})") from exc
     for name, fmt in FORMATS.items():
         if fmt.magic(path, head):
             return name
+    if is_dir:
+        raise format_error(path, None, "a directory that is no event recording of a known format")
     for name, fmt in FORMATS.items():
         if path.suffix.lower() in fmt.extensions:
             return name
