@@ -4,30 +4,23 @@
 
 Prints, for the simulator's static-camera noise (background activity + hot pixels, day and
 night) and for the two ROS 2 bags in ``ros_event_camera/`` (EVT3 payloads inside sqlite3
-``.db3`` files, decoded here with a small sqlite3 + CDR + EVT3 reader), the event rate per
+``.db3`` files, read by :mod:`er_core.io`'s ``rosbag`` format), the event rate per
 pixel (mean, and quantiles over pixels) and the distribution of per-pixel inter-event
 intervals (quantiles). The real bags are *scenes* (an indoor room under 120 Hz flicker; an
 HD scene with no dominant periodicity), not dark static recordings, so their rates are an
 upper bound on sensor noise; the quietest pixels and the long-interval tail are the
 comparable part.
-
-EVT3 decoding follows the Prophesee format (see ``research/events_sim_formats.md`` 3.4):
-16-bit words, TIME_HIGH loop rule ``previous_high >= new_high + 2048``, words before the
-first TIME_HIGH skipped, the last TIME_LOW wins.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import sqlite3
-import struct
 from pathlib import Path
 
-import numba
 import numpy as np
 
-from er_core.events import EVENTS_DTYPE
+from er_core.io import open_events
 
 REAL_BAGS = (
     "ros_event_camera/event_camera_py/test_events_1/test_events_1.db3",
@@ -38,101 +31,6 @@ REAL_BAGS = (
 def default_real_dir() -> Path:
     """``<repo>/../shared/data/real`` (the layout of ``tests/tests_paths.SHARED_REAL``)."""
     return Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
-
-
-# --------------------------------------------------------------------------- ROS 2 bag
-def _align(off: int, n: int) -> int:
-    return off + (-off % n)
-
-
-def parse_event_packet(blob: bytes) -> tuple[int, int, str, bytes]:
-    """CDR (little endian) ``event_camera_msgs/msg/EventPacket`` -> (width, height,
-    encoding, events bytes). Alignment is relative to the end of the 4-byte encapsulation."""
-    if blob[:2] != b"\x00\x01":
-        raise ValueError(f"EventPacket: expected CDR little-endian encapsulation, got {blob[:4]!r}")
-    d = memoryview(blob)[4:]
-    off = 8  # header.stamp: int32 sec, uint32 nanosec
-    (n,) = struct.unpack_from("<I", d, off)
-    off += 4 + n  # header.frame_id
-    off = _align(off, 4)
-    height, width = struct.unpack_from("<II", d, off)
-    off = _align(off + 8, 8) + 16  # seq, time_base (uint64)
-    (n,) = struct.unpack_from("<I", d, off)
-    encoding = bytes(d[off + 4 : off + 4 + n]).rstrip(b"\x00").decode()
-    off += 4 + n + 1  # encoding, is_bigendian
-    off = _align(off, 4)
-    (n,) = struct.unpack_from("<I", d, off)
-    return width, height, encoding, bytes(d[off + 4 : off + 4 + n])
-
-
-def read_ros2_evt3_bag(path: str | Path) -> tuple[np.ndarray, int, int]:
-    """Events (EVENTS_DTYPE, sorted), width, height of an EVT3 EventPacket bag."""
-    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
-    try:
-        rows = con.execute("SELECT data FROM messages ORDER BY timestamp, id").fetchall()
-    finally:
-        con.close()
-    chunks, width, height = [], 0, 0
-    for (blob,) in rows:
-        width, height, enc, payload = parse_event_packet(blob)
-        if enc != "evt3":
-            raise ValueError(f"{path}: encoding {enc!r}, only evt3 is supported")
-        chunks.append(payload)
-    words = np.frombuffer(b"".join(chunks), dtype="<u2")
-    out = np.empty(words.size * 12, EVENTS_DTYPE)  # a VECT_12 word holds up to 12 events
-    n = _decode_evt3(words, out["t"], out["x"], out["y"], out["p"])
-    ev = out[:n]
-    order = np.argsort(ev["t"], kind="stable")  # vectors may step back by a few us
-    return ev[order], width, height
-
-
-@numba.njit(cache=True)
-def _decode_evt3(words, out_t, out_x, out_y, out_p) -> int:
-    n = 0
-    started = False
-    loops = 0
-    high = 0
-    low = 0
-    y = 0
-    base_x = 0
-    pol = 0
-    for i in range(words.shape[0]):
-        w = np.int64(words[i])
-        kind = w >> 12
-        if kind == 0x8:  # TIME_HIGH
-            new = w & 0xFFF
-            if started and high >= new + 2048:
-                loops += 1
-            high = new
-            started = True
-            continue
-        if not started:
-            continue
-        t = (loops << 24) | (high << 12) | low
-        if kind == 0x6:  # TIME_LOW
-            low = w & 0xFFF
-        elif kind == 0x0:  # ADDR_Y
-            y = w & 0x7FF
-        elif kind == 0x2:  # ADDR_X: one event
-            out_t[n] = t
-            out_x[n] = w & 0x7FF
-            out_y[n] = y
-            out_p[n] = (w >> 11) & 1
-            n += 1
-        elif kind == 0x3:  # VECT_BASE_X
-            base_x = w & 0x7FF
-            pol = (w >> 11) & 1
-        elif kind == 0x4 or kind == 0x5:  # VECT_12 / VECT_8
-            bits = 12 if kind == 0x4 else 8
-            for b in range(bits):
-                if (w >> b) & 1:
-                    out_t[n] = t
-                    out_x[n] = base_x + b
-                    out_y[n] = y
-                    out_p[n] = pol
-                    n += 1
-            base_x += bits
-    return n
 
 
 # --------------------------------------------------------------------------- statistics
@@ -227,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
         if not path.exists():
             print(f"# note: {path} not found; real rows skipped")
             continue
-        ev, w, h = read_ros2_evt3_bag(path)
+        with open_events(path) as stream:
+            ev, w, h = stream.read_all(), stream.width, stream.height
         found += 1
         rows.append(noise_stats(f"real: {Path(rel).stem}", ev, w, h))
         print(f"# {Path(rel).name}: {ev.size} events ({int(ev['p'].sum())} ON), {w}x{h}")

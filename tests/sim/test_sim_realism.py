@@ -1,34 +1,23 @@
-"""The realism reader (sqlite3 + CDR + EVT3) against the counts in shared/data/real/README."""
+"""The realism check: simulated noise statistics, and the real ROS 2 bags read through
+er_core.io (their decoding is tested in tests/io/test_io_rosbag.py)."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 from tests_paths import SHARED_REAL
 
-from er_core.sim.realism import noise_stats, read_ros2_evt3_bag, simulated_noise
+from er_core.sim.realism import main, noise_stats, simulated_noise
 
-BAG1 = SHARED_REAL / "ros_event_camera/event_camera_py/test_events_1/test_events_1.db3"
-BAG2 = (
-    SHARED_REAL
-    / "ros_event_camera/event_camera_codecs/test_data_evt3_trigger/test_data_evt3_trigger_0.db3"
-)
+ROS = SHARED_REAL / "ros_event_camera"
 
 
-@pytest.mark.skipif(not BAG1.exists(), reason=f"{BAG1} not available")
-def test_decodes_test_events_1_exactly():
-    ev, w, h = read_ros2_evt3_bag(BAG1)
-    assert (w, h) == (640, 480)
-    assert int(ev["p"].sum()) == 125_183 and int((ev["p"] == 0).sum()) == 218_291
-    assert np.all(np.diff(ev["t"]) >= 0)
-    assert (ev["t"][-1] - ev["t"][0]) / 1e6 == pytest.approx(2.078, abs=0.01)
-
-
-@pytest.mark.skipif(not BAG2.exists(), reason=f"{BAG2} not available")
-def test_decodes_the_hd_bag():
-    ev, w, h = read_ros2_evt3_bag(BAG2)
-    assert (w, h) == (1280, 720) and ev.size == 82_469
-    assert (ev["t"][-1] - ev["t"][0]) / 1e6 == pytest.approx(1.251, abs=0.01)
+@pytest.mark.skipif(not ROS.is_dir(), reason=f"{ROS} absent (shared real data)")
+def test_realism_reads_the_real_bags(capsys):
+    assert main(["--real", str(SHARED_REAL), "--seconds", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "# test_events_1.db3: 343474 events (125183 ON), 640x480" in out
+    assert "# test_data_evt3_trigger_0.db3: 82469 events (41439 ON), 1280x720" in out
+    assert "| real: test_events_1                | 640x480  |  2.08 |   343474 | 0.36 |" in out
 
 
 def test_simulated_noise_stats_match_the_configuration():
