@@ -76,6 +76,10 @@ def fuzz_decoder(
     hypothesis = pytest.importorskip("hypothesis")
     st = hypothesis.strategies
     path.write_bytes(good)
+    with open_stream(path) as stream:  # the seed decodes, and compiled kernels are warm
+        assert stream.read_all().size
+    if reference is not None:
+        assert reference(path).size
     fd = os.open(path, os.O_RDWR)
     counts = {"cases": 0, "decoded": 0, "errors": 0}
 

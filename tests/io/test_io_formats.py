@@ -132,6 +132,7 @@ def test_raw_through_the_dispatch_and_convert_to_dat(tmp_path, fmt):
     assert detect_format(tmp_path / "default.raw") == "evt3"  # .raw is written as EVT 3.0
 
 
+@pytest.mark.filterwarnings("ignore:Reading `.npy` or `.npz` file required additional")
 @pytest.mark.parametrize("fmt", ["npy", "h5"])
 def test_fuzz_mutated_files(tmp_path, fmt):
     """The bytes are any values here (no format-level checks): the stream checks them. An
