@@ -26,7 +26,9 @@ are skipped by their size without being decoded, which also means a POSE stream 
 make the file unreadable (it does in the ``aedat`` and ``faery`` packages). Time must not
 go backwards, within a packet or across packets: AEDAT4 timestamps are 64-bit absolute
 microseconds, so a decrease is corruption, not a wrap. LZ4 and ZSTD packets need the
-``lz4`` and ``zstandard`` packages, imported only when a compressed file is opened.
+``lz4`` and ``zstandard`` packages, imported only when a compressed file is opened; a
+packet is decompressed to at most :data:`MAX_DECOMPRESSED_BYTES`, so that a small packet
+built to inflate without end (a decompression bomb) fails at that bound.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from typing import BinaryIO
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE
-from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error
+from er_core.io.stream import CHUNK_EVENTS, BadBytes, EventStream, format_error
 
 MAGIC = b"#!AER-DAT4.0\r\n"
 COMPRESSIONS = ("NONE", "LZ4", "LZ4_HIGH", "ZSTD", "ZSTD_HIGH")
@@ -53,6 +55,9 @@ _EVENT = np.dtype(
 )  # the FlatBuffers Event struct, 16 bytes
 _MAX_HEADER_BYTES = 1 << 24
 _MAX_PACKET_BYTES = 1 << 30
+MAX_DECOMPRESSED_BYTES = 1 << 28
+"""Largest packet after decompression [bytes] (16 M events; DV writes far smaller ones): a
+larger one is refused, not inflated (a compressed packet of a few kB can claim gigabytes)."""
 _HINTS = {
     "lz4": "reading LZ4-compressed AEDAT4 needs the lz4 package: pip install lz4",
     "zstd": "reading ZSTD-compressed AEDAT4 needs the zstandard package: pip install zstandard",
@@ -108,7 +113,7 @@ def open_aedat(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventSt
 # --------------------------------------------------------------------------- FlatBuffers
 class _Table:
     """A FlatBuffers table in ``buf`` at ``pos``; field reads are bounds-checked and raise
-    ``ValueError(what, relative offset)`` for the caller to turn into a RecordingError."""
+    ``BadBytes(relative offset, what)`` for the caller to turn into a RecordingError."""
 
     def __init__(self, buf: bytes, pos: int):
         self.buf = buf
@@ -116,7 +121,7 @@ class _Table:
         vt = pos - _i32(buf, pos)
         self.vt_size = _u16(buf, vt)
         if self.vt_size < 4 or self.vt_size % 2:
-            raise _Bad(f"vtable size {self.vt_size} is not even and >= 4", vt)
+            raise BadBytes(vt, f"vtable size {self.vt_size} is not even and >= 4")
         _need(buf, vt, self.vt_size)
         self.vt = vt
 
@@ -143,15 +148,9 @@ class _Table:
         return p + 4, n
 
 
-class _Bad(ValueError):
-    def __init__(self, what: str, offset: int):
-        super().__init__(what)
-        self.what, self.offset = what, offset
-
-
 def _need(buf: bytes, pos: int, n: int) -> None:
     if pos < 0 or pos + n > len(buf):
-        raise _Bad(f"offset {pos}+{n} outside the {len(buf)}-byte FlatBuffer", max(pos, 0))
+        raise BadBytes(max(pos, 0), f"offset {pos}+{n} outside the {len(buf)}-byte FlatBuffer")
 
 
 def _i32(buf: bytes, pos: int) -> int:
@@ -194,9 +193,9 @@ def _read_header(f: BinaryIO, path: Path, size: int) -> tuple[dict, int]:
         table_pos = -1 if p is None else struct.unpack_from("<q", buf, p)[0]
         s, k = t.vector(2, 1)
         if k == 0:
-            raise _Bad("IOHeader has no info node (stream descriptions)", t.pos)
+            raise BadBytes(t.pos, "IOHeader has no info node (stream descriptions)")
         xml = bytes(buf[s : s + k])
-    except _Bad as e:
+    except BadBytes as e:
         raise format_error(path, start + e.offset, f"IOHeader: {e.what}") from None
     if not 0 <= code < len(COMPRESSIONS):
         raise format_error(path, start, f"IOHeader: compression {code} is not one of 0..4")
@@ -252,7 +251,9 @@ def _size(node: ET.Element, key: str, path: Path, offset: int) -> int | None:
     return int(text)
 
 
-def _decompressor(name: str) -> Callable[[bytes], bytes] | None:
+def _decompressor(name: str) -> Callable[[bytes, int], bytes] | None:
+    """``decompress(packet, limit)``: the packet's bytes, at most ``limit + 1`` of them (so
+    that a packet inflating past ``limit`` is found without inflating it whole)."""
     if name == "NONE":
         return None
     if name.startswith("LZ4"):
@@ -260,13 +261,31 @@ def _decompressor(name: str) -> Callable[[bytes], bytes] | None:
             import lz4.frame
         except ImportError as exc:
             raise ImportError(_HINTS["lz4"]) from exc
-        return lz4.frame.decompress
+
+        def lz4_frame(raw: bytes, limit: int) -> bytes:
+            d = lz4.frame.LZ4FrameDecompressor()
+            out = d.decompress(raw, max_length=limit + 1)
+            if len(out) <= limit and not d.eof:
+                raise ValueError("truncated LZ4 frame")
+            return out
+
+        return lz4_frame
     try:
         import zstandard
     except ImportError as exc:
         raise ImportError(_HINTS["zstd"]) from exc
-    # streaming reader: DV writes frames without a content size, which ``decompress`` refuses
-    return lambda b: zstandard.ZstdDecompressor().stream_reader(b).read()
+
+    def zstd_frames(raw: bytes, limit: int) -> bytes:
+        # a streaming reader: DV writes frames without a content size, which
+        # ``decompress`` refuses
+        reader = zstandard.ZstdDecompressor().stream_reader(raw)
+        parts, n = [], 0
+        while n <= limit and (part := reader.read(limit + 1 - n)):
+            parts.append(part)
+            n += len(part)
+        return b"".join(parts)
+
+    return zstd_frames
 
 
 def _read_i32(f: BinaryIO, path: Path, offset: int, what: str) -> int:
@@ -283,7 +302,7 @@ def _chunks(
     first: int,
     end: int,
     header: dict,
-    decompress: Callable[[bytes], bytes] | None,
+    decompress: Callable[[bytes, int], bytes] | None,
     chunk_events: int,
 ) -> Iterator[np.ndarray]:
     pending: list[np.ndarray] = []
@@ -336,18 +355,21 @@ def _packets(f, path, offset, end, header, decompress) -> Iterator[tuple[int, np
             raise format_error(path, offset + 8, "file shrank")
         if decompress is not None:
             try:
-                raw = decompress(raw)
+                raw = decompress(raw, MAX_DECOMPRESSED_BYTES)
             except Exception as exc:  # lz4/zstandard raise their own error types
                 raise format_error(
                     path, offset + 8, f"packet does not decompress ({exc})"
                 ) from None
+            if len(raw) > MAX_DECOMPRESSED_BYTES:
+                what = "packet decompresses to more than MAX_DECOMPRESSED_BYTES = "
+                raise format_error(path, offset + 8, f"{what}{MAX_DECOMPRESSED_BYTES} bytes")
         try:
             prefix = _u32(raw, 0)  # packets are size-prefixed FlatBuffers
             if prefix != len(raw) - 4:
-                raise _Bad(f"size prefix {prefix} is not the packet size {len(raw)} - 4", 0)
+                raise BadBytes(0, f"size prefix {prefix} is not the packet size {len(raw)} - 4")
             s, k = _root(raw[4:]).vector(0, EVENT_BYTES)
             s += 4
-        except _Bad as e:
+        except BadBytes as e:
             raise format_error(path, offset + 8, f"event packet: {e.what}") from None
         rec = np.frombuffer(raw, _EVENT, count=k, offset=s) if k else np.zeros(0, _EVENT)
         yield offset, _to_events(rec, path, offset, w, h)

@@ -4,12 +4,15 @@ Design notes. A format is a row of :data:`FORMATS`: its extensions, a magic test
 file's first bytes, a streaming opener returning an :class:`~er_core.io.stream.EventStream`
 and, where we write it, a writer. ``open_events`` trusts the bytes before the name: the
 magic of every format is tried first (a ``.raw`` holding DAT bytes is read as DAT, and says
-so), the extension only decides between formats without a magic (text). Every reader
+so), the extension only decides between formats without a magic (text); a directory is
+recognised by its contents (a ROS 2 bag by its ``metadata.yaml``). Every reader
 streams in bounded chunks; NumPy files are memory-mapped and HDF5 datasets read by slices.
 """
 
 from __future__ import annotations
 
+import tokenize
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -19,13 +22,18 @@ from typing import Any
 import numpy as np
 
 from er_core.events import EVENTS_DTYPE, validate_events
-from er_core.io import aedat, dat, evt, text
+from er_core.io import aedat, dat, evt, rosbag, text
 from er_core.io.errors import RecordingError
-from er_core.io.stream import CHUNK_EVENTS, EventStream, format_error, rename_new
+from er_core.io.stream import CHUNK_EVENTS, EventStream, checked_chunks, format_error, rename_new
 
 NPY_MAGIC = b"\x93NUMPY"
+# what np.load raises on a corrupted header (it parses the header as a Python literal)
+NPY_ERRORS = (ValueError, TypeError, EOFError, OSError, OverflowError, SyntaxError,
+              tokenize.TokenError)  # fmt: skip
 HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 H5_HINT = "reading/writing .h5 events needs h5py: pip install 'eventradar[h5]'"
+# what h5py raises on a corrupted file (it maps libhdf5's errors onto builtin types)
+H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError)
 ECF_HINT = (
     "Metavision's compressed HDF5 (/CD/events, ECF codec) needs the ECF filter plugin "
     "(Prophesee's hdf5_ecf, on HDF5_PLUGIN_PATH); it is not loadable here"
@@ -54,9 +62,12 @@ def open_npy(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStre
     """A ``.npy`` of ``EVENTS_DTYPE``, memory-mapped and yielded in chunks."""
     path = Path(path)
     try:
-        arr = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (ValueError, EOFError, OSError) as exc:
-        raise format_error(path, None, f"not a readable .npy event file ({exc})") from exc
+        with warnings.catch_warnings():  # a corrupted header's "\s" is no user's concern
+            warnings.simplefilter("ignore", DeprecationWarning)
+            warnings.simplefilter("ignore", SyntaxWarning)
+            arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except NPY_ERRORS as exc:
+        raise format_error(path, None, f"not a readable .npy event file ({exc!r})") from exc
     if arr.dtype != EVENTS_DTYPE or arr.ndim != 1:
         raise format_error(path, None, f"holds {arr.dtype} {arr.shape}, not EVENTS_DTYPE (n,)")
 
@@ -64,7 +75,7 @@ def open_npy(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStre
         for i in range(0, arr.shape[0], chunk_events):
             yield np.array(arr[i : i + chunk_events])
 
-    return EventStream(path, "npy", None, None, {}, chunks())
+    return EventStream(path, "npy", None, None, {}, checked_chunks(path, chunks(), None, None))
 
 
 def read_npy(path: Path) -> np.ndarray:
@@ -96,15 +107,39 @@ def open_h5(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStrea
     h5py = _h5py()
     try:
         f = h5py.File(path, "r")
-    except OSError as exc:
-        raise format_error(path, None, f"not a readable HDF5 file ({exc})") from exc
+    except H5_ERRORS as exc:
+        raise format_error(path, None, f"not a readable HDF5 file ({exc!r})") from exc
+    try:
+        n, read = _h5_layout(f, path)
+        width, height = (_h5_size(f.attrs.get(k), k, path) for k in ("width", "height"))
+        header = {k: f.attrs[k] for k in f.attrs}
+    except BaseException as exc:
+        f.close()
+        if isinstance(exc, H5_ERRORS) and not isinstance(exc, RecordingError):
+            raise format_error(path, None, f"corrupted HDF5 file ({exc!r})") from exc
+        raise
+
+    def chunks():
+        for i in range(0, n, chunk_events):
+            try:
+                chunk = read(i, min(n, i + chunk_events))
+            except RecordingError:
+                raise
+            except H5_ERRORS as exc:
+                raise format_error(path, None, f"events {i}..: unreadable ({exc!r})") from exc
+            yield chunk
+
+    events = checked_chunks(path, chunks(), width, height)
+    return EventStream(path, "h5", width, height, header, events, on_close=f.close)
+
+
+def _h5_layout(f, path: Path) -> tuple[int, Callable[[int, int], np.ndarray]]:
+    """(number of events, read(i, j) -> EVENTS_DTYPE) of an open HDF5 event file."""
     if "events" in f and all(k in f["events"] for k in EVENTS_DTYPE.names):
         g = f["events"]
         sizes = {g[k].shape[0] for k in EVENTS_DTYPE.names}
         if len(sizes) != 1:
-            f.close()
             raise format_error(path, None, f"/events datasets differ in length: {sizes}")
-        n = sizes.pop()
 
         def read(i, j):
             out = np.empty(j - i, EVENTS_DTYPE)
@@ -112,9 +147,9 @@ def open_h5(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStrea
                 out[k] = g[k][i:j]
             return out
 
-    elif "CD" in f and "events" in f["CD"]:
+        return sizes.pop(), read
+    if "CD" in f and "events" in f["CD"]:
         d = f["CD"]["events"]
-        n = d.shape[0]
 
         def read(i, j):
             try:
@@ -126,20 +161,16 @@ def open_h5(path: str | Path, *, chunk_events: int = CHUNK_EVENTS) -> EventStrea
             out["p"] = rec["p"] > 0
             return out
 
-    else:
-        f.close()
-        raise format_error(path, None, "no /events/{t,x,y,p} and no /CD/events dataset")
-    width = f.attrs.get("width")
-    height = f.attrs.get("height")
+        return d.shape[0], read
+    raise format_error(path, None, "no /events/{t,x,y,p} and no /CD/events dataset")
 
-    def chunks():
-        for i in range(0, n, chunk_events):
-            yield read(i, min(n, i + chunk_events))
 
-    return EventStream(
-        path, "h5", None if width is None else int(width), None if height is None else int(height),
-        {k: f.attrs[k] for k in f.attrs}, chunks(), on_close=f.close,
-    )  # fmt: skip
+def _h5_size(value: Any, key: str, path: Path) -> int | None:
+    if value is None:
+        return None
+    if np.ndim(value) != 0 or not 0 < int(value) <= 1 << 16:
+        raise format_error(path, None, f"attribute {key}={value!r} is not a size in px")
+    return int(value)
 
 
 def write_h5(
@@ -190,6 +221,8 @@ FORMATS: dict[str, EventFormat] = {
                        dat.write_dat),
     "aedat4": EventFormat("aedat4", (".aedat4",), lambda path, _head: aedat.sniff(path),
                           aedat.open_aedat),
+    "rosbag": EventFormat("rosbag", (".db3",), lambda path, _head: rosbag.sniff(path),
+                          rosbag.open_rosbag),
     "npy": EventFormat("npy", (".npy",), _by_head(_npy_magic), open_npy, write_npy, read_npy),
     "h5": EventFormat("h5", (".h5", ".hdf5"), _by_head(_h5_magic), open_h5, write_h5),
     "text": EventFormat("text", (".csv", ".txt"), lambda _path, _head: False, text.open_text,
@@ -199,16 +232,22 @@ FORMATS: dict[str, EventFormat] = {
 
 
 def detect_format(path: str | Path) -> str:
-    """The format of a file: by its first bytes, then by its extension."""
+    """The format of a file (or of a directory such as a ROS 2 bag): by its first bytes,
+    then by its extension."""
     path = Path(path)
+    is_dir = path.is_dir()
+    head = b""
     try:
-        with open(path, "rb") as f:
-            head = f.read(4096)
+        if not is_dir:
+            with open(path, "rb") as f:
+                head = f.read(4096)
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read ({exc.strerror})") from exc
     for name, fmt in FORMATS.items():
         if fmt.magic(path, head):
             return name
+    if is_dir:
+        raise format_error(path, None, "a directory that is no event recording of a known format")
     for name, fmt in FORMATS.items():
         if path.suffix.lower() in fmt.extensions:
             return name

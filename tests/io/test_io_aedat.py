@@ -7,7 +7,7 @@ import struct
 
 import numpy as np
 import pytest
-from io_fuzz import fuzz_decoder
+from io_fuzz import FUZZ_CASES, fuzz_decoder
 
 from er_core.events import EVENTS_DTYPE, make_events
 from er_core.io import FORMATS, detect_format, open_events, read_events
@@ -205,9 +205,19 @@ def _drop_table(b: bytes) -> bytes:
     return b[:start] + bytes(buf)
 
 
-def test_fuzz_mutated_files(tmp_path):
-    good = valid_bytes(tmp_path, n=12)
-    fuzz_decoder(good, tmp_path / "fz.aedat4", lambda p: open_aedat(p, chunk_events=5), 200)
+@pytest.mark.parametrize(
+    ("compression", "module"),
+    [(None, "struct"), (("lz4", 1), "lz4.frame"), (("zstd", 3), "zstandard")],
+    ids=["none", "lz4", "zstd"],
+)
+def test_fuzz_mutated_files(tmp_path, compression, module):
+    """The format's cases are shared between its three packet codings."""
+    pytest.importorskip(module)
+    ev = sample(12, seed=4)
+    good = write_faery(tmp_path / "v.aedat4", packets_of(ev, [6, 6]), compression).read_bytes()
+    name = f"aedat4-{compression[0] if compression else 'none'}"
+    fuzz_decoder(name, good, tmp_path / "fz.aedat4", lambda p: open_aedat(p, chunk_events=5),
+                 cases=-(-FUZZ_CASES // 3))  # fmt: skip
 
 
 def _write(p, b: bytes):
@@ -244,3 +254,24 @@ def test_dispatch(tmp_path):
     # the bytes decide, not the name
     q = _write(tmp_path / "a.dat", p.read_bytes())
     assert detect_format(q) == "aedat4"
+
+
+# --------------------------------------------------------------------------- bombs
+@pytest.mark.parametrize(
+    ("compression", "module"), [(("lz4", 1), "lz4.frame"), (("zstd", 3), "zstandard")]
+)
+def test_decompression_is_bounded(tmp_path, monkeypatch, compression, module):
+    """A packet inflating past MAX_DECOMPRESSED_BYTES is refused at the bound (here 64 kB:
+    a small bomb of 10^4 identical events, 160 kB of structs in 1-2 kB), not inflated."""
+    pytest.importorskip(module)
+    import er_core.io.aedat as aedat
+
+    assert aedat.MAX_DECOMPRESSED_BYTES == 1 << 28
+    ev = make_events(np.full(10_000, 5), np.zeros(10_000), np.zeros(10_000), np.ones(10_000))
+    p = write_faery(tmp_path / "b.aedat4", [ev], compression, triggers=False)
+    assert p.stat().st_size < 4096
+    np.testing.assert_array_equal(open_aedat(p).read_all(), ev)
+    monkeypatch.setattr(aedat, "MAX_DECOMPRESSED_BYTES", 1 << 16)
+    with pytest.raises(RecordingError, match=r"b\.aedat4: byte \d+: packet decompresses to "
+                       r"more than MAX_DECOMPRESSED_BYTES = 65536 bytes"):  # fmt: skip
+        open_aedat(p).read_all()
