@@ -289,4 +289,4 @@ def test_a_real_ros_bag_replays_in_crop_mode(tmp_path):
         assert env.observation_space.contains(obs)
         if trunc:
             break
-    assert n == 20  # 2.078 s
+    assert n == 21  # 2.078 s: 20 whole windows and the last 78 ms

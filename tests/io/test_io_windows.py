@@ -56,7 +56,8 @@ def test_time_going_backwards_across_chunks_is_named(tmp_path):
     path = tmp_path / "bad.npy"
     np.save(path, ev)
     w = EventWindows(path, opener=functools.partial(open_events, chunk_events=3))
-    with pytest.raises(RecordingError, match=r"bad.npy: time goes backwards.*t=25 after t=30"):
+    # the stream's own check or the windows' across chunk borders, whichever sees it first
+    with pytest.raises(RecordingError, match=r"bad.npy: .*t=25 .*t=30"):
         w.take(0, 100)
 
 
