@@ -121,7 +121,7 @@ class GimbalBackend:
         self._t0_ns = time.monotonic_ns()
         self._t_us = 0
         self.skipped = 0
-        self._last = (yaw, pitch)
+        self._last, self._last_t1 = (yaw, pitch), 0
         return GimbalState(yaw, pitch, 0.0, 0.0)
 
     def command(self, yaw_rad: float, pitch_rad: float) -> None:
@@ -175,7 +175,10 @@ class GimbalBackend:
             ang = np.array([self._last, self._last])
         else:
             t_fb, ang = att
+            if t0 == self._last_t1:  # one attitude per instant: the shared boundary sample
+                ang[0] = self._last
         self._last = (float(ang[-1, 0]), float(ang[-1, 1]))
+        self._last_t1 = t1
         poses = PoseTrack(t_fb, gimbal_quat_xyzw(ang[:, 0], ang[:, 1]))
         if att is None:
             events, truth, labels = np.zeros(0, EVENTS_DTYPE), None, None

@@ -25,7 +25,10 @@ env episode recording stores: the live episode's own :class:`~er_env.types.Truth
 bit) or else from the drone rows of ``labels.csv`` (bearing from its ``az_rad``/``el_rad``
 columns or the box centre through the attitude track; range from ``range_m``, unknown
 otherwise, which the task book treats as "in range": watched in a sector, never a breach).
-A bare event file (``.raw``, ``.dat``, ``.db3``, ...) replays too, as a camera fixed at
+A gap in the attitude track longer than a window (the windows a late real-time loop
+skipped) is skipped in follow mode too (``info["replay"]["skipped_windows"]``), so the
+detector sees the same sequence of windows as the live session. A bare event file
+(``.raw``, ``.dat``, ``.db3``, ...) replays too, as a camera fixed at
 ``yaw_deg``/``pitch_deg`` with a pinhole calibration from ``hfov_deg`` and the header's
 geometry. The field of regard of the env becomes the one the recording covers
 (:attr:`ReplayBackend.field_deg`).
@@ -203,6 +206,17 @@ class Session:
         az, el = _axis_bearings(poses.at(poses.t_us))
         return poses, GimbalState.from_feedback(poses.t_us, np.stack([az, el], 1))
 
+    def after_gap(self, t0_us: int, window_us: int) -> int:
+        """``t0_us``, or where the attitude track resumes when a gap longer than a window
+        starts there (windows a live loop skipped: ``eventradar drive`` never queues)."""
+        t = self.poses.t_us
+        if not self.bounded:
+            return t0_us
+        j = int(np.searchsorted(t, t0_us, side="right"))
+        if 0 < j < t.size and t[j - 1] == t0_us and t[j] - t0_us > window_us:
+            return int(t[j])
+        return t0_us
+
     def reach_rad(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """Azimuth and elevation ranges [rad] of the recording's optical axis."""
         t = self.poses.t_us if self.bounded else self.poses.t_us[:1]
@@ -295,6 +309,7 @@ class ReplayBackend:
         s.windows.restart()
         self._t_us = None
         self._ended = False
+        self._skipped = 0
         self._seed = seed
         if self._view is not None:
             self._view.rng = np.random.default_rng(seed)
@@ -335,7 +350,9 @@ class ReplayBackend:
             self._t_us = self._start_us
         if self._ended:
             raise RuntimeError(f"{self.session.path}: the replay has ended; call reset()")
-        t0, t1 = self._t_us, self._t_us + window_us
+        t0 = self.session.after_gap(self._t_us, window_us)
+        self._skipped += (t0 - self._t_us) // window_us
+        t1 = t0 + window_us
         self._t_us = t1
         source = self.session.windows.take(t0, t1)
         if self._view is None:
@@ -357,6 +374,7 @@ class ReplayBackend:
             "command_rad": self._command,
             "source_events": int(source.size),
             "events": int(events.size),
+            "skipped_windows": self._skipped,
         }
         return Frame(
             events,
