@@ -15,6 +15,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import er_env
+from er_core.gimbal import LinkError
 from er_core.io import RecordingError
 from er_env import ScanEnv
 
@@ -173,11 +174,13 @@ def test_bad_discrete_actions_raise(bad):
         env.step(bad)
 
 
-def test_gimbal_backend_names_its_issue_and_a_missing_recording_is_named():
+def test_a_missing_recording_or_gimbal_port_is_named():
     with pytest.raises(RecordingError, match=r"path/to/rec: no such recording or event file"):
         gym.make("EventRadar/Scan-v0", backend="replay", recording="path/to/rec")
-    with pytest.raises(NotImplementedError, match=r"backend='gimbal'.*issue 18"):
-        gym.make("EventRadar/Scan-v0", backend="gimbal", port="/dev/ttyACM0")
+    with pytest.raises(ValueError, match=r"backend='gimbal' needs port="):
+        gym.make("EventRadar/Scan-v0", backend="gimbal")
+    with pytest.raises(LinkError, match=r"/nonexistent/tty"):
+        gym.make("EventRadar/Scan-v0", backend="gimbal", port="/nonexistent/tty")
 
 
 def test_unknown_part_types_list_the_valid_names():
