@@ -309,6 +309,7 @@ def drive_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/drive", help="run record directory")
     p.add_argument("--binning", type=int, default=0, help="sim source: camera binning")
     p.add_argument("--hfov-deg", type=float, help="replay / camera source: horizontal FOV")
+    p.add_argument("--crop", help="replay source: a WIDTHxHEIGHT virtual camera the gimbal points")
     p.add_argument("--shutdown", choices=("park", "relax"), default="park")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no status line")
@@ -321,7 +322,8 @@ def drive_config(argv: list[str]) -> Any:
     from er_core.io import parse_duration_us
 
     a = drive_parser().parse_args(argv)
-    options = {"hfov_deg": a.hfov_deg} if a.hfov_deg is not None else {}
+    options = {"hfov_deg": a.hfov_deg, "crop": _crop_size(a.crop)}
+    options = {k: v for k, v in options.items() if v is not None}
     return DriveConfig(
         a.protocol, a.port, a.policy, source=a.source, env_config=a.env_config,
         duration_s=parse_duration_us(a.duration) * 1e-6, record=a.record, out=a.out,

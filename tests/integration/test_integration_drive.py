@@ -3,6 +3,12 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
+import time
+
 import pytest
 import yaml
 
@@ -10,7 +16,7 @@ from er_core.io.recording import read_table
 from er_env import ScanEnv
 from er_env.recorder import DETECTION_DTYPE
 from eventradar.cli import main
-from tests.gimbal.gimbal_emulator_proc import EmulatorProc
+from tests.gimbal.gimbal_emulator_proc import REPO, EmulatorProc
 
 
 @pytest.mark.parametrize("protocol", ["gbl1", "mavlink"])
@@ -53,3 +59,32 @@ def test_drive_runs_10_s_records_the_session_and_it_replays(protocol, tmp_path, 
     assert info["replay"]["skipped_windows"] == run["skipped_windows"]
     env.close()
     assert n == run["windows"]
+
+
+def test_ctrl_c_parks_the_gimbal_and_keeps_the_session(tmp_path):
+    emu = EmulatorProc(tmp_path, "gbl1")
+    env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "eventradar", "drive", "--protocol", "gbl1", "--port", emu.port,
+           "--policy", "raster", "--binning", "4", "--duration", "60s",
+           "--record", str(tmp_path / "rec"), "--out", str(tmp_path / "out")]  # fmt: skip
+    try:
+        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (tmp_path / "out" / "run.yaml").exists():
+            time.sleep(0.2)
+        time.sleep(4.0)  # driving by now
+        moved = emu.truth()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        parked = emu.truth()
+    finally:
+        emu.close()
+    assert proc.returncode == 0, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("stopped: interrupted (Ctrl-C or SIGTERM)"), last
+    assert "Traceback" not in err
+    assert abs(moved["yaw"]) > 1e-3  # the raster had moved it
+    assert abs(parked["yaw"]) < 1e-3 and abs(parked["pitch"]) < 1e-3
+    run = yaml.safe_load((tmp_path / "out" / "run.yaml").read_text())
+    assert run["stop"].startswith("interrupted") and run["windows"] > 10
+    assert (tmp_path / "rec" / "episode_0000" / "meta.yaml").is_file()
