@@ -447,7 +447,7 @@ def test_the_command_table_does_not_import_the_agents():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
     )
     assert res.stdout.splitlines() == [
-        "['benchmark', 'demo', 'evaluate', 'train'] True", "False False",
+        "['benchmark', 'demo', 'drive', 'evaluate', 'replay', 'train'] True", "False False",
     ]  # fmt: skip
 
 
