@@ -103,19 +103,15 @@ def _percentiles(x: list[float]) -> dict[str, float]:
     return {k: round(float(v), 2) for k, v in zip(("p50", "p90", "p99", "max"), p, strict=True)}
 
 
-def _make_env(cfg: DriveConfig) -> Any:
-    from er_core.gimbal import LinkSettings
+def _make_env(cfg: DriveConfig, link: Any) -> Any:
     from er_env import ScanEnv
 
     return ScanEnv(
         cfg.env_config,
         backend="gimbal",
         binning=cfg.binning,
-        protocol=cfg.protocol,
-        port=cfg.port,
+        link=link,
         source=cfg.source,
-        limits=cfg.limits,
-        settings=LinkSettings(shutdown=cfg.shutdown),
         record_to=cfg.record,
         **(cfg.source_options or {}),
     )
@@ -151,22 +147,32 @@ def drive(cfg: DriveConfig, command: Sequence[str] = ()) -> dict[str, Any]:
     import torch
 
     from agents.policies import load_policy
+    from er_core.gimbal import LinkSettings, open_link
+    from er_env.gimbal_backend import joint_limits
 
     torch.set_num_threads(1)
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(cfg).items()}
     write_record(cfg.out, command, cfg, config=config, seeds=[cfg.seed])
     log: dict[str, Any] = {"windows": 0, "skipped": 0, "process_s": [], "late_s": [], "stop": ""}
-    env = _make_env(cfg)
+    settings = LinkSettings(shutdown=cfg.shutdown)
+    link = open_link(cfg.protocol, cfg.port, limits=joint_limits(cfg.limits), settings=settings)
+    env = None
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-    try:
+    try:  # from here on, whatever stops the session, the link is closed (parked)
+        link.connect()
+        env = _make_env(cfg, link)
         policy = load_policy(cfg.policy, env, seed=cfg.seed)
         _loop(cfg, env, policy, log)
     except KeyboardInterrupt:
         log["stop"] = "interrupted (Ctrl-C or SIGTERM)"
     finally:
         signal.signal(signal.SIGTERM, previous)
-        env.close()  # ends the recording, parks or relaxes, closes the port
-    written = env.unwrapped.recorder.written if env.unwrapped.recorder else []
+        if env is not None:
+            env.close()  # ends the recording, parks or relaxes, closes the port
+        else:
+            link.close()
+    recorder = env.unwrapped.recorder if env is not None else None
+    written = recorder.written if recorder is not None else []
     if not cfg.quiet:
         kept = f"; recording {written[0]}" if written else ""
         print(f"\nstopped: {log['stop']}; {log['windows']} windows{kept}", file=sys.stderr)

@@ -43,7 +43,8 @@ FEEDBACK_PERIOD_US = 1000
 """The attitude track's sampling on the episode clock (the world's feedback rate)."""
 
 
-def _limits(spec: dict[str, Any] | JointLimits | None) -> JointLimits | None:
+def joint_limits(spec: dict[str, Any] | JointLimits | None) -> JointLimits | None:
+    """Host limits from a config's ``limits:`` mapping (degrees), or as given."""
     if spec is None or isinstance(spec, JointLimits):
         return spec
     unknown = set(spec) - {"yaw_deg", "pitch_deg", "max_rate_deg_s"}
@@ -87,7 +88,7 @@ class GimbalBackend:
         if link is None:
             if not port:
                 raise ValueError("backend='gimbal' needs port= (a device path or pyserial URL)")
-            link = open_link(protocol, port, limits=_limits(limits), settings=settings)
+            link = open_link(protocol, port, limits=joint_limits(limits), settings=settings)
         self.link = link
         self.source = open_source(source, **source_options) if isinstance(source, str) else source
         self.camera = self.source.camera

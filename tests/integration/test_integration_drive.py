@@ -69,10 +69,10 @@ def test_ctrl_c_parks_the_gimbal_and_keeps_the_session(tmp_path):
            "--record", str(tmp_path / "rec"), "--out", str(tmp_path / "out")]  # fmt: skip
     try:
         proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (tmp_path / "out" / "run.yaml").exists():
-            time.sleep(0.2)
-        time.sleep(4.0)  # driving by now
+        deadline = time.monotonic() + 120  # a cold numba cache compiles for a while
+        while time.monotonic() < deadline and not list((tmp_path / "rec").glob(".episode_*")):
+            time.sleep(0.2)  # the episode's recording is open: the env has reset
+        time.sleep(3.0)  # driving
         moved = emu.truth()
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
