@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -68,19 +69,23 @@ def test_ctrl_c_parks_the_gimbal_and_keeps_the_session(tmp_path):
            "--policy", "raster", "--binning", "4", "--duration", "60s",
            "--record", str(tmp_path / "rec"), "--out", str(tmp_path / "out")]  # fmt: skip
     try:
-        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
-        deadline = time.monotonic() + 120  # a cold numba cache compiles for a while
-        while time.monotonic() < deadline and not list((tmp_path / "rec").glob(".episode_*")):
-            time.sleep(0.2)  # the episode's recording is open: the env has reset
-        time.sleep(3.0)  # driving
+        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, env=env, cwd=REPO)
+        seen = b""
+        deadline = time.monotonic() + 180  # a cold numba cache compiles for a while
+        while time.monotonic() < deadline and seen.count(b"\r") < 20:  # 20 status lines
+            if select.select([proc.stderr], [], [], 1.0)[0]:
+                chunk = os.read(proc.stderr.fileno(), 65536)
+                if not chunk:
+                    break
+                seen += chunk
         moved = emu.truth()
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
+        err = (seen + proc.communicate(timeout=60)[1]).decode()
         parked = emu.truth()
     finally:
         emu.close()
     assert proc.returncode == 0, err
-    last = err.strip().splitlines()[-1]
+    last = err.replace("\r", "\n").strip().splitlines()[-1]
     assert last.startswith("stopped: interrupted (Ctrl-C or SIGTERM)"), last
     assert "Traceback" not in err
     assert abs(moved["yaw"]) > 1e-3  # the raster had moved it
