@@ -808,6 +808,7 @@ def evaluate(cfg: EvaluateConfig, command: Sequence[str] = ()) -> dict[str, Any]
     import torch
 
     import er_env
+    from agents.policies import env_mismatch
     from agents.records import write_record
 
     t_start = time.perf_counter()
@@ -815,6 +816,11 @@ def evaluate(cfg: EvaluateConfig, command: Sequence[str] = ()) -> dict[str, Any]
     gym.spec(cfg.env_id)  # an unknown id fails here
     seeds = _seeds(cfg)
     asked, extra, notes = _entries(cfg.policies, cfg.normalise)
+    for e in asked:
+        warning = env_mismatch(e.spec, cfg.env_id)
+        if warning:
+            print(f"warning: {warning}", file=sys.stderr)
+            notes.append(warning)
     if any(s not in er_env.TEST_SEEDS for s in seeds):
         notes.append("some seeds lie outside TEST_SEEDS: those scenarios are not held out")
     entries = [*asked, *extra]

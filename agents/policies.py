@@ -151,12 +151,16 @@ def split_policies(text: str) -> list[str]:
 def policy_label(spec: str) -> str:
     """Short row label of a spec: the baseline spec itself, ``pretrained``, or for a model
     file ``ALGO:RUN`` (``ppo:runs/x/model.zip`` -> ``ppo:x``; ``.../best_model.zip`` ->
-    ``ppo:x/best_model``)."""
+    ``ppo:x/best_model``). A run folder named after its algorithm says nothing, so its
+    parent is kept: ``ppo:runs/ppo/model.zip`` -> ``ppo:runs/ppo``."""
     p = parse_spec(spec)
     if p.kind != "sb3":
         return p.text
     assert p.path is not None
-    run = p.path.parent.name or "."
+    folder = p.path.parent
+    run = folder.name or "."
+    if run == p.name and folder.parent.name:
+        run = f"{folder.parent.name}/{run}"
     label = f"{p.name}:{run}" if p.path.stem == "model" else f"{p.name}:{run}/{p.path.stem}"
     return label + ",stochastic" if dict(p.kwargs).get("stochastic") else label
 
@@ -217,6 +221,29 @@ def policy_env_kwargs(spec: str) -> dict[str, Any]:
     if not isinstance(kwargs, dict):
         raise ValueError(f"policy {spec!r}: env_kwargs must be a mapping, got {kwargs!r}")
     return dict(kwargs)
+
+
+def trained_env_id(spec: str) -> str | None:
+    """The env id a learned spec's model was trained on (its run config's ``env_id``);
+    None for baselines or without a record."""
+    p = parse_spec(spec)
+    if not p.learned:
+        return None
+    env_id = run_config(p).get("env_id")
+    return str(env_id) if env_id else None
+
+
+def env_mismatch(spec: str, env_id: str) -> str | None:
+    """A warning when ``spec``'s model was trained on another env id than ``env_id`` (a
+    ``-Fast`` tier's model on a full-fidelity id, or the reverse, said so); else None."""
+    trained = trained_env_id(spec)
+    if trained is None or trained == env_id:
+        return None
+    text = f"policy {spec!r} was trained on {trained} and is evaluated on {env_id}"
+    if ("-Fast" in trained) != ("-Fast" in env_id):
+        tier = "the -Fast tier" if "-Fast" in trained else "the full-fidelity tier"
+        text += f": a model of {tier} on another tier (its observations differ)"
+    return text
 
 
 # --------------------------------------------------------------------------- loading
@@ -455,6 +482,7 @@ __all__ = [
     "PolarGridExtractor",
     "PolicySpec",
     "SB3Policy",
+    "env_mismatch",
     "load_policy",
     "model_file",
     "parse_spec",
@@ -462,4 +490,5 @@ __all__ = [
     "policy_label",
     "run_config",
     "split_policies",
+    "trained_env_id",
 ]

@@ -217,15 +217,11 @@ def _first_hits(conf: np.ndarray, tp: np.ndarray, window: np.ndarray) -> np.ndar
     return out
 
 
-def kite_case(bench: BenchSet, verifier, path: Path) -> dict[str, float]:
+def kite_case(bench: BenchSet, verifier, path: Path, log=print) -> dict[str, float]:
     """Plot the ROI spectrum of the median drone, kite and bird candidate of a
     ``kite_distractor`` run; returns their median confidences, per window and pooled over
-    the bearing's windows (the detector's, ``er_core.evidence``)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    the bearing's windows (the detector's, ``er_core.evidence``). Without any such
+    candidate no figure is written (``log`` says so)."""
     radar = EventRadar(bench.camera, verifier=verifier)
     by_class: dict[str, list] = {"drone": [], "kite": [], "bird": []}
     for w in bench.windows:
@@ -244,6 +240,19 @@ def kite_case(bench: BenchSet, verifier, path: Path) -> dict[str, float]:
                 res = verifier.verify_events([c.roi_t_us], w.t0_us, w.t1_us - w.t0_us)
                 by_class[cls].append((float(res.confidence[0]), res.spectrum[0], res.freqs_hz,
                                       d.confidence))  # fmt: skip
+    if not any(by_class.values()):
+        log(f"kite case: no drone, kite or bird candidate in {len(bench.windows)} windows; "
+            f"{path.name} not written (a larger --scale has some)")  # fmt: skip
+        return {f"{cls}_n": 0.0 for cls in by_class}
+    return _plot_kite_case(by_class, path)
+
+
+def _plot_kite_case(by_class: dict[str, list], path: Path) -> dict[str, float]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 3.4), sharex=True)
     summary = {}
     for cls, color in (("drone", "#cc0000"), ("kite", "#3465a4"), ("bird", "#4e9a06")):
@@ -276,6 +285,20 @@ def kite_case(bench: BenchSet, verifier, path: Path) -> dict[str, float]:
     return summary
 
 
+def kite_summary(kite: dict[str, float]) -> str:
+    """One line per class of :func:`kite_case`'s result: candidates and median confidences."""
+    lines = []
+    for cls in ("drone", "kite", "bird"):
+        n = int(kite.get(f"{cls}_n", 0))
+        if not n:
+            lines.append(f"  {cls:<6} no candidate")
+            continue
+        single = kite[f"{cls}_median_confidence"]
+        pooled = kite[f"{cls}_median_pooled_confidence"]
+        lines.append(f"  {cls:<6} {n:>4} candidates, median confidence {single:.2f} | {pooled:.2f}")
+    return "\n".join(lines)
+
+
 def markdown_table(rows: dict[str, dict[str, float]], columns: Sequence[str]) -> str:
     head = "| | " + " | ".join(columns) + " |\n|" + "---|" * (len(columns) + 1)
     body = [
@@ -302,7 +325,7 @@ def run_ablations(
     score = scoring_ablation(pool)
     t2 = markdown_table(score, ("Top1.3", "AP.3", "candidates"))
     kite_set = next(b for b in sets if b.name == "kite_distractor")
-    kite = kite_case(kite_set, verifier, out / "kite_case.png")
+    kite = kite_case(kite_set, verifier, out / "kite_case.png", log=log)
     (out / "proposal_ablation.md").write_text(t1 + "\n")
     (out / "scoring_ablation.md").write_text(
         t2 + "\n\npaper (frozen pool, Top1.3): chg 0.928, cs 0.856, fft 0.630, count 0.088\n"
@@ -311,5 +334,6 @@ def run_ablations(
     )
     log("proposal-side ablation (full detector, CHG-LISTA):\n" + t1)
     log("\nscoring ablation (frozen SAGE candidate pool):\n" + t2)
-    log(f"\nkite case: {kite}")
+    log("\nkite case (median confidence per window | pooled, er_core.evidence):\n"
+        + kite_summary(kite))  # fmt: skip
     return {"proposal": prop, "scoring": score, "kite": kite}

@@ -32,9 +32,14 @@ def commands() -> dict[str, Command]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] in (["--version"], ["-V"]):
+        from eventradar import __version__
+
+        print(f"eventradar {__version__}")
+        return 0
     table = commands()
     if not argv or argv[0] in ("-h", "--help"):
-        print("usage: eventradar <command> [options]\n\ncommands:")
+        print("usage: eventradar [--version] <command> [options]\n\ncommands:")
         for name, (help_text, _) in table.items():
             print(f"  {name:<16} {help_text}")
         return 0 if argv else 2

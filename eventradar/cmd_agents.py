@@ -18,6 +18,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from eventradar.options import attach_values
+
 DESCRIPTIONS = {
     "demo": "Scan policies compared on the default task (what make demo runs; see agents/demo.py).",
     "train": "Train an SB3 agent on a scan-scheduling env (see agents/train.py).",
@@ -321,7 +323,7 @@ def drive_config(argv: list[str]) -> Any:
     from agents.drive import DriveConfig
     from er_core.io import parse_duration_us
 
-    a = drive_parser().parse_args(argv)
+    a = drive_parser().parse_args(attach_values(argv, ("--duration",)))
     options = {"hfov_deg": a.hfov_deg, "crop": _crop_size(a.crop)}
     options = {k: v for k, v in options.items() if v is not None}
     return DriveConfig(

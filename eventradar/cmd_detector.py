@@ -11,7 +11,7 @@ from pathlib import Path
 def train_verifier(argv: list[str]) -> int:
     from er_core.chg.train import main as train_main
 
-    return train_main(argv)
+    return train_main(argv, prog="eventradar train-verifier")
 
 
 def _run_detector(args, adjust: Callable | None = None):

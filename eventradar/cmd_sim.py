@@ -4,20 +4,52 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+from eventradar.options import attach_values
+
+DESCRIPTION = (
+    "Simulate a recording of the synthetic world: the scenario's scan drives the gimbal and "
+    "the sensor model writes events, gimbal poses and ground-truth labels (the input of "
+    "eventradar detect, calibrate and replay). A 1280x720 scan writes tens of MB per "
+    "simulated second; the size written is printed at the end."
+)
 
 
-def simulate(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="eventradar simulate")
-    parser.add_argument(
-        "--scenario",
-        default="default",
-        help="scenario name or YAML path",
+def scenario_list() -> str:
+    """The packaged scenarios, one a line with their descriptions (for ``--help``)."""
+    from er_core.config import known_names, packaged, resolve_mapping
+
+    directory = packaged("er_core", "configs", "scenarios")
+    lines = ["packaged scenarios (--scenario NAME; or a YAML path, which may `inherit: NAME`):"]
+    for name in known_names(directory):
+        doc = resolve_mapping(directory / f"{name}.yaml", "scenario", directory)
+        lines.append(f"  {name:<18} {doc.get('description', '')}")
+    return "\n".join(lines)
+
+
+def simulate_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="eventradar simulate",
+        description=DESCRIPTION,
+        epilog=scenario_list(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--scenario", default="default", help="scenario name or YAML path")
     parser.add_argument("--out", required=True, help="recording directory to create")
     parser.add_argument("--duration", default="10s", help="e.g. 30s, 500ms (default 10s)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     parser.add_argument("--format", choices=("npy", "h5"), default="npy", help="event file")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def folder_mb(path: Path) -> float:
+    """The size of the files under ``path`` [MB]."""
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / 1e6
+
+
+def simulate(argv: list[str]) -> int:
+    args = simulate_parser().parse_args(attach_values(argv, ("--duration",)))
     from er_core.config import ConfigError
     from er_core.io.recording import parse_duration_us
     from er_core.sim.config import load_scenario
@@ -26,13 +58,15 @@ def simulate(argv: list[str]) -> int:
     try:
         cfg = load_scenario(args.scenario)
         duration_us = parse_duration_us(args.duration)
-        simulate_recording(
+        out = simulate_recording(
             cfg, args.out, duration_us, args.seed, events_format=args.format,
             command=["eventradar", "simulate", *argv],
         )  # fmt: skip
     except (ConfigError, ValueError, FileExistsError, ImportError) as exc:
         print(f"eventradar simulate: {exc}", file=sys.stderr)
         return 2
+    mb = folder_mb(out)
+    print(f"{out}: {mb:.1f} MB ({mb / (duration_us * 1e-6):.1f} MB per simulated second)")
     return 0
 
 

@@ -3,9 +3,9 @@
 Reproduce the shipped files (v1: about 55 s on one core; v2: a few seconds)::
 
     python -m er_core.chg.train --config er_core/configs/chg/v1.yaml \
-        --out er_core/chg/weights/chg_lista_v1.npz
+        --out er_core/chg/weights/chg_lista_v1.npz --overwrite
     python -m er_core.chg.train --layers-from er_core/chg/weights/chg_lista_v1.npz \
-        --out er_core/chg/weights/chg_lista_v2.npz
+        --out er_core/chg/weights/chg_lista_v2.npz --overwrite
 
 (or ``eventradar train-verifier --out ...``). v2, the default, is v1's learned layers
 under the current read-out (the local ratio against the recovered spectrum's own
@@ -422,13 +422,19 @@ def recalibrate(weights: str | Path, cfg: ChgConfig, log=print) -> tuple[ChgList
     return model, record
 
 
-def main(argv: list[str] | None = None) -> int:
-    """CLI: ``python -m er_core.chg.train --out PATH [--config YAML] [--steps N]``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m er_core.chg.train", description=__doc__.split("\n")[0]
-    )
+def main(argv: list[str] | None = None, prog: str = "python -m er_core.chg.train") -> int:
+    """CLI: ``python -m er_core.chg.train --out PATH [--config YAML] [--steps N]`` (``prog``:
+    the name it is called by, e.g. ``eventradar train-verifier``)."""
+    from er_core.outputs import prepare_output_file
+
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
     parser.add_argument(
         "--out", required=True, help="output weights (.npz); a .json sidecar goes beside it"
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing --out (the shipped weights included)",
     )
     parser.add_argument(
         "--config", default=None, help="YAML with a chg: section (default: packaged)"
@@ -440,6 +446,11 @@ def main(argv: list[str] | None = None) -> int:
         help="weights whose learned layers are kept: only recalibrate thresholds (no training)",
     )
     args = parser.parse_args(argv)
+    try:
+        out = prepare_output_file(args.out, overwrite=args.overwrite)
+    except (FileExistsError, ValueError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
     torch.set_num_threads(1)
     cfg = load_config(args.config) if args.config else ChgConfig.default()
     if args.steps is not None:
@@ -448,11 +459,10 @@ def main(argv: list[str] | None = None) -> int:
         )
     t0 = time.perf_counter()
     model, record = recalibrate(args.layers_from, cfg) if args.layers_from else train(cfg)
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     record["total_seconds"] = round(time.perf_counter() - t0, 1)
     model.save(out, extra={"thresholds": record["thresholds"], "seed": cfg.train.seed})
-    command = ["python", "-m", "er_core.chg.train", *(argv if argv is not None else sys.argv[1:])]
+    command = [*prog.split(), *(argv if argv is not None else sys.argv[1:])]
     sidecar = run_record(command, config=to_mapping(cfg), weights=out.name, **record)
     out.with_suffix(".json").write_text(json.dumps(sidecar, indent=1))
     print(
