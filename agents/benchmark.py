@@ -49,6 +49,8 @@ class BenchmarkConfig:
         max_steps: cap on every episode [windows] (quick checks only); None: the id's.
         reps: bootstrap replications.
         out: output directory.
+        resume: the command line keeps a non-empty ``out`` and its finished runs
+            (``--resume``) instead of applying the output rule.
 
     Raises:
         TypeError: a sequence given as one string.
@@ -65,6 +67,7 @@ class BenchmarkConfig:
     max_steps: int | None = None
     reps: int = 2000
     out: Path = Path("bench_out")
+    resume: bool = False
 
     def __post_init__(self) -> None:
         for name in ("tasks", "algos", "train_seeds"):

@@ -4,6 +4,10 @@ Each command group is a module of this package with a ``COMMANDS`` mapping, name
 line of help, function taking the remaining argv and returning an exit code). Groups are
 imported when listed or run; the library packages they call are imported inside each
 command, so ``eventradar --help`` stays light (no torch, gymnasium or stable-baselines3).
+
+Every command that writes a folder follows one rule (:mod:`er_core.outputs`): a non-empty
+``--out`` is refused unless ``--overwrite``, which clears it first; a Ctrl-C prints one
+line and leaves the partial output under ``<out>.interrupted``.
 """
 
 from __future__ import annotations
@@ -48,7 +52,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"eventradar: unknown command {name!r} (valid: {', '.join(table)})",
               file=sys.stderr)  # fmt: skip
         return 2
-    return table[name][1](rest)
+    return run_command(name, table[name][1], rest)
+
+
+def run_command(name: str, fn: Callable[[list[str]], int], argv: list[str]) -> int:
+    """``fn(argv)``; a Ctrl-C ends it with one line on stderr (what was kept, when the
+    command follows :mod:`er_core.outputs`) and exit code 130, not a traceback."""
+    from er_core.outputs import Interrupted
+
+    try:
+        return fn(argv)
+    except Interrupted as exc:
+        print(f"eventradar {name}: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print(f"eventradar {name}: interrupted (Ctrl-C)", file=sys.stderr)
+    return 130
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from eventradar.options import attach_values
+from eventradar.options import add_output, attach_values, overwrite_asked
 
 DESCRIPTIONS = {
     "demo": "Scan policies compared on the default task (what make demo runs; see agents/demo.py).",
@@ -43,12 +43,20 @@ def _names(text: str) -> tuple[str, ...]:
 def _run(
     name: str, argv: list[str], config: Callable[[list[str]], Any], job: Callable
 ) -> tuple[int, Any]:
-    """``job(config(argv), command)``: ``(0, its result)``, or ``(2, None)`` with one line
-    on stderr for the exceptions that mean a bad input (not a bug)."""
+    """``job(config(argv), command)`` into the config's ``out`` under the output rule
+    (:mod:`er_core.outputs`; ``resume``: a benchmark's ``--resume`` keeps the folder):
+    ``(0, its result)``, or ``(2, None)`` with one line on stderr for the exceptions that
+    mean a bad input (not a bug)."""
     import gymnasium as gym
 
+    from er_core.outputs import output_folder
+
     try:
-        return 0, job(config(argv), ["eventradar", name, *argv])
+        cfg = config(argv)
+        if getattr(cfg, "resume", False):
+            return 0, job(cfg, ["eventradar", name, *argv])
+        with output_folder(cfg.out, overwrite=overwrite_asked(argv)):
+            return 0, job(cfg, ["eventradar", name, *argv])
     except (ValueError, FileNotFoundError, FileExistsError, gym.error.Error) as exc:
         print(f"eventradar {name}: {exc}", file=sys.stderr)
         return 2, None
@@ -65,7 +73,7 @@ def train_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", default="EventRadar/Scan-v0", help="env id (default Scan-v0)")
     p.add_argument("--steps", type=int, help="env steps (default: n_timesteps of the YAML)")
     p.add_argument("--seed", type=int, default=0, help="run seed: torch, workers' scenarios")
-    p.add_argument("--out", required=True, help="run directory")
+    add_output(p, what="run directory")
     p.add_argument("--n-envs", type=int, default=2, help="training envs (SubprocVecEnv if > 1)")
     p.add_argument(
         "--eval-freq", type=int, default=10_000, help="env steps between evaluations (all envs)"
@@ -86,7 +94,6 @@ def train_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 verbosity")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="no bar")
-    p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     return p
 
 
@@ -139,7 +146,7 @@ def evaluate_parser() -> argparse.ArgumentParser:
         "--no-normalise", dest="normalise", action="store_false",
         help="skip the normalised scores (and the random / oracle runs they need)",
     )  # fmt: skip
-    p.add_argument("--out", default="out/evaluate", help="output directory")
+    add_output(p, default="out/evaluate")
     return p
 
 
@@ -214,7 +221,11 @@ def benchmark_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="parallel evaluation episodes")
     p.add_argument("--max-steps", type=int, help="cap every episode [steps] (quick checks only)")
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
-    p.add_argument("--out", default="bench_out", help="output directory")
+    add_output(p, default="bench_out")
+    p.add_argument(
+        "--resume", action="store_true",
+        help="keep a non-empty --out and reuse its finished runs (the rule's one exception)",
+    )  # fmt: skip
     return p
 
 
@@ -227,7 +238,7 @@ def benchmark_config(argv: list[str]) -> Any:
     return BenchmarkConfig(
         _names(a.tasks), _names(a.algos), tuple(parse_seeds(a.train_seeds)), steps=a.steps,
         n_envs=a.n_envs, episodes=a.episodes, workers=a.workers, max_steps=a.max_steps,
-        reps=a.reps, out=a.out,
+        reps=a.reps, out=a.out, resume=a.resume,
     )  # fmt: skip
 
 
@@ -253,7 +264,7 @@ def replay_parser() -> argparse.ArgumentParser:
     p.add_argument("--hfov-deg", type=float, help="a bare event file's horizontal FOV [deg]")
     p.add_argument("--start-s", type=float, default=0.0, help="skip this much [s]")
     p.add_argument("--duration-s", type=float, help="replay at most this much [s]")
-    p.add_argument("--out", default="out/replay", help="output directory")
+    add_output(p, default="out/replay")
     return p
 
 
@@ -308,7 +319,7 @@ def drive_parser() -> argparse.ArgumentParser:
     p.add_argument("--env-config", default="scan", help="env config name or YAML")
     p.add_argument("--duration", default="60s", help="how long, e.g. 60s, 5min")
     p.add_argument("--record", help="write the session as a recording into this directory")
-    p.add_argument("--out", default="out/drive", help="run record directory")
+    add_output(p, default="out/drive", what="run record folder")
     p.add_argument("--binning", type=int, default=0, help="sim source: camera binning")
     p.add_argument("--hfov-deg", type=float, help="replay / camera source: horizontal FOV")
     p.add_argument("--crop", help="replay source: a WIDTHxHEIGHT virtual camera the gimbal points")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
-from pathlib import Path
+
+from eventradar.options import add_output
 
 
 def train_verifier(argv: list[str]) -> int:
@@ -37,7 +38,27 @@ def _run_detector(args, adjust: Callable | None = None):
     return pipe, sage, verifier, detect_windows(radar, windows, progress=not args.no_progress)
 
 
-def detect(argv: list[str]) -> int:
+def _adjust(args) -> Callable:
+    """The edit of the pipeline config that ``detect``'s options ask for."""
+    import dataclasses
+
+    def adjust(pipe):
+        pipe = dataclasses.replace(pipe, proposal=args.proposal)
+        if args.threshold is not None:
+            pipe = dataclasses.replace(pipe, threshold=args.threshold)
+        pool = args.pool_windows
+        if pool is None and args.scorer == "count":
+            pool = 1  # an event count has no spectrum to pool
+        if pool is not None:
+            pipe = dataclasses.replace(
+                pipe, integration=dataclasses.replace(pipe.integration, windows=pool)
+            )
+        return pipe
+
+    return adjust
+
+
+def detect_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="eventradar detect")
     parser.add_argument("recording", help="recording directory (events, poses.csv, labels.csv)")
     parser.add_argument("--config", help="YAML with pipeline: and sage: sections")
@@ -54,45 +75,35 @@ def detect(argv: list[str]) -> int:
         help="windows of harmonic evidence pooled per bearing (1: per window, the paper's; "
         "default: the config's, 1 for --scorer count)",
     )
-    parser.add_argument("--out", default="out/detect", help="output directory")
+    add_output(parser, default="out/detect")
     parser.add_argument("--no-progress", action="store_true")
-    args = parser.parse_args(argv)
-    import dataclasses
+    return parser
 
+
+def detect(argv: list[str]) -> int:
+    args = detect_parser().parse_args(argv)
     from er_core.config import ConfigError, to_mapping
     from er_core.detect import paper_table, write_outputs
     from er_core.io.recording import RecordingError
+    from er_core.outputs import output_folder
     from er_core.runrecord import write_run_record
 
-    def adjust(pipe):
-        pipe = dataclasses.replace(pipe, proposal=args.proposal)
-        if args.threshold is not None:
-            pipe = dataclasses.replace(pipe, threshold=args.threshold)
-        pool = args.pool_windows
-        if pool is None and args.scorer == "count":
-            pool = 1  # an event count has no spectrum to pool
-        if pool is not None:
-            pipe = dataclasses.replace(
-                pipe, integration=dataclasses.replace(pipe.integration, windows=pool)
-            )
-        return pipe
-
     try:
-        pipe, sage, _, run = _run_detector(args, adjust)
-        report = run.report(strata=("state", "model"))
-        confirmed = run.report(select="confirmed")
-    except (RecordingError, ConfigError, ValueError) as exc:
+        with output_folder(args.out, overwrite=args.overwrite) as out:
+            pipe, sage, _, run = _run_detector(args, _adjust(args))
+            report = run.report(strata=("state", "model"))
+            confirmed = run.report(select="confirmed")
+            write_outputs(run, report, out, confirmed)
+            write_run_record(
+                out,
+                ["eventradar", "detect", *argv],
+                config={"pipeline": to_mapping(pipe), "sage": to_mapping(sage)},
+                scorer=args.scorer,
+                recording=str(args.recording),
+            )
+    except (RecordingError, ConfigError, ValueError, FileExistsError) as exc:
         print(f"eventradar detect: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    write_outputs(run, report, out, confirmed)
-    write_run_record(
-        out,
-        ["eventradar", "detect", *argv],
-        config={"pipeline": to_mapping(pipe), "sage": to_mapping(sage)},
-        scorer=args.scorer,
-        recording=str(args.recording),
-    )
     print(paper_table(report, confirmed=confirmed))
     n_conf = sum(t.confirmed for t in run.tracks)
     print(f"\n{len(run.t_us)} windows, {n_conf} confirmed tracks; outputs in {out}/")
@@ -106,6 +117,7 @@ def calibrate(argv: list[str]) -> int:
     parser.add_argument("--config", help="YAML with pipeline: and sage: sections (the base)")
     parser.add_argument("--scorer", default="chg", choices=("chg", "comb", "cs", "fft"))
     parser.add_argument("--out", required=True, help="YAML to write (for detect --config)")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     import dataclasses
@@ -115,15 +127,16 @@ def calibrate(argv: list[str]) -> int:
     from er_core.config import ConfigError, to_mapping
     from er_core.detect import site_threshold
     from er_core.io.recording import RecordingError
+    from er_core.outputs import prepare_output_file
 
     try:
+        out = prepare_output_file(args.out, overwrite=args.overwrite)
         pipe, sage, verifier, run = _run_detector(args)
         thr, info = site_threshold(run, args.fp_per_window)
-    except (RecordingError, ConfigError, ValueError) as exc:
+    except (RecordingError, ConfigError, ValueError, FileExistsError) as exc:
         print(f"eventradar calibrate: {exc}", file=sys.stderr)
         return 2
     pipe = dataclasses.replace(pipe, threshold=thr)
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     doc = {"pipeline": to_mapping(pipe), "sage": to_mapping(sage)}
     head = (f"# eventradar calibrate {args.recording} --fp-per-window {args.fp_per_window} "
@@ -137,7 +150,7 @@ def calibrate(argv: list[str]) -> int:
 
 def ablate(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="eventradar ablate")
-    parser.add_argument("--out", default="out/ablate", help="output directory")
+    add_output(parser, default="out/ablate")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the benchmark")
     parser.add_argument(
         "--propeller-gain",
@@ -146,17 +159,23 @@ def ablate(argv: list[str]) -> int:
         help="replace the scenarios' propeller_gain (the simulator's uncalibrated yield)",
     )
     args = parser.parse_args(argv)
-    import torch
+    from er_core.outputs import output_folder
 
-    from er_core.ablate import BENCHMARK, run_ablations
-    from er_core.runrecord import write_run_record
+    try:
+        with output_folder(args.out, overwrite=args.overwrite) as out:
+            import torch
 
-    torch.set_num_threads(1)
-    out = Path(args.out)
-    result = run_ablations(out, scale=args.scale, propeller_gain=args.propeller_gain)
-    config = {"benchmark": [list(b) for b in BENCHMARK], "scale": args.scale,
-              "propeller_gain": args.propeller_gain}  # fmt: skip
-    write_run_record(out, ["eventradar", "ablate", *argv], config=config, result=result)
+            from er_core.ablate import BENCHMARK, run_ablations
+            from er_core.runrecord import write_run_record
+
+            torch.set_num_threads(1)
+            result = run_ablations(out, scale=args.scale, propeller_gain=args.propeller_gain)
+            config = {"benchmark": [list(b) for b in BENCHMARK], "scale": args.scale,
+                      "propeller_gain": args.propeller_gain}  # fmt: skip
+            write_run_record(out, ["eventradar", "ablate", *argv], config=config, result=result)
+    except (FileExistsError, ValueError) as exc:
+        print(f"eventradar ablate: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from eventradar.options import attach_values
+from eventradar.options import add_output, attach_values
 
 DESCRIPTION = (
     "Simulate a recording of the synthetic world: the scenario's scan drives the gimbal and "
@@ -36,7 +36,7 @@ def simulate_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--scenario", default="default", help="scenario name or YAML path")
-    parser.add_argument("--out", required=True, help="recording directory to create")
+    add_output(parser, what="recording folder")
     parser.add_argument("--duration", default="10s", help="e.g. 30s, 500ms (default 10s)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     parser.add_argument("--format", choices=("npy", "h5"), default="npy", help="event file")
@@ -52,16 +52,18 @@ def simulate(argv: list[str]) -> int:
     args = simulate_parser().parse_args(attach_values(argv, ("--duration",)))
     from er_core.config import ConfigError
     from er_core.io.recording import parse_duration_us
+    from er_core.outputs import output_folder
     from er_core.sim.config import load_scenario
     from er_core.sim.record import simulate as simulate_recording
 
     try:
         cfg = load_scenario(args.scenario)
         duration_us = parse_duration_us(args.duration)
-        out = simulate_recording(
-            cfg, args.out, duration_us, args.seed, events_format=args.format,
-            command=["eventradar", "simulate", *argv],
-        )  # fmt: skip
+        with output_folder(args.out, overwrite=args.overwrite) as out:
+            simulate_recording(
+                cfg, out, duration_us, args.seed, events_format=args.format,
+                command=["eventradar", "simulate", *argv],
+            )  # fmt: skip
     except (ConfigError, ValueError, FileExistsError, ImportError) as exc:
         print(f"eventradar simulate: {exc}", file=sys.stderr)
         return 2

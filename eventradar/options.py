@@ -20,6 +20,13 @@ def add_output(
     parser.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
 
 
+def overwrite_asked(argv: Sequence[str]) -> bool:
+    """Whether ``argv`` asks for ``--overwrite`` (for jobs whose config does not carry it)."""
+    parser = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    parser.add_argument("--overwrite", action="store_true")
+    return parser.parse_known_args(list(argv))[0].overwrite
+
+
 def attach_values(argv: Sequence[str], options: Sequence[str]) -> list[str]:
     """``["--duration", "-1s"]`` -> ``["--duration=-1s"]`` for the ``options`` given, so a
     value that starts with ``-`` reaches the command's own check (argparse would take it for

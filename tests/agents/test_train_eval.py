@@ -582,7 +582,8 @@ def test_benchmark_trains_evaluates_and_writes_the_leaderboard(tmp_path):
     ev_rec = yaml.safe_load((out / "eval" / "ScanEasy-Fast" / "run.yaml").read_text())
     assert ev_rec["command"] == ["eventradar", *argv]
     assert ev_rec["args"]["policies"][-1].endswith("ppo_s0/model.zip")
-    again = _run(*argv)  # resumes: the trained run is kept
+    assert _run(*argv).returncode == 2  # the output rule: a non-empty folder is refused
+    again = _run(*argv, "--resume")  # resumes: the trained run is kept
     assert again.returncode == 0 and "[benchmark] keep" in again.stdout
 
 

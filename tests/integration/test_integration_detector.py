@@ -149,6 +149,6 @@ def test_calibrate_cli_writes_a_site_threshold_that_detect_reads(tmp_path):
     rec2 = tmp_path / "rec2"
     sim = ["simulate", "--scenario", "static_windows", "--duration", "0.5s", "--seed", "2"]
     subprocess.run([*exe, *sim, "--out", str(rec2)], check=True, capture_output=True)
-    res = subprocess.run([*exe, "calibrate", str(rec2), "--out", str(out), "--no-progress"],
-                         capture_output=True, text=True)  # fmt: skip
+    res = subprocess.run([*exe, "calibrate", str(rec2), "--out", str(out), "--overwrite",
+                          "--no-progress"], capture_output=True, text=True)  # fmt: skip
     assert res.returncode == 2 and "calibrate on a drone-free recording" in res.stderr

@@ -1,0 +1,96 @@
+"""Issue 22, point 2: one output rule for every command, and a Ctrl-C that leaves no
+half-written output under the final name (:mod:`er_core.outputs`)."""
+
+from __future__ import annotations
+
+import pytest
+
+from er_core.outputs import Interrupted, output_folder, prepare_output
+from eventradar.cli import main, run_command
+
+COMMANDS = {
+    "simulate": [],
+    "detect": ["no_such_recording"],
+    "ablate": [],
+    "evaluate": ["--policies", "raster"],
+    "train": ["--algo", "ppo"],
+    "replay": ["no_such_recording", "--policy", "raster"],
+    "drive": ["--protocol", "gbl1", "--port", "loop://", "--policy", "raster"],
+    "benchmark": [],
+}
+
+
+@pytest.fixture
+def full(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "scores.md").write_text("a previous run")
+    return out
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_every_command_refuses_a_non_empty_output_folder(name, full, capsys):
+    assert main([name, *COMMANDS[name], "--out", str(full)]) == 2
+    assert capsys.readouterr().err == (
+        f"eventradar {name}: {full} is not empty (1 entries); --overwrite clears it first\n"
+    )
+    assert (full / "scores.md").read_text() == "a previous run"
+
+
+def test_calibrate_refuses_an_existing_yaml(tmp_path, capsys):
+    site = tmp_path / "site.yaml"
+    site.write_text("pipeline: {}\n")
+    assert main(["calibrate", "no_such_recording", "--out", str(site)]) == 2
+    assert capsys.readouterr().err == (
+        f"eventradar calibrate: {site} exists; --overwrite replaces it\n"
+    )
+
+
+@pytest.mark.parametrize("name", [*sorted(COMMANDS), "calibrate"])
+def test_every_command_says_the_rule_in_its_help(name, capsys):
+    with pytest.raises(SystemExit):
+        main([name, "--help"])
+    assert "--overwrite" in capsys.readouterr().out
+
+
+def test_overwrite_clears_the_folder_first(full):
+    assert not prepare_output(full, overwrite=True).exists()
+    empty = full.parent / "empty"
+    empty.mkdir()
+    assert not prepare_output(empty, overwrite=False).exists()
+
+
+def test_overwrite_never_clears_the_folder_it_runs_in(full, monkeypatch):
+    monkeypatch.chdir(full)
+    with pytest.raises(ValueError, match="holds this folder or a checkout"):
+        prepare_output(full, overwrite=True)
+    assert (full / "scores.md").exists()
+
+
+def test_a_ctrl_c_sets_the_partial_output_aside(full):
+    with pytest.raises(Interrupted) as exc, output_folder(full, overwrite=True) as out:
+        out.mkdir()
+        (out / "episodes.csv").write_text("half")
+        raise KeyboardInterrupt
+    aside = full.parent / "out.interrupted"
+    assert str(exc.value) == f"interrupted (Ctrl-C); partial output kept in {aside}"
+    assert not full.exists()
+    assert (aside / "episodes.csv").read_text() == "half"
+
+
+def test_a_ctrl_c_ends_a_command_with_one_line(full, capsys):
+    def job(argv):
+        with output_folder(argv[0], overwrite=True) as out:
+            out.mkdir()
+            raise KeyboardInterrupt
+
+    def bare(argv):
+        raise KeyboardInterrupt
+
+    assert run_command("evaluate", job, [str(full)]) == 130
+    aside = full.parent / "out.interrupted"
+    assert capsys.readouterr().err == (
+        f"eventradar evaluate: interrupted (Ctrl-C); partial output kept in {aside}\n"
+    )
+    assert run_command("train-verifier", bare, []) == 130
+    assert capsys.readouterr().err == "eventradar train-verifier: interrupted (Ctrl-C)\n"
