@@ -678,7 +678,7 @@ class _Cache:
 
 
 # --------------------------------------------------------------------------- the command
-def _entries(
+def plan_entries(
     specs: Sequence[str], normalise: bool = True
 ) -> tuple[list[Entry], list[Entry], list[str]]:
     """(asked-for entries, auxiliary ones added for normalisation / reference, notes)."""
@@ -706,6 +706,21 @@ def _entries(
             "CSVs but not in the tables"
         )
     return asked, extra, notes
+
+
+def plan_line(env_id: str, asked: Sequence[Entry], extra: Sequence[Entry], n_seeds: int) -> str:
+    """What ``evaluate`` will run, said before it runs: the episodes asked for and those
+    the normalisation adds (random, oracle, raster when not asked for)."""
+    line = (
+        f"evaluating {', '.join(e.label for e in asked)} on {env_id}: "
+        f"{len(asked) * n_seeds} episodes ({n_seeds} seeds)"
+    )
+    if extra:
+        line += (
+            f" + {len(extra) * n_seeds} of {', '.join(e.label for e in extra)} (not asked "
+            "for) for the normalised scores; --no-normalise skips them"
+        )
+    return line
 
 
 def _seeds(cfg: EvaluateConfig) -> list[int]:
@@ -815,7 +830,7 @@ def evaluate(cfg: EvaluateConfig, command: Sequence[str] = ()) -> dict[str, Any]
     torch.set_num_threads(1)
     gym.spec(cfg.env_id)  # an unknown id fails here
     seeds = _seeds(cfg)
-    asked, extra, notes = _entries(cfg.policies, cfg.normalise)
+    asked, extra, notes = plan_entries(cfg.policies, cfg.normalise)
     for e in asked:
         warning = env_mismatch(e.spec, cfg.env_id)
         if warning:
@@ -826,6 +841,7 @@ def evaluate(cfg: EvaluateConfig, command: Sequence[str] = ()) -> dict[str, Any]
     entries = [*asked, *extra]
     config = _resolved_config(cfg, seeds, entries)
     write_record(cfg.out, command, cfg, config=config, seeds=seeds)
+    print(plan_line(cfg.env_id, asked, extra, len(seeds)), flush=True)
 
     sector_names = _play_all(cfg, entries, seeds)
     head = f"{cfg.env_id}, {len(seeds)} seeds" + (

@@ -515,6 +515,17 @@ def _results(
     }
 
 
+def evaluation_plan(cfg: TrainConfig, steps: int) -> str:
+    """The line ``train`` prints before it starts: how much evaluation the budget holds
+    (the evaluations of a short run can take longer than its training)."""
+    every = min(cfg.eval_freq, steps)
+    count = max(steps // every, 1)
+    return (
+        f"evaluations: about {count} of {cfg.eval_episodes} full episodes each (VAL_SEEDS), "
+        f"every {every} env steps of the {steps}; --eval-episodes and --eval-freq set them"
+    )
+
+
 def train(cfg: TrainConfig, command: Sequence[str] = ()) -> dict[str, Any]:
     """Run one training (see the module docstring for what ``cfg.out`` receives).
 
@@ -544,6 +555,7 @@ def train(cfg: TrainConfig, command: Sequence[str] = ()) -> dict[str, Any]:
     (out / "monitor").mkdir(parents=True, exist_ok=True)
     seeds = {"seed": cfg.seed, **run.seeds}
     write_record(out, command, cfg, config=run.config, seeds=seeds)
+    print(evaluation_plan(cfg, run.steps), flush=True)
 
     eval_env = _eval_env(cfg, run)
     vec_env = _train_envs(cfg, run)
