@@ -98,6 +98,7 @@ def collect(
     import gymnasium as gym
 
     from agents.policies import load_policy
+    from er_core.pipeline import progress_iter
 
     n = vec_env.num_envs
     local = gym.make(env_id, **env_kwargs)  # geometry only: the experts read obs
@@ -108,7 +109,7 @@ def collect(
     acts, rews, dones = [], [], []
     finished: list[float] = []
     running = np.zeros(n)
-    for _ in range(rows):
+    for _ in progress_iter(range(rows), rows, unit="step", desc=f"expert {expert}", tty_only=True):
         a = np.stack([np.asarray(e.predict(_take(obs, i))[0]) for i, e in enumerate(experts)])
         keep_obs.append(obs)
         play = a if learner is None else learner.predict(obs, deterministic=True)[0]

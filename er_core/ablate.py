@@ -24,7 +24,7 @@ import numpy as np
 from er_core.camera import CameraModel
 from er_core.detect import DetectionRun, Window, detect_windows, world_windows
 from er_core.metrics import average_precision, iou_matrix
-from er_core.pipeline import EventRadar, PipelineConfig
+from er_core.pipeline import EventRadar, PipelineConfig, progress_iter
 
 BENCHMARK: tuple[tuple[str, int, int], ...] = (
     ("static_windows", 11, 150),
@@ -95,7 +95,7 @@ def proposal_ablation(
 ) -> dict[str, dict[str, float]]:
     """Overall metrics of the full detector per proposal stage, over all benchmark sets."""
     out = {}
-    for prop in proposals:
+    for prop in progress_iter(proposals, len(proposals), unit="stage", desc="proposal ablation"):
         runs = []
         for b in sets:
             radar = EventRadar(
@@ -317,7 +317,9 @@ def run_ablations(
 
     out.mkdir(parents=True, exist_ok=True)
     verifier = HarmonicVerifier.pretrained()
-    sets = list(benchmark_windows(scale=scale, propeller_gain=propeller_gain))
+    windows = benchmark_windows(scale=scale, propeller_gain=propeller_gain)
+    bar = progress_iter(windows, len(BENCHMARK), unit="scenario", desc="simulating the benchmark")
+    sets = list(bar)
     log("benchmark: " + ", ".join(f"{b.name} ({len(b.windows)} windows)" for b in sets))
     prop = proposal_ablation(sets, verifier)
     t1 = markdown_table(prop, ("P.3", "R.3", "F1.3", "mAP.3", "FP/win.3", "CHR"))

@@ -209,16 +209,29 @@ def site_threshold(run: DetectionRun, fp_per_window: float) -> tuple[float, dict
     return thr, info
 
 
+def window_count(t0_us: int, t1_us: int, window_us: int) -> int:
+    """How many windows of ``window_us`` cover ``[t0_us, t1_us)`` (``recording_windows``
+    yields that many, empty ones included)."""
+    return max(0, -(-(int(t1_us) - int(t0_us)) // int(window_us)))
+
+
 def detect_windows(
-    radar: EventRadar, windows: Iterable[Window], *, progress: bool = False
+    radar: EventRadar,
+    windows: Iterable[Window],
+    *,
+    progress: bool = False,
+    total: int | None = None,
 ) -> DetectionRun:
-    """Run the detector over windows in order (streaming state kept across them)."""
+    """Run the detector over windows in order (streaming state kept across them);
+    ``total``: their number for the progress bar (default: ``len(windows)`` if it has one)."""
     run = DetectionRun(threshold=radar.threshold)
     it = windows
     if progress:
         from er_core.pipeline import progress_iter
 
-        it = progress_iter(windows, len(windows) if hasattr(windows, "__len__") else None)
+        if total is None and hasattr(windows, "__len__"):
+            total = len(windows)
+        it = progress_iter(windows, total)
     for w in it:
         t = time.perf_counter()
         dets = radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)

@@ -278,20 +278,33 @@ class EventRadar:
             yield t0, self.process(ev, poses, t0_us=t0, t1_us=t0 + w)
 
 
-def progress_iter(it: Iterable, total: int | None) -> Iterator:
-    """A minimal text progress bar on stderr (tqdm when installed); ``total`` may be None."""
+def progress_iter(
+    it: Iterable,
+    total: int | None,
+    *,
+    unit: str = "win",
+    desc: str | None = None,
+    tty_only: bool = False,
+) -> Iterator:
+    """A text progress bar on stderr (tqdm when installed; its estimate of the time left
+    needs ``total``, which may be None). ``tty_only``: no bar when stderr is not a terminal
+    (jobs inside other jobs, logs)."""
     try:
         from tqdm import tqdm
 
-        yield from tqdm(it, total=total, unit="win")
+        yield from tqdm(it, total=total, unit=unit, desc=desc, disable=None if tty_only else False)
         return
     except ImportError:
         pass
     import sys
 
+    if tty_only and not sys.stderr.isatty():
+        yield from it
+        return
+    head = f"{desc}: " if desc else ""
     for k, item in enumerate(it, 1):
         if k % 10 == 0 or k == total:
-            sys.stderr.write(f"\r{k}/{total} windows" if total else f"\r{k} windows")
+            sys.stderr.write(f"\r{head}{k}/{total} {unit}" if total else f"\r{head}{k} {unit}")
             sys.stderr.flush()
         yield item
     sys.stderr.write("\n")

@@ -20,7 +20,7 @@ def _run_detector(args, adjust: Callable | None = None):
     config) and ``args.scorer`` run over the recording ``args.recording``: returns
     (pipeline config, sage config, verifier, DetectionRun)."""
     from er_core.chg import HarmonicVerifier
-    from er_core.detect import detect_windows, recording_windows
+    from er_core.detect import detect_windows, recording_windows, window_count
     from er_core.io.recording import read_recording
     from er_core.pipeline import EventRadar, PipelineConfig
     from er_core.sage import SageConfig
@@ -35,7 +35,9 @@ def _run_detector(args, adjust: Callable | None = None):
     verifier = HarmonicVerifier.pretrained(scorer=args.scorer)
     radar = EventRadar(rec.camera, pipe, sage=sage, verifier=verifier)
     windows = recording_windows(rec, pipe.window_us)
-    return pipe, sage, verifier, detect_windows(radar, windows, progress=not args.no_progress)
+    total = window_count(rec.poses.t0_us, rec.poses.t1_us, pipe.window_us)
+    run = detect_windows(radar, windows, progress=not args.no_progress, total=total)
+    return pipe, sage, verifier, run
 
 
 def _adjust(args) -> Callable:
