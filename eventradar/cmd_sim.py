@@ -28,6 +28,19 @@ def scenario_list() -> str:
     return "\n".join(lines)
 
 
+def drone_free(cfg):
+    """``cfg`` without its drones (fixed targets and random ones), distractors kept: the
+    drone-free site recording ``eventradar calibrate`` needs."""
+    import dataclasses
+
+    return dataclasses.replace(
+        cfg,
+        name=f"{cfg.name}_no_drones",
+        targets=(),
+        random_targets=dataclasses.replace(cfg.random_targets, count=0),
+    )
+
+
 def simulate_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="eventradar simulate",
@@ -40,6 +53,12 @@ def simulate_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", default="10s", help="e.g. 30s, 500ms (default 10s)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     parser.add_argument("--format", choices=("npy", "h5"), default="npy", help="event file")
+    parser.add_argument(
+        "--no-drones",
+        action="store_true",
+        help="leave the scenario's drones out (birds, kites, insects kept): a site recording "
+        "for eventradar calibrate",
+    )
     return parser
 
 
@@ -58,6 +77,8 @@ def simulate(argv: list[str]) -> int:
 
     try:
         cfg = load_scenario(args.scenario)
+        if args.no_drones:
+            cfg = drone_free(cfg)
         duration_us = parse_duration_us(args.duration)
         with output_folder(args.out, overwrite=args.overwrite) as out:
             simulate_recording(
