@@ -22,7 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from er_core.metrics import DetectionReport, WindowDetections, detection_metrics, evaluate
+from er_core.io.labels import LABELS_DTYPE
+from er_core.metrics import (
+    DetectionReport,
+    WindowDetections,
+    detection_metrics,
+    evaluate,
+    iou_matrix,
+)
 from er_core.pipeline import Detection, EventRadar, Track
 from er_core.pose import PoseTrack
 
@@ -152,9 +159,7 @@ class DetectionRun:
         labels = self.all_labels()
         if labels is None:
             return []
-        if "visible" in (labels.dtype.names or ()):
-            labels = labels[labels["visible"] == 1]
-        labels = labels[labels["class"] == "drone"]
+        labels = visible_drones(labels)
         gt: dict[int, list] = {}
         for r in labels:
             gt.setdefault(int(r["t_us"]), []).append([r["x0"], r["y0"], r["x1"], r["y1"]])
@@ -241,6 +246,71 @@ def detect_windows(
         run.t_us.append((w.t0_us + w.t1_us) // 2)
     run.tracks = radar.tracks
     return run
+
+
+TABLE_LEGEND = """\
+P.3 R.3 F1.3: precision, recall, F1 of the accepted detections at IoU >= 0.3 (R.5: at 0.5)
+mAP.3: average precision of every verified candidate, ranked by confidence, at IoU 0.3
+CHR: share of drone boxes holding a detection's centre; FN.3 = 1 - R.3
+FP/win.3: unmatched detections per window with a drone; CErr: matches' centre error [px]
+NCE: the top detection's distance to the nearest drone / that box's diagonal (a miss: 10)
+rows: all accepted detections, those on confirmed tracks, the paper's field data, by range"""
+"""The legend ``eventradar detect`` prints under :func:`paper_table` (er_core.metrics)."""
+
+
+def visible_drones(labels: np.ndarray | None) -> np.ndarray:
+    """The visible ``drone`` rows of a window's labels (empty without labels)."""
+    if labels is None:
+        return np.zeros(0, LABELS_DTYPE)
+    if "visible" in (labels.dtype.names or ()):
+        labels = labels[labels["visible"] == 1]
+    return labels[labels["class"] == "drone"]
+
+
+@dataclass(frozen=True)
+class TrackSummary:
+    """Confirmed tracks against the drones of the truth (a track is on a drone when one of
+    its accepted detections matches that drone's box at IoU >= 0.3)."""
+
+    drones: int  # distinct drones visible in the truth
+    confirmed: int  # confirmed tracks
+    on_drones: int  # confirmed tracks on at least one drone
+    drones_tracked: int  # drones with at least one confirmed track
+    false: int  # confirmed tracks on no drone
+
+    @property
+    def tracks_per_drone(self) -> float:
+        """Confirmed tracks per tracked drone (1 is ideal; more: the drone's track broke)."""
+        return self.on_drones / self.drones_tracked if self.drones_tracked else float("nan")
+
+    def text(self) -> str:
+        return (
+            f"tracks: {self.drones} drones visible in the truth; {self.confirmed} confirmed "
+            f"tracks: {self.on_drones} on {self.drones_tracked} of the drones "
+            f"({self.tracks_per_drone:.1f} tracks per tracked drone), {self.false} on no drone"
+        )
+
+
+def track_summary(run: DetectionRun, iou: float = 0.3) -> TrackSummary:
+    """:class:`TrackSummary` of a run with labels."""
+    matched: dict[int, set[int]] = {}  # detector track -> truth drone ids it matched
+    truth: set[int] = set()
+    for dets, labels in zip(run.detections, run.labels, strict=True):
+        drones = visible_drones(labels)
+        truth.update(int(i) for i in drones["track_id"])
+        boxes = np.stack([drones[k] for k in ("x0", "y0", "x1", "y1")], 1).astype(float)
+        for d in dets:
+            if not d.accepted or d.track_id < 0:
+                continue
+            hit = matched.setdefault(d.track_id, set())
+            if d.in_view and len(boxes):
+                ious = iou_matrix(np.array([d.bbox], float), boxes)[0]
+                if ious.max() >= iou:
+                    hit.add(int(drones["track_id"][int(np.argmax(ious))]))
+    confirmed = [t.track_id for t in run.tracks if t.confirmed]
+    on = [t for t in confirmed if matched.get(t)]
+    tracked = set().union(*(matched[t] for t in on)) if on else set()
+    return TrackSummary(len(truth), len(confirmed), len(on), len(tracked), len(confirmed) - len(on))
 
 
 def paper_table(

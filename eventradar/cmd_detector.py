@@ -84,8 +84,10 @@ def detect_parser() -> argparse.ArgumentParser:
 
 def detect(argv: list[str]) -> int:
     args = detect_parser().parse_args(argv)
+    import dataclasses
+
     from er_core.config import ConfigError, to_mapping
-    from er_core.detect import paper_table, write_outputs
+    from er_core.detect import TABLE_LEGEND, paper_table, track_summary, write_outputs
     from er_core.io.recording import RecordingError
     from er_core.outputs import output_folder
     from er_core.runrecord import write_run_record
@@ -95,6 +97,7 @@ def detect(argv: list[str]) -> int:
             pipe, sage, _, run = _run_detector(args, _adjust(args))
             report = run.report(strata=("state", "model"))
             confirmed = run.report(select="confirmed")
+            tracks = track_summary(run)
             write_outputs(run, report, out, confirmed)
             write_run_record(
                 out,
@@ -102,13 +105,14 @@ def detect(argv: list[str]) -> int:
                 config={"pipeline": to_mapping(pipe), "sage": to_mapping(sage)},
                 scorer=args.scorer,
                 recording=str(args.recording),
+                tracks=dataclasses.asdict(tracks),
             )
     except (RecordingError, ConfigError, ValueError, FileExistsError) as exc:
         print(f"eventradar detect: {exc}", file=sys.stderr)
         return 2
     print(paper_table(report, confirmed=confirmed))
-    n_conf = sum(t.confirmed for t in run.tracks)
-    print(f"\n{len(run.t_us)} windows, {n_conf} confirmed tracks; outputs in {out}/")
+    print(f"\n{TABLE_LEGEND}\n\n{tracks.text()}")
+    print(f"{len(run.t_us)} windows; outputs in {out}/")
     return 0
 
 
