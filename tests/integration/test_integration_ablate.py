@@ -40,10 +40,15 @@ def test_pooled_scores_never_fall_below_the_windows_own(pool):
 
 
 def test_ablate_writes_both_tables_and_the_kite_figure(tmp_path):
-    res = run_ablations(tmp_path, scale=0.08, log=lambda *_: None)
+    lines = []
+    res = run_ablations(tmp_path, scale=0.08, log=lines.append)
     assert set(res["proposal"]) == {"tile", "frame", "adaptive"}
     assert set(res["scoring"]) == set(SCORERS) and "chg+pool" in SCORERS
     assert len({m["candidates"] for m in res["scoring"].values()}) == 1  # one frozen pool
-    for name in ("proposal_ablation.md", "scoring_ablation.md", "kite_case.png"):
+    for name in ("proposal_ablation.md", "scoring_ablation.md"):
         assert (tmp_path / name).stat().st_size > 100
+    # regression (issue 22): this short a kite run has no candidate; the figure was blank
+    assert res["kite"] == {"drone_n": 0.0, "kite_n": 0.0, "bird_n": 0.0}
+    assert not (tmp_path / "kite_case.png").exists()
+    assert any(line.startswith("kite case: no drone, kite or bird candidate") for line in lines)
     assert "paper (frozen pool, Top1.3)" in (tmp_path / "scoring_ablation.md").read_text()
