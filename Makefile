@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml | $(PY)
 	touch $(STAMP)
 
 demo: $(STAMP)
-	OMP_NUM_THREADS=1 $(VENV)/bin/eventradar demo
+	OMP_NUM_THREADS=1 $(VENV)/bin/eventradar demo --overwrite
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

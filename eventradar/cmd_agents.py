@@ -184,7 +184,7 @@ def demo_parser() -> argparse.ArgumentParser:
     p.add_argument("--clip-steps", type=int, default=150, help="windows in clip.mp4 (0: none)")
     p.add_argument("--max-steps", type=int, help="cap episodes [steps] (quick checks)")
     p.add_argument("--reps", type=int, default=1000, help="bootstrap replications")
-    p.add_argument("--out", default="demo_out", help="output directory")
+    add_output(p, default="demo_out")
     return p
 
 

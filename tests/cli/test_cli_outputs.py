@@ -3,6 +3,8 @@ half-written output under the final name (:mod:`er_core.outputs`)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from er_core.outputs import Interrupted, output_folder, prepare_output
@@ -17,6 +19,7 @@ COMMANDS = {
     "replay": ["no_such_recording", "--policy", "raster"],
     "drive": ["--protocol", "gbl1", "--port", "loop://", "--policy", "raster"],
     "benchmark": [],
+    "demo": [],
 }
 
 
@@ -51,6 +54,11 @@ def test_every_command_says_the_rule_in_its_help(name, capsys):
     with pytest.raises(SystemExit):
         main([name, "--help"])
     assert "--overwrite" in capsys.readouterr().out
+
+
+def test_make_demo_reruns_into_its_folder():
+    makefile = (Path(__file__).resolve().parents[2] / "Makefile").read_text()
+    assert "eventradar demo --overwrite" in makefile
 
 
 def test_overwrite_clears_the_folder_first(full):
