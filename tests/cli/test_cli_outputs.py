@@ -102,3 +102,8 @@ def test_a_ctrl_c_ends_a_command_with_one_line(full, capsys):
     )
     assert run_command("train-verifier", bare, []) == 130
     assert capsys.readouterr().err == "eventradar train-verifier: interrupted (Ctrl-C)\n"
+
+
+def test_the_readme_states_the_rule():
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert "refuses a non-empty `--out` unless `--overwrite`" in readme
