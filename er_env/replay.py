@@ -25,9 +25,10 @@ env episode recording stores: the live episode's own :class:`~er_env.types.Truth
 bit) or else from the drone rows of ``labels.csv`` (bearing from its ``az_rad``/``el_rad``
 columns or the box centre through the attitude track; range from ``range_m``, unknown
 otherwise, which the task book treats as "in range": watched in a sector, never a breach).
-A gap in the attitude track longer than a window (the windows a late real-time loop
-skipped) is skipped in follow mode too (``info["replay"]["skipped_windows"]``), so the
-detector sees the same sequence of windows as the live session. A bare event file
+The windows a late real-time loop skipped (an env episode recording's ``actions.csv``
+lists the windows the live episode processed) are skipped in follow mode too
+(``info["replay"]["skipped_windows"]``), so the detector sees the same sequence of windows
+as the live session. A bare event file
 (``.raw``, ``.dat``, ``.db3``, ...) replays too, as a camera fixed at
 ``yaw_deg``/``pitch_deg`` with a pinhole calibration from ``hfov_deg`` and the header's
 geometry. The field of regard of the env becomes the one the recording covers
@@ -112,6 +113,7 @@ class Session:
     meta: dict[str, Any]
     windows: EventWindows
     bounded: bool
+    window_ends: np.ndarray | None = None  # the live episode's window ends (actions.csv)
 
     @classmethod
     def open(
@@ -145,7 +147,10 @@ class Session:
         else:
             labels = read_labels(path)
             truth = None if labels is None else truth_from_labels(labels, cam, poses)
-        return cls(path, cam, poses, feedback, raw, truth, meta, windows, True)
+        ends = None
+        if (path / "actions.csv").exists():
+            ends = read_table(path / "actions.csv", np.dtype([("t_us", "<i8")]))["t_us"]
+        return cls(path, cam, poses, feedback, raw, truth, meta, windows, True, ends)
 
     @classmethod
     def _open_file(cls, path: Path, hfov_deg, yaw_deg: float, pitch_deg: float) -> Session:
@@ -172,8 +177,11 @@ class Session:
         return cls(path, cam, poses, None, None, None, meta, windows, False)
 
     def start_us(self, window_us: int) -> int:
-        """The first window's start: the attitude track's start, or the first event where
-        the events begin a window or more later."""
+        """The first window's start: 0 for an env episode recording (its episode clock),
+        else the attitude track's start, or the first event where the events begin a
+        window or more later."""
+        if self.window_ends is not None and "reset" in self.meta:
+            return 0
         first = self.windows.first_time_us()
         t0 = self.poses.t0_us
         return t0 if first is None or first - t0 < window_us else first
@@ -206,16 +214,17 @@ class Session:
         az, el = _axis_bearings(poses.at(poses.t_us))
         return poses, GimbalState.from_feedback(poses.t_us, np.stack([az, el], 1))
 
-    def after_gap(self, t0_us: int, window_us: int) -> int:
-        """``t0_us``, or where the attitude track resumes when a gap longer than a window
-        starts there (windows a live loop skipped: ``eventradar drive`` never queues)."""
-        t = self.poses.t_us
-        if not self.bounded:
-            return t0_us
-        j = int(np.searchsorted(t, t0_us, side="right"))
-        if 0 < j < t.size and t[j - 1] == t0_us and t[j] - t0_us > window_us:
-            return int(t[j])
-        return t0_us
+    def next_window(self, t_us: int, window_us: int) -> int:
+        """The start of the next window at or after ``t_us``: ``t_us`` itself, or, in an
+        env episode recording, the next window the live episode processed (its
+        ``actions.csv`` lists their ends; a real-time loop skips late windows and never
+        queues them, ``eventradar drive``)."""
+        if self.window_ends is None:
+            return t_us
+        k = int(np.searchsorted(self.window_ends, t_us + window_us, side="left"))
+        if k >= self.window_ends.size:
+            return t_us
+        return max(t_us, int(self.window_ends[k]) - window_us)
 
     def reach_rad(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """Azimuth and elevation ranges [rad] of the recording's optical axis."""
@@ -350,7 +359,7 @@ class ReplayBackend:
             self._t_us = self._start_us
         if self._ended:
             raise RuntimeError(f"{self.session.path}: the replay has ended; call reset()")
-        t0 = self.session.after_gap(self._t_us, window_us)
+        t0 = self.session.next_window(self._t_us, window_us)
         self._skipped += (t0 - self._t_us) // window_us
         t1 = t0 + window_us
         self._t_us = t1

@@ -608,7 +608,10 @@ class GimbalLink:
     def _advance(self, sp: Setpoint, now: int) -> tuple[tuple[float, float], tuple[float, float]]:
         """The next setpoint angle and feed-forward rate, inside the limits."""
         lim = self._require_limits()
-        dt = max(0.0, (now - sp.t_ns) / 1e9)
+        # at most two control ticks per step: after a stalled control thread (a loaded host)
+        # the setpoint falls behind rather than jumping, which the device would chase at
+        # its own rate, above the host's cap
+        dt = min(max(0.0, (now - sp.t_ns) / 1e9), 2.0 / self.settings.control_hz)
         bounds = (lim.yaw_rad, lim.pitch_rad)
         angle, ff = [], []
         for ax in range(2):

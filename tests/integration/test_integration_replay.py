@@ -59,7 +59,8 @@ def test_replay_command_writes_the_evaluate_tables(recorded, tmp_path, capsys):
 
 def test_replay_command_names_bad_input(recorded, tmp_path, capsys):
     rec, *_ = recorded
-    assert main(["replay", str(tmp_path / "nope"), "--policy", "raster"]) == 2
+    out = ["--out", str(tmp_path / "out")]
+    assert main(["replay", str(tmp_path / "nope"), "--policy", "raster", *out]) == 2
     assert "nope: no such recording or event file" in capsys.readouterr().err
-    assert main(["replay", str(rec), "--policy", "raster", "--crop", "big"]) == 2
+    assert main(["replay", str(rec), "--policy", "raster", "--crop", "big", *out]) == 2
     assert "--crop 'big': expected WIDTHxHEIGHT" in capsys.readouterr().err

@@ -186,7 +186,7 @@ def test_simulate_cli_writes_a_reproducible_recording(tmp_path):
     assert run["seeds"] == 4 and run["command"][:2] == ["eventradar", "simulate"]
     assert yaml.safe_load((out / "scenario.yaml").read_text())["name"] == "static_windows"
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert again.returncode == 2 and "already exists" in again.stderr
+    assert again.returncode == 2 and "is not empty" in again.stderr
     cmd2 = [*cmd[:7], str(tmp_path / "rec2"), *cmd[8:]]
     subprocess.run(cmd2, check=True, capture_output=True, timeout=120)
     assert read_recording(tmp_path / "rec2").events.tobytes() == rec.events.tobytes()
