@@ -157,7 +157,11 @@ def drive(cfg: DriveConfig, command: Sequence[str] = ()) -> dict[str, Any]:
     settings = LinkSettings(shutdown=cfg.shutdown)
     link = open_link(cfg.protocol, cfg.port, limits=joint_limits(cfg.limits), settings=settings)
     env = None
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    # Ctrl-C and SIGTERM end the session the same way, even where SIGINT was ignored at
+    # start (a background job of a non-interactive shell inherits it ignored)
+    previous = {
+        sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)
+    }
     try:  # from here on, whatever stops the session, the link is closed (parked)
         link.connect()
         env = _make_env(cfg, link)
@@ -166,7 +170,8 @@ def drive(cfg: DriveConfig, command: Sequence[str] = ()) -> dict[str, Any]:
     except KeyboardInterrupt:
         log["stop"] = "interrupted (Ctrl-C or SIGTERM)"
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if env is not None:
             env.close()  # ends the recording, parks or relaxes, closes the port
         else:
