@@ -4,9 +4,10 @@ Design notes. A replay steps through a recording one decision window at a time, 
 session's file can be larger than RAM, so :class:`EventWindows` pulls the decoder's chunks
 (:class:`~er_core.io.stream.EventStream`) only as far as the window being asked for and
 keeps at most one chunk beyond it. Windows are half-open, ``[t0_us, t1_us)``, and must be
-asked for in increasing time; events before the first window are skipped. Every window is
-checked (EVENTS_DTYPE, time order across chunk borders, coordinates on the sensor) and a bad
-one raises :class:`~er_core.io.errors.RecordingError` naming the file.
+asked for in increasing time; events before the first window are skipped. Every chunk is
+checked as it passes (:func:`~er_core.io.stream.checked_chunks`: EVENTS_DTYPE, time order
+across chunk borders, coordinates on the sensor); a bad one raises
+:class:`~er_core.io.errors.RecordingError` naming the file.
 """
 
 from __future__ import annotations
@@ -15,10 +16,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from er_core.events import EVENTS_DTYPE, validate_events
-from er_core.io.errors import RecordingError
+from er_core.events import EVENTS_DTYPE
 from er_core.io.formats import open_events
-from er_core.io.stream import EventStream
+from er_core.io.stream import EventStream, checked_chunks
 
 
 class EventWindows:
@@ -47,10 +47,10 @@ class EventWindows:
         """Back to the file's first event (re-opens the file)."""
         self.close()
         self._stream = self._opener(self.path)
-        self._chunks = iter(self._stream)
+        # the sensor's geometry and the time order across chunks, checked as chunks pass
+        self._chunks = checked_chunks(self.path, iter(self._stream), self.width, self.height)
         self._pending = np.zeros(0, EVENTS_DTYPE)  # read, not yet handed out
         self._exhausted = False
-        self._last_t: int | None = None  # the last event handed out or pending
         self._t_us: int | None = None  # the end of the last window asked for
 
     @property
@@ -92,21 +92,7 @@ class EventWindows:
                 self._exhausted = True
                 self.close()
                 break
-            self._pending = np.concatenate([self._pending, self._checked(chunk)])
-
-    def _checked(self, chunk: np.ndarray) -> np.ndarray:
-        try:
-            validate_events(chunk, self.width, self.height, name=str(self.path))
-        except (TypeError, ValueError) as exc:
-            raise RecordingError(str(exc)) from exc
-        if chunk.size and self._last_t is not None and int(chunk["t"][0]) < self._last_t:
-            raise RecordingError(
-                f"{self.path}: time goes backwards across a chunk border: "
-                f"t={int(chunk['t'][0])} after t={self._last_t} [us]"
-            )
-        if chunk.size:
-            self._last_t = int(chunk["t"][-1])
-        return chunk
+            self._pending = np.concatenate([self._pending, chunk])
 
     def close(self) -> None:
         if self._stream is not None:
