@@ -426,6 +426,49 @@ def score_rows(
     return rows, valid, notes
 
 
+def rescore(directory: str | Path, *, reps: int = 2000, write: bool = True) -> list[dict]:
+    """The score table of a finished evaluation recomputed from its stored per-seed returns
+    (``episodes.csv``) and its policies (``run.yaml``'s ``config``, or ``config.yaml``
+    of older runs), e.g. after a change of the statistics; rewrites ``scores.md/.csv``
+    unless ``write`` is false. Returns the score rows.
+
+    Raises:
+        FileNotFoundError: ``episodes.csv`` or the config is missing.
+        ValueError: the episodes lack random or oracle, or policies of the config.
+    """
+    import yaml
+
+    root = Path(directory)
+    if (root / "run.yaml").is_file():
+        config = yaml.safe_load((root / "run.yaml").read_text())["config"]
+    elif (root / "config.yaml").is_file():
+        config = yaml.safe_load((root / "config.yaml").read_text())
+    else:
+        raise FileNotFoundError(f"{root}: no run.yaml or config.yaml (the evaluation's policies)")
+    with (root / "episodes.csv").open() as f:
+        episodes = list(csv.DictReader(f))
+    entries = [
+        Entry(p["spec"], p["label"], p["env_kwargs"], p["auxiliary"]) for p in config["policies"]
+    ]
+    by_label = {e.label: e for e in entries}
+    for row in episodes:
+        if row["policy"] not in by_label:
+            raise ValueError(f"{root}/episodes.csv: policy {row['policy']!r} is not in the config")
+        by_label[row["policy"]].episodes.append({"return": float(row["return"])})
+    missing = [n for n in NORMALISERS if not by_label.get(n) or not by_label[n].episodes]
+    if missing:
+        raise ValueError(f"{root}: no episodes of {missing} (the normalisation needs them)")
+    asked = [e for e in entries if not e.auxiliary]
+    rows, _, notes = score_rows(asked, by_label, reps=reps)
+    if write:
+        head = f"{config['env_id']}, {len(config['seeds'])} seeds"
+        note_md = "".join(f"\n* {n}" for n in notes)
+        write_csv(root / "scores.csv", rows, SCORE_COLUMNS)
+        text = f"# Normalised scores: {head}\n\n{_score_markdown(rows)}\n{note_md}\n"
+        (root / "scores.md").write_text(text)
+    return rows
+
+
 def _score_markdown(rows: list[dict[str, Any]]) -> str:
     def iv(r: dict, k: str, lo: str, hi: str) -> str:
         if k not in r:

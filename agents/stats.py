@@ -10,7 +10,10 @@ call here runs under :func:`_global_numpy_seed`, which seeds that generator and 
 its previous state afterwards: the CIs are a pure function of the scores and ``seed``, and
 nothing else in the process sees a changed global state. ``probability_of_improvement`` is
 rliable's Mann-Whitney estimate (unpaired), even though our seeds are paired; it is the
-quantity the rliable paper reports.
+quantity the rliable paper reports. The median is the median of all runs (seeds) pooled,
+like the IQM: rliable's ``aggregate_median`` is the median over *tasks* of per-task means,
+which with our one task is the mean (every published "median" column equalled the mean
+until this was changed).
 """
 
 from __future__ import annotations
@@ -88,7 +91,8 @@ def iqm(scores: np.ndarray) -> float:
 def interval_estimates(
     scores: Mapping[str, np.ndarray], *, reps: int = 2000, seed: int = 0, ci: float = 0.95
 ) -> dict[str, dict[str, Interval]]:
-    """IQM, mean and median with stratified-bootstrap CIs for each policy.
+    """IQM, mean and median with stratified-bootstrap CIs for each policy (IQM and median
+    over all runs and tasks pooled, mean over runs then tasks).
 
     Args:
         scores: policy -> (n_runs,) or (n_runs, n_tasks) normalised scores (no NaN).
@@ -106,7 +110,7 @@ def interval_estimates(
 
     def agg(x: np.ndarray) -> np.ndarray:
         return np.array(
-            [metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_median(x)]
+            [metrics.aggregate_iqm(x), metrics.aggregate_mean(x), np.median(x)]
         )
 
     data = {k: _as_runs(v) for k, v in scores.items()}

@@ -36,6 +36,17 @@ def test_interval_estimates_are_seeded_and_leave_the_global_generator_alone():
     assert iqm.lo < iqm.value < iqm.hi
 
 
+def test_median_column_is_the_median_over_seeds_not_the_mean():
+    """Regression: rliable's aggregate_median is a median over tasks of per-task means, so
+    with one task every published "median" equalled the mean."""
+    skewed = np.r_[np.linspace(0.0, 1.0, 19), 100.0]  # one outlier among 20 seeds
+    ci = stats.interval_estimates({"a": skewed}, reps=200)["a"]
+    assert ci["median"].value == pytest.approx((9 / 18 + 10 / 18) / 2)  # 10th and 11th
+    assert ci["mean"].value == pytest.approx((9.5 + 100.0) / 20)
+    # the outlier drags the mean's CI up, not the median's
+    assert 0.0 < ci["median"].lo < ci["median"].value < ci["median"].hi < 1.0 < ci["mean"].hi
+
+
 def test_probability_of_improvement_hand_cases():
     # pairs (3,1) (3,3.5) (4,1) (4,3.5): X wins 3 of 4
     p = stats.probability_of_improvement(np.array([3.0, 4.0]), np.array([1.0, 3.5]), reps=50)
