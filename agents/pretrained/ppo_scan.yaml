@@ -112,3 +112,13 @@ run:
     - 0.9941
     action_agreement: 0.721
     dagger: []
+sha256: 2f307484ef19d4e31ef898eb9a58524950064782e4aa41d1a7d95f1835e60627  # of ppo_scan.zip
+reproduce:
+  status: frozen
+  command: eventradar train --algo ppo --env EventRadar/Scan-v0 --seed 0 --n-envs 2 --eval-freq
+    512 --eval-episodes 3 --checkpoint-freq 512 --no-progress --out runs/ppo_tiles6c
+  reason: 'not retrained since it was shipped (33 min on 2 cores, then export_for_inference):
+    the Scan-v0 results in docs/benchmark.md are measured with these bytes, and they are kept
+    as shipped. It was trained on an Intel Xeon; these machines are AMD EPYC, on which the
+    verifier v1 it plays with no longer retrains bit for bit (er_core/chg/weights/chg_lista_v1.json,
+    reproduce), so a retrained policy is not expected to match this digest either.'

@@ -1,11 +1,11 @@
 """Train CHG-LISTA on synthetic windows plus weak labels; writes the shipped weights.
 
-Reproduce the shipped files (v1: about 55 s on one core; v2: a few seconds)::
+The shipped files' recipes (v1: about 60 s on one core, its file frozen; v2: a few
+seconds, bit for bit from the shipped v1)::
 
-    python -m er_core.chg.train --config er_core/configs/chg/v1.yaml \
-        --out er_core/chg/weights/chg_lista_v1.npz --overwrite
+    python -m er_core.chg.train --config er_core/configs/chg/v1.yaml --out runs/chg_lista_v1.npz
     python -m er_core.chg.train --layers-from er_core/chg/weights/chg_lista_v1.npz \
-        --out er_core/chg/weights/chg_lista_v2.npz --overwrite
+        --out runs/chg_lista_v2.npz
 
 (or ``eventradar train-verifier --out ...``). v2, the default, is v1's learned layers
 under the current read-out (the local ratio against the recovered spectrum's own
@@ -13,8 +13,10 @@ reference bins, ``reference: own``) with recalibrated thresholds: trained from s
 under that read-out, checkpoint selection keeps the untrained comb (step 0), while v1's
 layers score higher under it on the same validation split. Beside the weights a JSON sidecar
 (``<out>.json``) records the command, seeds, resolved config, loss and validation curve,
-the selected step, the untrained comb's validation score, weak-label statistics and the
-calibrated thresholds of every scorer.
+the selected step, the untrained comb's validation score, weak-label statistics, the
+calibrated thresholds of every scorer and the weights file's sha256. The shipped v1 file is
+frozen (it no longer retrains bit for bit on these machines; ``chg_lista_v1.json``,
+``reproduce``); v2 rebuilds from it bit for bit.
 
 What is learned: the per-layer steps alpha_k and thresholds theta_k and the per-line
 dictionary perturbation B (D = normalize(D0 + Phi^T B)). Each step draws a batch of the
@@ -52,6 +54,7 @@ Design notes:
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 import time
@@ -464,6 +467,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m er_core.chg.train
     model.save(out, extra={"thresholds": record["thresholds"], "seed": cfg.train.seed})
     command = [*prog.split(), *(argv if argv is not None else sys.argv[1:])]
     sidecar = run_record(command, config=to_mapping(cfg), weights=out.name, **record)
+    sidecar["sha256"] = hashlib.sha256(out.read_bytes()).hexdigest()  # of the weights file
     out.with_suffix(".json").write_text(json.dumps(sidecar, indent=1))
     print(
         f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and {out.with_suffix('.json').name} "

@@ -1,5 +1,10 @@
-# CHG-LISTA weights v1 (er_core/chg/weights/chg_lista_v1.npz), as trained:
-#   python -m er_core.chg.train --config configs/chg/v1.yaml --out er_core/chg/weights/chg_lista_v1.npz
+# CHG-LISTA weights v1 (er_core/chg/weights/chg_lista_v1.npz): the recipe they were trained
+# with (then `python -m er_core.chg.train --out er_core/chg/weights/chg_lista_v1.npz`, whose
+# defaults were these keys). The shipped file is FROZEN: on these machines
+#   eventradar train-verifier --config er_core/configs/chg/v1.yaml --out runs/chg_lista_v1.npz
+# trains a different file (the loss curve splits from the shipped one at step 50 by 1e-5, float
+# rounding of the machine; validation then keeps step 300, not 150, threshold 3.1702, not
+# 3.6155). The measurement and the file's sha256 are in chg_lista_v1.json ("reproduce").
 chg:  # CHG-LISTA harmonic verifier (er_core.chg.config.ChgConfig)
   window_us: 100000          # ROI window [us]
   n_bins: 640                # N samples per window (156.25 us bins; Nyquist 3.2 kHz > 3 x 800 Hz / 0.9)
