@@ -109,9 +109,7 @@ def interval_estimates(
     names = ("iqm", "mean", "median")
 
     def agg(x: np.ndarray) -> np.ndarray:
-        return np.array(
-            [metrics.aggregate_iqm(x), metrics.aggregate_mean(x), np.median(x)]
-        )
+        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x), np.median(x)])
 
     data = {k: _as_runs(v) for k, v in scores.items()}
     with _global_numpy_seed(seed):

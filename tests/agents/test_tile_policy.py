@@ -4,6 +4,7 @@ observation, locality of the logits, and the policy inside SB3 (clone, save, loa
 from __future__ import annotations
 
 import functools
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -11,7 +12,6 @@ import pytest
 import torch
 
 import er_env  # noqa: F401
-from agents.baselines import tile_cells
 from agents.policies import load_policy
 from agents.tile_policy import TILE_FEATURES, TilePolicy, TileScoreExtractor, tile_layout
 from agents.train import load_hyperparams, make_env, model_kwargs
@@ -43,24 +43,39 @@ def _feat(ext, obs) -> torch.Tensor:
         return ext.tile_features({k: torch.as_tensor(v)[None] for k, v in obs.items()})[0]
 
 
-def test_layout_is_the_action_grid_and_greedys_cells(env):
-    u = env.unwrapped
+def test_layout_is_the_closed_form_tiling_of_the_field(env):
+    """Against the geometry written out: the field of regard az [-47, 47], el [-2, 18] deg
+    in 1 deg cells (94 x 20, row 0 at the top), the camera's FOV (H, V) tiled by the fewest
+    FOV-wide tiles, evenly overlapped (8 x 3), a tile's cells those whose centre lies within
+    half a FOV of its centre. Independent of ``tile_cells`` and the action's own centres."""
+    p = env.unwrapped.action.p
+    h, v = math.degrees(p.hfov_rad), math.degrees(p.vfov_rad)  # 11.84, 6.68 deg
+    n_az, n_el = math.ceil(94 / h), math.ceil(20 / v)
+    assert (n_az, n_el) == (8, 3)
+    az = [-47 + h / 2 + c * (94 - h) / (n_az - 1) for c in range(n_az)]
+    el = [18 - v / 2 - r * (20 - v) / (n_el - 1) for r in range(n_el)]  # top row first
+    want = []
+    for e in el:
+        rows = [i for i in range(20) if abs(17.5 - i - e) <= v / 2]  # cell centres 17.5 - i
+        for a in az:
+            cols = [j for j in range(94) if abs(-46.5 + j - a) <= h / 2]  # -46.5 + j
+            want.append([rows[0], rows[-1] + 1, cols[0], cols[-1] + 1])
     lay = tile_layout(env)
-    n = int(env.action_space.n)
-    assert len(lay["rects"]) == len(lay["centres"]) == len(lay["priority"]) == n
-    tiles = [u.action.centre(k) for k in range(n)]
-    cells = tile_cells(u.observation.grid, tiles, u.action.p.hfov_rad, u.action.p.vfov_rad)
-    for k, (r0, r1, c0, c1) in enumerate(lay["rects"]):
-        want = np.zeros_like(cells[k])
-        want[r0:r1, c0:c1] = True
-        assert (cells[k] == want).all(), k
-    # centres in the observation's coordinates: the gimbal pointed at a tile reads them back
-    by_name = {s.name: s.priority for s in u.task.sectors}
-    for k, (a, e) in enumerate(tiles):
-        unit = [u.observation.unit_az(a), u.observation.unit_el(e)]
-        assert lay["centres"][k] == pytest.approx(unit)
-        want = by_name.get(u.task.sector_of(a, e), u.task.cfg.unsectored_priority)
-        assert lay["priority"][k] == want
+    assert lay["rects"] == want
+    assert lay["rects"][0] == [0, 7, 0, 12] and lay["rects"][-1] == [13, 20, 82, 94]
+    # centres in the observation's [-1, 1] (half-spans 47 and 10 deg about az 0, el 8)
+    centres = [[a / 47, (e - 8) / 10] for e in el for a in az]
+    np.testing.assert_allclose(lay["centres"], centres, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lay["half_fov"], [h / 2 / 47, v / 2 / 10], rtol=1e-12)
+
+    # priorities: runway |az| <= 10 (1.0), west / east up to 45 deg (0.5), el 0..15 deg;
+    # elsewhere the unsectored 0.25
+    def priority(a, e):
+        if not 0 <= e <= 15:
+            return 0.25
+        return 1.0 if abs(a) <= 10 else 0.5 if abs(a) <= 45 else 0.25
+
+    assert lay["priority"] == [priority(a, e) for e in el for a in az]
 
 
 def test_since_times_priority_is_greedys_tile_score(env, ext):

@@ -13,8 +13,10 @@
   has more power at 240 Hz than at 120 Hz; the verifier must report 120 Hz. The lamp is
   mains-locked, so its confidence is 0 (non-rotor) by design.
 * Negative control (event_camera_codecs test bag, full frame): below the threshold.
-* 3125 Hz beacon: outside the default 40-800 Hz grid; a verifier built for a custom grid
-  (20 ms windows, 2-4 kHz) resolves it.
+* 3125 Hz beacon: outside the default 40-800 Hz grid. A verifier built for a custom grid
+  (20 ms windows, 2-4 kHz, the shipped layers) does *not* resolve it: measured, the median
+  fundamental of its first 20 windows is 3026 Hz and none of them lies within 25 Hz of
+  3125 Hz, so that test is a strict xfail (it fails the suite the day it passes).
 """
 
 import numpy as np
@@ -92,9 +94,10 @@ def test_negative_control_below_threshold(chg):
 
 @pytest.mark.xfail(
     reason="measured: the 3125 Hz clock is not the dominant periodicity of a short window "
-    "(a 100 ms Hann FFT peaks at 8565 Hz; CHG and FFT medians over 20 ms windows land "
-    "at random 2-4 kHz lines); the README's 3123.8 Hz comes from the whole 3.6 s file",
-    strict=False,
+    "(a 100 ms Hann FFT peaks at 8565 Hz; over 20 ms windows the CHG median is 3026 Hz, "
+    "0 of 20 windows within 25 Hz of 3125); the README's 3123.8 Hz comes from the whole "
+    "3.6 s file",
+    strict=True,
 )
 def test_beacon_3125hz_with_custom_grid():
     from er_core.chg.config import ChgConfig

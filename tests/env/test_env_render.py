@@ -41,23 +41,59 @@ def test_metadata_carries_what_video_recording_needs():
     assert "rgb_array" in env.metadata["render_modes"]
 
 
-def test_record_video_writes_a_file(tmp_path):
-    pytest.importorskip("moviepy", reason="gymnasium's RecordVideo writes with moviepy")
-    from gymnasium.wrappers import RecordVideo
+class _Tiles:
+    """A policy with SB3's predict that plays a fixed tile sequence."""
 
-    env = RecordVideo(
-        gym.make(FAST, render_mode="rgb_array"), str(tmp_path), episode_trigger=lambda e: True
-    )
-    env.reset(seed=0)
-    for _ in range(5):
-        env.step(env.action_space.sample())
+    def __init__(self, tiles):
+        self.tiles, self.k = tiles, 0
+
+    def predict(self, obs, deterministic=True):
+        self.k += 1
+        return np.int64(self.tiles[(self.k - 1) % len(self.tiles)]), None
+
+
+def test_record_clip_writes_the_panels_with_opencv(tmp_path):
+    """The writer the project ships (``er_env.render.record_clip``: OpenCV, mp4v; the docs
+    clip and ``eventradar demo``): every panel is a frame of the file, in order."""
+    import cv2
+
+    from er_env.render import record_clip
+
+    env = gym.make(FAST, render_mode="rgb_array")
+    panels = []
+    render = env.render
+    env.render = lambda: panels.append(render()) or panels[-1]  # keep what was written
+    path = tmp_path / "clip.mp4"
+    n = record_clip(env, _Tiles((3, 3, 12, 12, 20, 20)), path, steps=6, seed=0)
     env.close()
-    assert list(tmp_path.glob("*.mp4"))
+    assert n == len(panels) == 7  # the reset's panel + 6 steps
+    cap = cv2.VideoCapture(str(path))
+    assert cap.isOpened() and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == n
+    assert cap.get(cv2.CAP_PROP_FPS) == env.metadata["render_fps"]
+    frames = []
+    while (got := cap.read())[0]:
+        frames.append(got[1][..., ::-1])  # BGR -> RGB
+    cap.release()
+    assert len(frames) == n and frames[0].shape == panels[0].shape
+    # lossy mp4v: each decoded frame is nearest to its own panel among all panels
+    err = np.array([[np.abs(f.astype(int) - p).mean() for p in panels] for f in frames])
+    assert (err.argmin(axis=1) == np.arange(n)).all(), err.round(1)
+    assert err.diagonal().max() < 8.0, err.diagonal()
+
+
+def test_record_clip_refuses_a_path_opencv_cannot_write(tmp_path):
+    from er_env.render import record_clip
+
+    env = gym.make(FAST, render_mode="rgb_array")
+    with pytest.raises(OSError, match="cannot open an mp4v writer"):
+        record_clip(env, _Tiles((3,)), tmp_path / "no" / "clip.mp4", steps=1, seed=0)
+    env.close()
 
 
 def test_record_video_collects_the_panels_with_moviepy_stubbed(tmp_path, monkeypatch):
-    """moviepy is not installed in this venv: stub its writer and check that RecordVideo
-    captures one panel per reset/step and hands them over at the episode's end."""
+    """moviepy is not a dependency (the project writes video with OpenCV, above): stub its
+    writer and check that gymnasium's RecordVideo captures one panel per reset/step and
+    hands them over at the episode's end."""
     import sys
     import types
 

@@ -30,8 +30,6 @@ def generated(n: int = 5000, seed: int = 0, width: int = 1280, height: int = 720
 
 @pytest.mark.parametrize("fmt", ["npy", "h5"])
 def test_round_trip_and_bounded_chunks(tmp_path, fmt):
-    if fmt == "h5":
-        pytest.importorskip("h5py")
     ev = generated()
     path = write_events(tmp_path / f"e.{fmt}", ev, width=1280, height=720)
     assert detect_format(path) == fmt
@@ -89,7 +87,6 @@ def test_every_format_has_a_magic_or_an_extension():
 
 
 def test_convert_command_between_formats(tmp_path):
-    pytest.importorskip("h5py")
     ev = generated(2000)
     src = write_events(tmp_path / "in.npy", ev)
     exe = [sys.executable, "-m", "eventradar", "convert"]
@@ -140,7 +137,6 @@ def test_fuzz_mutated_files(tmp_path, fmt):
     cases checks that its errors come out as RecordingError."""
     cases = FUZZ_CASES
     if fmt == "h5":
-        pytest.importorskip("h5py")
         cases //= 10
     good = write_events(tmp_path / f"v.{fmt}", generated(12, width=64, height=48), width=64,
                         height=48).read_bytes()  # fmt: skip

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 
@@ -22,8 +21,6 @@ from er_core.io import (
     write_recording,
 )
 from er_core.pose import PoseTrack
-
-HAVE_H5PY = importlib.util.find_spec("h5py") is not None
 
 
 def sample(n: int = 5000, seed: int = 0):
@@ -48,8 +45,7 @@ def sample(n: int = 5000, seed: int = 0):
     return ev, poses, labels, meta
 
 
-@pytest.mark.parametrize("fmt", ["npy", pytest.param("h5", marks=pytest.mark.skipif(
-    not HAVE_H5PY, reason="h5py not installed"))])  # fmt: skip
+@pytest.mark.parametrize("fmt", ["npy", "h5"])  # h5py is in the dev extra: never skipped
 def test_round_trip_is_bit_exact(tmp_path, fmt):
     ev, poses, labels, meta = sample()
     write_recording(tmp_path / "rec", ev, poses, labels, meta, events_format=fmt)
