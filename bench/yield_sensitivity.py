@@ -18,7 +18,8 @@ bearing, ``er_core.evidence``; 1 = the paper's per-window scores).
 
 Found with it (December 2026): SAGE proposes 95-98 % of the drone windows at every gain;
 at the shipped yield (gain 1, ~180 propeller events per drone window) the pooled detector
-reaches mAP.3 0.87 / F1.3 0.64 at the verifier's threshold (per window: 0.48 / 0.16), and
+reaches mAP.3 0.87 / F1.3 0.61 at the verifier's threshold on seed 1 (per window: 0.48 / 0.16;
+over seeds 1-5 pooled mAP.3 0.84-0.90, F1.3 0.55-0.63: README, docs/figures.md), and
 at gain 4-8 it meets the paper's field row (mAP.3 0.96-0.98, F1.3 0.90-0.96, no false
 positive), while per-window scoring stays at mAP.3 0.76-0.86: the remaining gap to the
 paper is the simulated signal, which no public recording calibrates.

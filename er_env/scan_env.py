@@ -163,7 +163,8 @@ class ScanEnv(gym.Env):
 
     The gimbal at rest at the scenario's initial attitude, an empty scene memory and no
     tracks; the scenario's own targets and ``task.intruders.count`` approaching drones drawn
-    from the reset seed (bearing, range 1.8-2.4 km, height, speed, airframe).
+    from the reset seed (bearing, range, height, speed, airframe; ``task.intruders``: range
+    1.8-2.3 km, 1.7-2.0 km in ScanEasy).
 
     ## Episode End
 
@@ -199,16 +200,21 @@ class ScanEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version (issue 6); provisional until that issue closes (before any
-      result was published: the detector's per-window threshold became 2.0, the latency
-      decay 30 s and the slew cost 1e-4 per degree; then tracks confirm only on agreeing
-      fundamentals, ``detector.freq_tol`` 0.03, with the per-window threshold at 1.2;
-      then the memory gained its 7th channel, ``dwell``). Final with issue 6: it pins
-      CHG-LISTA weights v1 (``detector.weights``) now that the detector's default is v2.
+    * v0: initial version (issue 6), declared provisional until that issue closed and
+      changed in that time *after* test-seed results of it were published, which the
+      version rule below forbids: before any result the per-window threshold became 2.0
+      and the reward's latency decay 30 s and slew cost 1e-4 per degree; then the first
+      leaderboard on the test seeds (Dec 13 21:34); then tracks confirm only on agreeing
+      fundamentals (``freq_tol`` 0.03) at a per-window threshold of 1.2 (chosen on
+      validation episodes, after the test table had shown the old rule failing), and the
+      memory gained its 7th channel, ``dwell``; the published leaderboard was measured
+      after both. Final with issue 6: it pins CHG-LISTA weights v1 (``detector.weights``,
+      frozen: they no longer retrain bit for bit) now that the detector's default is v2.
       The compiled CHG layer pass of that release rounds differently from the torch ops it
       replaced (confidences within float32 epsilon, 1.2e-7 at most in a 120-step rollout):
       a decision exactly at a threshold could flip, so reruns of v0 results may differ in
-      rare windows.
+      rare windows. v0's leaderboard keeps its numbers; how its test seeds were used is in
+      ``docs/benchmark.md`` ("How v0's test seeds were used").
 
     * v0, same results (issue 15, structure): the env config's detector keys became
       dotted overrides of the pipeline file (``detector.threshold`` ->

@@ -28,7 +28,7 @@ task:
     speed_m_s: [15.0, 25.0]    # straight at the site [m/s]
 
 backend:
-  type: synthetic              # synthetic | replay (gimbal: a later issue)
+  type: synthetic              # synthetic | replay | gimbal (er_env.backends.BACKENDS)
   scenario: scan_site          # configs/scenarios/<name>.yaml
   binning: 0                   # 0 = the scenario's camera; 4 = 320x180 (-Fast ids)
   options: {}                  # backend keyword arguments (replay: recording, mode, ...)
