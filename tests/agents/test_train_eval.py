@@ -698,3 +698,42 @@ def test_action_repeat_is_read_from_the_run_config_and_checked(tmp_path):
     with pytest.raises(ValueError, match=r"\.action_repeat: 2\.5 must be an integer >= 1"):
         train.load_hyperparams("ppo", ENV, conf=conf)
     env.close()
+
+
+def _stored_eval(tmp_path: Path, keep: set[str] | None = None) -> Path:
+    """A copy of the stored Scan-v0 evaluation's episodes.csv and config (``keep``: only
+    those policies' episodes)."""
+    src = Path(__file__).resolve().parents[2] / "docs" / "results" / "scan_v0"
+    out = tmp_path / "eval"
+    out.mkdir()
+    (out / "config.yaml").write_text((src / "config.yaml").read_text())
+    with (src / "episodes.csv").open() as f, (out / "episodes.csv").open("w") as g:
+        for i, line in enumerate(f):
+            if i == 0 or keep is None or line.split(",")[0] in keep:
+                g.write(line)
+    return out
+
+
+def test_rescore_rewrites_the_score_table_from_the_stored_returns(tmp_path):
+    out = _stored_eval(tmp_path)
+    rows = {r["policy"]: r for r in ev.rescore(out, reps=10)}
+    with (out / "episodes.csv").open() as f:
+        eps = [r for r in csv.DictReader(f)]
+    ret = {p: np.array([float(r["return"]) for r in eps if r["policy"] == p]) for p in rows}
+    s = (ret["raster"] - ret["random"]) / (ret["oracle"] - ret["random"])
+    assert rows["raster"]["median"] == pytest.approx(np.median(s))
+    assert rows["raster"]["mean"] == pytest.approx(s.mean())
+    assert rows["raster"]["median"] != pytest.approx(s.mean())
+    table = (out / "scores.md").read_text()
+    assert table.startswith("# Normalised scores: EventRadar/Scan-v0, 10 seeds")
+    assert f"| raster | 10 | {rows['raster']['iqm']:.3f} [" in table
+    with (out / "scores.csv").open() as f:
+        assert [r["policy"] for r in csv.DictReader(f)] == list(rows)
+
+
+def test_rescore_names_what_is_missing(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"no run\.yaml or config\.yaml"):
+        ev.rescore(tmp_path)
+    out = _stored_eval(tmp_path, keep={"random", "raster"})
+    with pytest.raises(ValueError, match=r"no episodes of \['oracle'\]"):
+        ev.rescore(out, reps=10)
