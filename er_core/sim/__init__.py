@@ -33,7 +33,8 @@ def warm_up() -> None:
     one = np.zeros(1, np.uint64)
     edge_events_kernel(
         np.zeros((1, 8)), z, z, np.zeros(1, np.int64), np.zeros(1, np.uint8), z,
-        np.zeros(1, np.uint8), np.zeros(0, np.uint64), acc, acc, one, np.zeros(1, np.int64),
+        np.zeros(1, np.uint8), z, np.zeros(0, np.uint64), acc, acc, 0.0, 1.0, one,
+        np.zeros(1, np.int64),
     )  # fmt: skip
     noise_kernel(
         np.zeros((1, 2), np.uint64), np.ones(1), np.zeros(1, np.int64), np.zeros(1, np.int64),
@@ -41,7 +42,7 @@ def warm_up() -> None:
     )  # fmt: skip
     silhouette_kernel(
         np.zeros((1, 8)), np.zeros(1, np.uint8), np.zeros(1, np.uint8), np.zeros(1, np.int64),
-        z, np.zeros(0, np.uint64), acc, acc, one, np.zeros(1, np.int64),
+        z, z, np.zeros(0, np.uint64), acc, acc, 0.0, 1.0, one, np.zeros(1, np.int64),
     )  # fmt: skip
     pulse_kernel(
         z, np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 6)), np.zeros(1, np.uint8),

@@ -218,6 +218,10 @@ class ScenarioConfig(Defaults):
     # "sweep" (the env's v0 ids) ties them to the row, so every sky patch fires at a fixed
     # phase of each linear sub-step: a comb at the sub-step rate (bench/clutter_spectrum.py)
     sky_timing: Literal["independent", "sweep"]
+    # times of swept edge and outline events: "crossing", when the edge's ramp brings the
+    # pixel across its threshold level (a line at the image rate / IFOV, er_core.sim.edges);
+    # "uniform" (the env's v0 ids) over the sub-step, Poisson-like
+    edge_timing: Literal["crossing", "uniform"]
     camera: CameraSection
     sensor: SensorConfig
     gimbal: GimbalConfig

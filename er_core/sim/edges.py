@@ -8,12 +8,27 @@ tables (:func:`er_core.sim.sensor.accept_table`), and write packed keys
 every segment and sub-step) then :func:`edge_events_kernel`; outlines:
 :func:`swept_outline` and :func:`silhouette_jobs` then :func:`silhouette_kernel`.
 
+Event times (``edge_timing`` of the scenario). ``uniform``: the moment the edge passes the
+event's sampled point, uniform over the sub-step (Poisson-like). ``crossing``: an event's
+pixel follows from the sampled point as before, and its time is the moment the edge's
+blurred ramp brings that pixel's *centre* across the event's threshold level: the ramp
+fraction at the sampled offset picks one of the pixel's ``n = |dL| / C_p`` levels (its own
+threshold ``C_p``, from the acceptance table), and the event moves to the centre of that
+level's band (stratified, one time per level and pixel, as for a pixel whose reference
+sits half a threshold from the background), plus the sensor's latency jitter. A straight
+edge moving at v px/s therefore fires its columns (rows) one lattice period 1/v apart: a
+line at v = omega / IFOV and its harmonics. A crossing outside the window moves by whole
+pixels along the motion (the neighbour crosses the same level one period later). A second
+event drawn into an occupied band lands on the same time and is merged by the pixel's dead
+time: the Poisson draw has a pixel's mean count, a real pixel one event per level.
+
 Design notes. One 64-bit random word per event (:mod:`er_core.sim.rawbits`) is split into
 16-bit uniforms (along-edge position, time, threshold acceptance) and two 8-bit ones whose
 sum gives a triangular across-edge blur (same variance as the Gaussian PSF, no
 transcendental call): 1/65536 is 0.001 px on a 64 px segment; 1/65536 of a sub-step stays
 below the 1 us quantisation for sub-steps up to 65 ms (longer ones, in slow linear motion,
-resolve 1.5 us).
+resolve 1.5 us). Crossing times take no further bits: the position inside the chosen
+level's band is a uniform independent of the band, and gives the jitter.
 """
 
 from __future__ import annotations
@@ -39,6 +54,62 @@ def _edge_word(bits):
     return u, s, v, bits >> S48
 
 
+SQRT3 = math.sqrt(3.0)  # a uniform on (-1, 1) times this has unit variance
+MAX_SHIFT_PX = 8.0  # a crossing moved into its window by at most this many pixels
+
+
+@numba.njit(cache=True, inline="always")
+def _tri_cdf(z):
+    """CDF of the triangular kernel on (-1, 1)."""
+    return 0.5 * (1.0 + z) * (1.0 + z) if z < 0.0 else 1.0 - 0.5 * (1.0 - z) * (1.0 - z)
+
+
+@numba.njit(cache=True, inline="always")
+def _tri_inv(q):
+    """Inverse of :func:`_tri_cdf`."""
+    return math.sqrt(2.0 * q) - 1.0 if q < 0.5 else 1.0 - math.sqrt(2.0 * (1.0 - q))
+
+
+@numba.njit(cache=True, inline="always")
+def _crossing_time(s, v, resid, w, D, n_lv, t_a, dt, jitter_us):
+    """Time [us] at which the ramp brings an event's pixel across its threshold level.
+
+    The event was sampled at across-sweep fraction ``s`` and ramp offset ``w v`` (along
+    the unit normal, ``w`` the kernel's half-width [px]); ``resid`` [px] is its pixel
+    centre minus that point, along the normal; ``D`` [px] the edge's normal motion over
+    the sub-step. ``q`` = the ramp fraction already passed at the offset picks the band
+    ``k`` of the pixel's ``n_lv`` threshold levels; the event moves to the band's centre
+    (stratified: one level per band, not i.i.d. over the ramp), and the position inside
+    the band, a uniform independent of ``k``, gives the latency jitter (uniform with
+    standard deviation ``jitter_us``)."""
+    sg = 1.0 if D > 0.0 else -1.0
+    q = _tri_cdf(-sg * v)
+    k = math.floor(q * n_lv)
+    hi = min(k + 1.0, n_lv)
+    r = (q * n_lv - k) / (hi - k)
+    vc = -sg * _tri_inv((k + hi) / (2.0 * n_lv))
+    s_c = s + (resid + w * (v - vc)) / D
+    return t_a + s_c * dt + jitter_us * SQRT3 * (2.0 * r - 1.0)
+
+
+@numba.njit(cache=True, inline="always")
+def _into_window(t, nx, ny, D, dt, t_end):
+    """A crossing time outside ``[0, t_end)`` moved by whole pixels along the motion: the
+    pixel ``m`` steps ahead (along the normal's larger axis) crosses the same level ``m``
+    lattice periods later. Returns (time, pixel steps in x, in y, ok); not ok: more than
+    :data:`MAX_SHIFT_PX` steps, or still outside (the caller keeps the sweep time)."""
+    if t >= 0.0 and t < t_end:
+        return t, 0, 0, True
+    along_x = abs(nx) >= abs(ny)
+    a_n = abs(nx) if along_x else abs(ny)
+    period = a_n * dt / abs(D)
+    m = math.ceil(-t / period) if t < 0.0 else -(math.floor((t - t_end) / period) + 1)
+    t2 = t + m * period
+    step = m if (nx if along_x else ny) * D > 0.0 else -m
+    ok = abs(m) <= MAX_SHIFT_PX and t2 >= 0.0 and t2 < t_end
+    return t2, (step if along_x else 0), (0 if along_x else step), ok
+
+
 # ----------------------------------------------------------------------------- segments
 def edge_jobs_reference(P, front, dL, bright_img, blur_px, t_rel, width, height, c_lo_on,
                         c_lo_off, psf_sigma_px, margin_px=4.0):  # fmt: skip
@@ -52,8 +123,8 @@ def edge_jobs_reference(P, front, dL, bright_img, blur_px, t_rel, width, height,
         blur_px: (S,) or scalar extra blur; t_rel: (K+1,) boundary times [us].
 
     Returns:
-        seg (J, 8), t_a (J,), dt (J,), lam (J,), pol (J,) uint8, blur (J,): jobs in
-        (sub-step, segment) order, for :func:`edge_events_kernel`.
+        seg (J, 8), t_a (J,), dt (J,), lam (J,), pol (J,) uint8, blur (J,), levels (J,)
+        (``dL / C_lo``): jobs in (sub-step, segment) order, for :func:`edge_events_kernel`.
     """
     P0a, P1a, P0b, P1b = P[:-1, :, 0], P[:-1, :, 1], P[1:, :, 0], P[1:, :, 1]
     e = P1a - P0a
@@ -65,6 +136,7 @@ def edge_jobs_reference(P, front, dL, bright_img, blur_px, t_rel, width, height,
     pol = (dn * bright_img < 0).astype(np.uint8)  # ON when the edge moves toward the dark side
     c_lo = np.where(pol == 1, c_lo_on, c_lo_off)
     lam = length * np.abs(dn) * dL / c_lo
+    levels = np.broadcast_to(dL / c_lo, lam.shape)
     K = P.shape[0] - 1
     pts = P.reshape(K + 1, -1, 4)  # both end points, x y x y
     xs = np.concatenate([pts[:-1, :, 0::2], pts[1:, :, 0::2]], -1)
@@ -84,7 +156,7 @@ def edge_jobs_reference(P, front, dL, bright_img, blur_px, t_rel, width, height,
     dt = (t_rel[kk + 1] - t_rel[kk]).astype(np.float64)
     blur_s = np.broadcast_to(np.asarray(blur_px, float), (P.shape[1],))[ss]
     blur = TRIANGLE * np.sqrt(psf_sigma_px * psf_sigma_px + blur_s**2)
-    return seg, t_a, dt, lam[kk, ss], pol[kk, ss], blur
+    return seg, t_a, dt, lam[kk, ss], pol[kk, ss], blur, levels[kk, ss]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -93,6 +165,7 @@ def _edge_jobs_jit(P, front, dL, bright, blur_s, t_rel, width, height, c_lo_on, 
     K, S = P.shape[0] - 1, P.shape[1]
     seg = np.empty((K * S, 8))
     t_a, dt, lam, blur = np.empty(K * S), np.empty(K * S), np.empty(K * S), np.empty(K * S)
+    levels = np.empty(K * S)
     pol = np.empty(K * S, np.uint8)
     j = 0
     for k in range(K):
@@ -120,7 +193,8 @@ def _edge_jobs_jit(P, front, dL, bright, blur_s, t_rel, width, height, c_lo_on, 
             dy = 0.5 * (y0b + y1b - y0a - y1a)
             dn = dx * nx + dy * ny
             on = dn * bright[s] < 0  # ON when the edge moves toward the dark side
-            lj = length * abs(dn) * dL[s] / (c_lo_on if on else c_lo_off)
+            c_lo = c_lo_on if on else c_lo_off
+            lj = length * abs(dn) * dL[s] / c_lo
             if not lj > 0:  # NaN (a zero-length segment) too
                 continue
             seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3] = x0a, y0a, x1a, y1a
@@ -128,6 +202,7 @@ def _edge_jobs_jit(P, front, dL, bright, blur_s, t_rel, width, height, c_lo_on, 
             t_a[j] = np.float64(t_rel[k])
             dt[j] = np.float64(t_rel[k + 1] - t_rel[k])
             lam[j] = lj
+            levels[j] = dL[s] / c_lo
             pol[j] = 1 if on else 0
             blur[j] = TRIANGLE * np.sqrt(psf * psf + blur_s[s] ** 2)
             j += 1
@@ -138,6 +213,7 @@ def _edge_jobs_jit(P, front, dL, bright, blur_s, t_rel, width, height, c_lo_on, 
         lam[:j].copy(),
         pol[:j].copy(),
         blur[:j].copy(),
+        levels[:j].copy(),
     )
 
 
@@ -162,18 +238,24 @@ def edge_events_kernel(
     pol: np.ndarray,  # (J,) uint8 polarity
     blur: np.ndarray,  # (J,) float64 half-width of the triangular across-edge blur [px]
     t_free: np.ndarray,  # (J,) uint8: 1 = event times independent of the sweep position
+    levels: np.ndarray,  # (J,) float64 |dL| / C_lo of a crossing-timed job (not t_free);
+    #                      0: sweep time
     raw: np.ndarray,  # (sum(counts) + sum(counts[t_free])) uint64 random bits
     acc_on: np.ndarray,  # (H, W) uint32 acceptance thresholds, ON
     acc_off: np.ndarray,  # (H, W) uint32 acceptance thresholds, OFF
+    jitter_us: float,  # latency jitter of crossing-timed events (standard deviation) [us]
+    t_end_us: float,  # the window's length: crossing times stay in [0, t_end_us) [us]
     out: np.ndarray,  # (>= sum(counts),) uint64 packed events (see :func:`pack`)
     kept: np.ndarray,  # (J,) int64, incremented by the events kept per job
 ) -> int:
     """Sample edge events over swept parallelograms; returns how many were kept.
 
     An edge event's time is the moment the edge crosses its point (the across-sweep
-    fraction s of the sub-step). A ``t_free`` job is an area whose brightness changes all
-    at once (the sky while the camera pitches): its events take their time from a second
-    random word, so no row of the area fires at a fixed phase of every sub-step."""
+    fraction s of the sub-step), or with ``levels`` > 0 the moment the edge's ramp brings
+    its pixel's centre across the event's threshold level (module docstring). A ``t_free``
+    job is an area whose brightness changes all at once (the sky while the camera
+    pitches): its events take their time from a second random word, so no row of the area
+    fires at a fixed phase of every sub-step."""
     height, width = acc_on.shape
     m = 0
     r = 0
@@ -206,16 +288,29 @@ def edge_events_kernel(
             yi = math.floor(y + 0.5)
             if xi < 0 or yi < 0 or xi >= width or yi >= height:
                 continue
-            if a >= acc[int(yi), int(xi)]:
+            a_p = acc[int(yi), int(xi)]
+            if a >= a_p:
                 continue
-            t = np.uint64(math.floor(t_a[j] + (s if tau < 0 else tau) * dt[j]))
+            tf = t_a[j] + (s if tau < 0 else tau) * dt[j]
+            if levels[j] > 0.0 and tau < 0:
+                dn = (xb - xa) * nx + (yb - ya) * ny
+                if abs(dn) > 1e-9:
+                    resid = (xi - x) * nx + (yi - y) * ny
+                    n_lv = levels[j] * (a_p * U16)
+                    tc = _crossing_time(s, v, resid, blur[j], dn, n_lv, t_a[j], dt[j], jitter_us)
+                    tc, sx, sy, ok = _into_window(tc, nx, ny, dn, dt[j], t_end_us)
+                    x2, y2 = xi + sx, yi + sy
+                    if ok and x2 >= 0 and y2 >= 0 and x2 < width and y2 < height:
+                        tf, xi, yi = tc, x2, y2
+            t = np.uint64(math.floor(tf))
             out[m] = pack_one(t, xi, yi, pol[j])
             kept[j] += 1
             m += 1
     return m
 
 
-def edge_events_reference(seg, t_a, dt, counts, pol, blur, t_free, raw, acc_on, acc_off):
+def edge_events_reference(seg, t_a, dt, counts, pol, blur, t_free, levels, raw, acc_on,
+                          acc_off, jitter_us, t_end_us):  # fmt: skip
     """Numpy reference of :func:`edge_events_kernel`: (packed events, kept per job)."""
     height, width = acc_on.shape
     j = np.repeat(np.arange(counts.size), counts)
@@ -251,9 +346,49 @@ def edge_events_reference(seg, t_a, dt, counts, pol, blur, t_free, raw, acc_on, 
     yc = np.where(inside, yi, 0).astype(np.intp)
     thr = np.where(pol[j] == 1, acc_on[yc, xc], acc_off[yc, xc])
     keep = inside & (a < thr)
-    t = np.floor(t_a[j] + np.where(free, tau, s) * dt[j])[keep].astype(np.int64)
+    t = t_a[j] + np.where(free, tau, s) * dt[j]
+    dn = (xb - xa) * nx + (yb - ya) * ny
+    crossing = keep & (levels[j] > 0) & ~free & (np.abs(dn) > 1e-9)
+    resid = (xi - (xa + s * (xb - xa) + off * nx)) * nx
+    resid = resid + (yi - (ya + s * (yb - ya) + off * ny)) * ny
+    n_lv = levels[j] * (thr * U16)
+    t, xi, yi = _crossing_reference(
+        crossing, t, xi, yi, s, v, resid, blur[j], dn, n_lv, t_a[j], dt[j], nx, ny, jitter_us,
+        t_end_us, width, height,
+    )  # fmt: skip
     kept = np.bincount(j[keep], minlength=counts.size)
+    t = np.floor(t[keep]).astype(np.int64)
     return pack(t, xi[keep], yi[keep], pol[j][keep]), kept
+
+
+def _crossing_reference(sel, t, xi, yi, s, v, resid, w, D, n_lv, t_a, dt, nx, ny, jitter_us,
+                        t_end, width, height):  # fmt: skip
+    """Numpy :func:`_crossing_time` then :func:`_into_window` on the events ``sel``:
+    (times [us, float], x, y), the others unchanged."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sg = np.where(D > 0.0, 1.0, -1.0)
+        z = -sg * v
+        q = np.where(z < 0.0, 0.5 * (1.0 + z) * (1.0 + z), 1.0 - 0.5 * (1.0 - z) * (1.0 - z))
+        k = np.floor(q * n_lv)
+        hi = np.minimum(k + 1.0, n_lv)
+        r = (q * n_lv - k) / (hi - k)
+        qc = (k + hi) / (2.0 * n_lv)
+        vc = -sg * np.where(qc < 0.5, np.sqrt(2.0 * qc) - 1.0, 1.0 - np.sqrt(2.0 * (1.0 - qc)))
+        s_c = s + (resid + w * (v - vc)) / D
+        tc = t_a + s_c * dt + jitter_us * SQRT3 * (2.0 * r - 1.0)
+        inside = (tc >= 0.0) & (tc < t_end)
+        along_x = np.abs(nx) >= np.abs(ny)
+        period = np.where(along_x, np.abs(nx), np.abs(ny)) * dt / np.abs(D)
+        m = np.where(tc < 0.0, np.ceil(-tc / period), -(np.floor((tc - t_end) / period) + 1))
+        m = np.where(inside, 0.0, m)
+        t2 = tc + m * period
+        step = np.where(np.where(along_x, nx, ny) * D > 0.0, m, -m)
+        x2 = xi + np.where(along_x, step, 0.0)
+        y2 = yi + np.where(along_x, 0.0, step)
+        ok = inside | ((np.abs(m) <= MAX_SHIFT_PX) & (t2 >= 0.0) & (t2 < t_end))
+        ok &= sel & (x2 >= 0) & (y2 >= 0) & (x2 < width) & (y2 < height)
+    t2 = np.where(inside, tc, t2)
+    return np.where(ok, t2, t), np.where(ok, x2, xi), np.where(ok, y2, yi)
 
 
 # ----------------------------------------------------------------------------- outlines
@@ -307,15 +442,19 @@ def silhouette_kernel(
     pol: np.ndarray,  # (J,) uint8 polarity of the job's events
     counts: np.ndarray,  # (J,) int64 events drawn per job
     blur: np.ndarray,  # (J,) float64 half-width of the triangular across-edge blur [px]
+    levels: np.ndarray,  # (J,) float64 |dL| / C_lo of a crossing-timed job; 0: sweep time
     raw: np.ndarray,  # (sum(counts),) uint64 random bits
     acc_on: np.ndarray,
     acc_off: np.ndarray,
+    jitter_us: float,  # latency jitter of crossing-timed events (standard deviation) [us]
+    t_end_us: float,  # the window's length: crossing times stay in [0, t_end_us) [us]
     out: np.ndarray,  # uint64 packed events
     kept: np.ndarray,  # (J,) int64, incremented per kept event
 ) -> int:
     """Moving-ellipse events: on the outline with density ~ |v . n| (exact for a rigid
     ellipse in linear motion), i.e. outline angle ``theta0 + asin(2u - 1)`` (leading half)
-    or that plus pi (trailing half), ``theta0 = atan2(dy a, dx b)``."""
+    or that plus pi (trailing half), ``theta0 = atan2(dy a, dx b)``; times as
+    :func:`edge_events_kernel`'s."""
     height, width = acc_on.shape
     m = 0
     r = 0
@@ -342,16 +481,30 @@ def silhouette_kernel(
             yi = math.floor(y + 0.5)
             if xi < 0 or yi < 0 or xi >= width or yi >= height:
                 continue
-            if acc_bits >= acc[int(yi), int(xi)]:
+            a_p = acc[int(yi), int(xi)]
+            if acc_bits >= a_p:
                 continue
-            t = np.uint64(math.floor(t_a + s * dt))
+            tf = t_a + s * dt
+            if levels[j] > 0.0 and nn > 0:
+                ux, uy = nx / nn, ny / nn
+                dn = dx * ux + dy * uy
+                if abs(dn) > 1e-9:
+                    resid = (xi - x) * ux + (yi - y) * uy
+                    n_lv = levels[j] * (a_p * U16)
+                    tc = _crossing_time(s, v, resid, blur[j], dn, n_lv, t_a, dt, jitter_us)
+                    tc, sx, sy, ok = _into_window(tc, ux, uy, dn, dt, t_end_us)
+                    x2, y2 = xi + sx, yi + sy
+                    if ok and x2 >= 0 and y2 >= 0 and x2 < width and y2 < height:
+                        tf, xi, yi = tc, x2, y2
+            t = np.uint64(math.floor(tf))
             out[m] = pack_one(t, xi, yi, pol[j])
             kept[j] += 1
             m += 1
     return m
 
 
-def silhouette_reference(job, side, pol, counts, blur, raw, acc_on, acc_off):
+def silhouette_reference(job, side, pol, counts, blur, levels, raw, acc_on, acc_off,
+                         jitter_us, t_end_us):  # fmt: skip
     """Numpy reference of :func:`silhouette_kernel`: (packed events, kept per job)."""
     height, width = acc_on.shape
     j = np.repeat(np.arange(counts.size), counts)
@@ -371,13 +524,23 @@ def silhouette_reference(job, side, pol, counts, blur, raw, acc_on, acc_off):
     nn = np.sqrt(nx * nx + ny * ny)
     with np.errstate(invalid="ignore", divide="ignore"):
         off = np.where(nn > 0, blur[j] * v / nn, 0.0)
-    xi = np.floor(g[:, 0] + s * g[:, 2] + a * c + off * nx + 0.5)
-    yi = np.floor(g[:, 1] + s * g[:, 3] + b * sn + off * ny + 0.5)
+    x = g[:, 0] + s * g[:, 2] + a * c + off * nx
+    y = g[:, 1] + s * g[:, 3] + b * sn + off * ny
+    xi, yi = np.floor(x + 0.5), np.floor(y + 0.5)
     inside = (xi >= 0) & (yi >= 0) & (xi < width) & (yi < height)
     xc = np.where(inside, xi, 0).astype(np.intp)
     yc = np.where(inside, yi, 0).astype(np.intp)
     thr = np.where(pol[j] == 1, acc_on[yc, xc], acc_off[yc, xc])
     keep = inside & (acc_bits < thr)
-    t = np.floor(g[:, 6] + s * g[:, 7])[keep].astype(np.int64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ux, uy = nx / nn, ny / nn
+    dn = g[:, 2] * ux + g[:, 3] * uy
+    crossing = keep & (levels[j] > 0) & (nn > 0) & (np.abs(dn) > 1e-9)
+    resid = (xi - x) * ux + (yi - y) * uy
+    t, xi, yi = _crossing_reference(
+        crossing, g[:, 6] + s * g[:, 7], xi, yi, s, v, resid, blur[j], dn,
+        levels[j] * (thr * U16), g[:, 6], g[:, 7], ux, uy, jitter_us, t_end_us, width, height,
+    )  # fmt: skip
     kept = np.bincount(j[keep], minlength=counts.size)
+    t = np.floor(t[keep]).astype(np.int64)
     return pack(t, xi[keep], yi[keep], pol[j][keep]), kept

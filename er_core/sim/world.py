@@ -411,7 +411,7 @@ class SyntheticWorld:
         P, front = self._segment_pixels(sc.structure, sel, motion.R_WC, None, False)
         s = sc.structure
         jobs = self._edge_jobs(P, front, s.dL[sel], -s.bright[sel], s.blur_px[sel], motion.t_rel_us)
-        return self._run_jobs(jobs, buf)
+        return self._run_jobs(jobs, buf, motion.window_us)
 
     def _sky_events(self, motion: GimbalMotion, buf: _Buffer) -> int | None:
         """The sky brightness gradient in elevation: the whole sky brightens or darkens."""
@@ -432,10 +432,10 @@ class SyntheticWorld:
         lam = w * (y_h + 0.5) * np.abs(d_el * sc.sky_gradient_per_rad) / c_lo
         jobs = (
             seg.astype(float), t_rel[:-1].astype(float),
-            np.diff(t_rel).astype(float), lam, pol, np.zeros(K),
+            np.diff(t_rel).astype(float), lam, pol, np.zeros(K), np.zeros(K),
         )  # fmt: skip
         free = self.cfg.sky_timing == "independent"
-        return self._run_jobs(jobs, buf, t_free=free)
+        return self._run_jobs(jobs, buf, motion.window_us, t_free=free)
 
     def _cloud_events(self, motion: GimbalMotion, buf: _Buffer) -> int | None:
         """Cloud outlines: they drift, so they fire in a dwell too, slowly."""
@@ -459,7 +459,7 @@ class SyntheticWorld:
         jobs = self._edge_jobs(
             P, front, cl.dL[sel], -cl.bright[sel], cl.blur_px[sel], motion.t_rel_us
         )
-        return self._run_jobs(jobs, buf)
+        return self._run_jobs(jobs, buf, motion.window_us)
 
     # ----------------------------------------------------------------- geometry
     def _project(self, rays_C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -479,12 +479,11 @@ class SyntheticWorld:
             self.sensor.c_lo_on, self.sensor.c_lo_off, self.cfg.sensor.psf_sigma_px,
         )  # fmt: skip
 
-    def _run_jobs(
-        self, jobs, buf: _Buffer, kept: np.ndarray | None = None, t_free: bool = False
-    ) -> int:
+    def _run_jobs(self, jobs, buf: _Buffer, window_us: int, t_free: bool = False) -> int:
         """Draw and place the events of edge jobs; ``t_free``: the jobs are areas that
-        change brightness at once (their events' times are independent of position)."""
-        seg, t_a, dt, lam, pol, blur = jobs
+        change brightness at once (their events' times are independent of position);
+        otherwise their times follow ``edge_timing``."""
+        seg, t_a, dt, lam, pol, blur, levels = jobs
         if lam.size == 0:
             return 0
         counts = self.rng.poisson(lam).astype(np.int64)
@@ -494,11 +493,13 @@ class SyntheticWorld:
         free = np.full(counts.size, np.uint8(t_free))
         raw = self.rng.bit_generator.random_raw(total * (2 if t_free else 1))
         out = buf.reserve(total)
-        if kept is None:
-            kept = np.zeros(counts.size, np.int64)
+        kept = np.zeros(counts.size, np.int64)
+        if t_free or self.cfg.edge_timing == "uniform":
+            levels = np.zeros(counts.size)
         m = edge_events_kernel(
-            np.ascontiguousarray(seg), t_a, dt, counts, pol, blur, free, raw,
-            self.sensor.acc_on, self.sensor.acc_off, out, kept,
+            np.ascontiguousarray(seg), t_a, dt, counts, pol, blur, free, levels, raw,
+            self.sensor.acc_on, self.sensor.acc_off, self.sensor.jitter_us, float(window_us),
+            out, kept,
         )  # fmt: skip
         buf.commit(m)
         return m
@@ -627,12 +628,15 @@ class SyntheticWorld:
             return sil
         side = np.broadcast_to(np.array([1, 0], np.uint8), (m_, K, 2)).ravel()
         blur = np.full(counts.size, TRIANGLE * self.cfg.sensor.psf_sigma_px)
+        levels = np.zeros(counts.size)
+        if self.cfg.edge_timing == "crossing":
+            levels = (np.broadcast_to(dL[draw, None, None], c_lo.shape) / c_lo).ravel()
         kept = np.zeros(counts.size, np.int64)
         raw = self.rng.bit_generator.random_raw(total)
         m = silhouette_kernel(
             silhouette_jobs(centre[draw], d, axes[draw], t_rel), side, pol.ravel().copy(),
-            counts, blur, raw, self.sensor.acc_on, self.sensor.acc_off, buf.reserve(total),
-            kept,
+            counts, blur, levels, raw, self.sensor.acc_on, self.sensor.acc_off,
+            self.sensor.jitter_us, float(t_rel[-1] - t_rel[0]), buf.reserve(total), kept,
         )  # fmt: skip
         buf.commit(m)
         sil[draw] = kept.reshape(m_, -1).sum(axis=1)

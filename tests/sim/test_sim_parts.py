@@ -13,6 +13,7 @@ from er_core.events import EVENTS_DTYPE, make_events
 from er_core.sim import SyntheticWorld, load_scenario
 from er_core.sim.config import SCENARIO_DIR, GimbalConfig
 from er_core.sim.edges import (
+    TRIANGLE,
     edge_events_kernel,
     edge_events_reference,
     edge_jobs,
@@ -49,11 +50,93 @@ def test_edge_kernel_matches_numpy_reference_bit_for_bit():
     acc_off = rng.integers(30000, 65537, (90, 100)).astype(np.uint32)
     out = np.empty(counts.sum(), np.uint64)
     kept = np.zeros(J, np.int64)
-    args = (seg, t_a, dt, counts, pol, blur, free, raw, acc_on, acc_off)
+    args = (seg, t_a, dt, counts, pol, blur, free, np.zeros(J), raw, acc_on, acc_off, 30.0,
+            1000.0)  # fmt: skip
     m = edge_events_kernel(*args, out, kept)
     ref, ref_kept = edge_events_reference(*args)
     assert 0 < m < counts.sum()  # some fell outside the sensor or were thinned
     assert np.array_equal(out[:m], ref) and np.array_equal(kept, ref_kept)
+
+
+def test_crossing_timed_edge_and_outline_kernels_match_their_references_bit_for_bit():
+    """Crossing times (levels > 0), with window ends close enough that some events move
+    by whole pixels into the window and some keep their sweep time; the same random bits
+    keep the same events as the sweep-timed run (only times and, at the ends, pixels move)."""
+    rng = np.random.default_rng(1)
+    J = 300
+    seg = rng.uniform(-20, 120, (J, 8))
+    seg[:100, 4:] = seg[:100, :4] + rng.normal(0, 2, (100, 4))  # slow: crossings leave
+    t_a = rng.uniform(0, 900, J)
+    dt = np.full(J, 100.0)
+    counts = rng.integers(0, 50, J).astype(np.int64)
+    pol = rng.integers(0, 2, J).astype(np.uint8)
+    blur = rng.uniform(0, 3, J)
+    free = (rng.random(J) < 0.1).astype(np.uint8)
+    levels = np.where(rng.random(J) < 0.8, rng.uniform(0.2, 6.0, J), 0.0)
+    raw = rng.bit_generator.random_raw(int(counts.sum() + counts[free == 1].sum()))
+    acc_on = rng.integers(30000, 65537, (90, 100)).astype(np.uint32)
+    acc_off = rng.integers(30000, 65537, (90, 100)).astype(np.uint32)
+    runs = {}
+    for name, lv in (("crossing", levels), ("sweep", np.zeros(J))):
+        out, kept = np.empty(counts.sum(), np.uint64), np.zeros(J, np.int64)
+        args = (seg, t_a, dt, counts, pol, blur, free, lv, raw, acc_on, acc_off, 30.0, 1000.0)
+        m = edge_events_kernel(*args, out, kept)
+        ref, ref_kept = edge_events_reference(*args)
+        assert np.array_equal(out[:m], ref) and np.array_equal(kept, ref_kept)
+        runs[name] = ([a.astype(np.int64) for a in unpack(ref)], kept)
+    (t, x, y, _), kept = runs["crossing"]
+    (t0, x0, y0, _), kept0 = runs["sweep"]
+    assert np.array_equal(kept, kept0) and (t >= 0).all() and (t < 1000).all()
+    moved = (x != x0) | (y != y0)
+    assert 0 < moved.sum() < 0.2 * t.size  # only crossings that left the window moved
+    assert (np.abs(x - x0) + np.abs(y - y0))[moved].max() <= 8
+    timed = np.repeat((levels > 0) & (free == 0), kept)  # the kept events' jobs
+    assert np.array_equal(t[~timed], t0[~timed]) and (t[timed] != t0[timed]).mean() > 0.9
+    # outlines: the same time model on ellipses
+    job = np.column_stack([
+        rng.uniform(10, 90, 64), rng.uniform(10, 80, 64), rng.normal(0, 3, 64),
+        rng.normal(0, 3, 64), rng.uniform(0.5, 6, 64), rng.uniform(0.5, 3, 64),
+        rng.uniform(0, 900, 64), np.full(64, 100.0),
+    ])  # fmt: skip
+    side = (np.arange(64) % 2).astype(np.uint8)
+    c = rng.integers(0, 80, 64).astype(np.int64)
+    raw = rng.bit_generator.random_raw(int(c.sum()))
+    args = (job, side, pol[:64], c, blur[:64], levels[:64], raw, acc_on, acc_off, 30.0, 1000.0)
+    out, kept = np.empty(c.sum(), np.uint64), np.zeros(64, np.int64)
+    m = silhouette_kernel(*args, out, kept)
+    ref, ref_kept = silhouette_reference(*args)
+    assert m > 1000 and np.array_equal(out[:m], ref) and np.array_equal(kept, ref_kept)
+
+
+def test_a_swept_edge_fires_at_the_pixel_crossing_rate():
+    """A vertical edge (60 px, dL 0.8, the default PSF) crossing columns at v = 215 px/s
+    (2 deg/s through the 30 mm lens): with crossing timing every column fires its levels
+    at the same ramp positions, so the event count series has its line at v (and its
+    harmonics); with sweep timing its spectrum is flat. Kept events are the same."""
+    v_px_s, window_us = 2.0 * math.pi / 180 / 0.162e-3, 100_000
+    seg = np.array([[100.0, 20.0, 100.0, 80.0, 0, 20.0, 0, 80.0]])
+    seg[0, [4, 6]] = 100.0 + v_px_s * window_us * 1e-6
+    c_lo, dL = 0.19, 0.8
+    counts = np.array([round(60 * v_px_s * 0.1 * dL / c_lo)], np.int64)  # the expected count
+    acc = np.full((100, 200), int(65536 * c_lo / 0.25), np.uint32)
+    raw = np.random.default_rng(2).bit_generator.random_raw(int(counts[0]))
+    lines = {}
+    for name, lv in (("crossing", dL / c_lo), ("sweep", 0.0)):
+        args = (seg, np.zeros(1), np.array([1.0 * window_us]), counts, np.zeros(1, np.uint8),
+                np.array([TRIANGLE * 0.6]), np.zeros(1, np.uint8), np.array([lv]), raw, acc,
+                acc, 30.0, 1.0 * window_us)  # fmt: skip
+        t, _, _, _ = unpack(edge_events_reference(*args)[0])
+        series = np.bincount(t.astype(np.int64) // 100, minlength=1000).astype(float)  # 10 kHz
+        p = np.abs(np.fft.rfft((series - series.mean()) * np.hanning(1000))) ** 2
+        f_hz = np.fft.rfftfreq(1000, 1e-4)
+        band = (f_hz >= 40) & (f_hz <= 800)
+        k = np.argmin(np.abs(f_hz - v_px_s))
+        lines[name] = (p[k - 1 : k + 2].max() / np.median(p[band]), f_hz, p, band)
+    ratio, f_hz, p, band = lines["crossing"]
+    assert ratio > 50 and lines["sweep"][0] < 10
+    # the band's strongest line is a harmonic of v, within a 10 Hz bin
+    top = f_hz[band][np.argmax(p[band])]
+    assert abs(top - v_px_s * round(top / v_px_s)) <= 10.0
 
 
 def test_edge_jobs_match_numpy_reference_bit_for_bit():
@@ -92,11 +175,13 @@ def test_silhouette_kernel_matches_reference_and_polarity_follows_the_motion():
     raw = rng.bit_generator.random_raw(int(counts.sum()))
     acc = np.full((90, 100), 65536, np.uint32)
     out, kept = np.empty(counts.sum(), np.uint64), np.zeros(J, np.int64)
-    m = silhouette_kernel(job, side, pol, counts, blur, raw, acc, acc, out, kept)
-    ref, ref_kept = silhouette_reference(job, side, pol, counts, blur, raw, acc, acc)
+    args = (job, side, pol, counts, blur, np.zeros(J), raw, acc, acc, 30.0, 1000.0)
+    m = silhouette_kernel(*args, out, kept)
+    ref, ref_kept = silhouette_reference(*args)
     assert m == counts.sum() and np.array_equal(out[:m], ref) and np.array_equal(kept, ref_kept)
-    # a dark disc moving right: OFF events ahead of the centre, ON behind it
-    w = SyntheticWorld(hover_scenario(1000.0), seed=0)
+    # a dark disc moving right: OFF events ahead of the centre, ON behind it (times uniform
+    # over the sub-step: at 60 px/ms the crossing model's 30 us jitter alone is ~2 px)
+    w = SyntheticWorld(replace(hover_scenario(1000.0), edge_timing="uniform"), seed=0)
     from er_core.sim.world import _Buffer
 
     buf = _Buffer(1024)

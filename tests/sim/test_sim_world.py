@@ -307,3 +307,27 @@ def test_a_steps_truth_read_late_equals_the_truth_read_at_once():
     assert late.track_id.size == 3
     for name in ("track_id", "az_rad", "el_rad", "range_m", "in_view"):
         np.testing.assert_array_equal(getattr(late, name), getattr(now, name))
+
+
+@pytest.mark.parametrize(("timing", "line"), [("crossing", True), ("uniform", False)])
+def test_a_slow_pan_over_a_mast_shows_the_line_at_the_image_rate_over_the_ifov(timing, line):
+    """Panning at 2 deg/s, a static mast's edges cross the pixel columns at v = omega /
+    IFOV = 215 px/s: with ``edge_timing: crossing`` its events' count series has a line at
+    v (within a 10 Hz bin); with ``uniform`` (the env's v0) it has none."""
+    base = load_scenario("default")
+    cfg = replace(base, scene=EMPTY_SCENE.replace(n_masts=1), sensor=QUIET_SENSOR, targets=(),
+                  edge_timing=timing)  # fmt: skip
+    w = SyntheticWorld(cfg, seed=0)
+    az = float(w.scene.structure.az[w.scene.structure.dL > 0].mean())
+    w.command(az + 1.0, float(w.scene.structure.el.mean()), rate_rad_s=deg(2.0))
+    steps = run(w, 3)
+    v_px_s = deg(2.0) / w.camera.ifov_rad
+    ratios = []
+    for s in steps[1:]:  # the first holds the start of the slew
+        assert s.record.moving and s.events.size > 5000
+        c = np.bincount((s.events["t"] - s.t0_us) // 100, minlength=1000).astype(float)
+        p = np.abs(np.fft.rfft((c - c.mean()) * np.hanning(1000))) ** 2
+        f_hz = np.fft.rfftfreq(1000, 1e-4)
+        k = int(np.argmin(np.abs(f_hz - v_px_s)))
+        ratios.append(p[k - 1 : k + 2].max() / np.median(p[(f_hz >= 40) & (f_hz <= 800)]))
+    assert min(ratios) > 30 if line else max(ratios) < 10

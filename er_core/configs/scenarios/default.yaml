@@ -9,6 +9,7 @@ propeller_gain: 1.0            # x events per blade pass of the propeller model 
 window_us: 100000              # step / ground-truth window [us]
 substep_us: 1000               # finest linear sub-step while turning (coarser when linear) [us]
 sky_timing: independent        # sky events' times while pitching: independent of the row | sweep (env v0)
+edge_timing: crossing          # swept edges' event times: pixel threshold crossings | uniform (env v0)
 
 camera:
   focal_mm: 30.0               # EVK4 HD behind a 30 mm lens: IFOV 0.162 mrad, HFOV 11.84 deg

@@ -7,3 +7,5 @@ targets: []
 # the env ids v0 were measured with the sky's event times tied to their row (a comb at
 # the sub-step rate on pitching slews, bench/clutter_spectrum.py); kept for their results
 sky_timing: sweep
+# and with the swept edges' event times uniform over each sub-step (no pixel-crossing line)
+edge_timing: uniform  # env v0
