@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,7 +44,7 @@ from er_core.chg import HarmonicVerifier
 from er_core.config import Defaults, load_section
 from er_core.events import iter_windows
 from er_core.evidence import EvidenceMemory, IntegrationConfig
-from er_core.pose import PoseTrack
+from er_core.pose import PoseTrack, ray_of_bearing
 from er_core.sage import READOUT_CHANNELS, Candidate, SageConfig, SceneMemory
 from er_core.sage.baselines import FrameProposer, TileProposer
 from er_core.sage.grid import PolarGrid
@@ -68,6 +69,9 @@ class PipelineConfig(Defaults):
     threshold: float | None  # accept confidence >= this; None: the verifier's own
     frequency_gate_hz: tuple[float, float] | None  # ablation only: drop off-band
     proposal: Literal["adaptive", "frame", "tile"]  # ablation: proposal stage
+    # reject a detection whose fundamental lies within this many frequency bins (1 /
+    # window) of the static scene's pixel-crossing rate at its bearing (x 1/3 .. 3); 0: off
+    crossing_veto_bins: float
     tracker: TrackerConfig
     # harmonic evidence pooled across windows per bearing (er_core.evidence); windows: 1 = off
     integration: IntegrationConfig
@@ -214,10 +218,14 @@ class EventRadar:
             res.confidence,
         )
         self.timing = {"sage_s": t_sage - t_start, "verify_s": time.perf_counter() - t_sage}
+        freqs = np.where(np.isfinite(pooled_freq), pooled_freq, res.freq_hz)
+        veto = np.zeros(len(cands), bool)
+        if self.cfg.crossing_veto_bins > 0:
+            rates = pixel_crossing_rates_hz(self.camera, poses, cands, w0, w1)
+            veto = crossing_vetoed(freqs, rates, self.cfg.crossing_veto_bins * 1e6 / (w1 - w0))
         dets = []
         for k, c in enumerate(cands):
-            pooled_wins = np.isfinite(pooled_freq[k])
-            f = float(pooled_freq[k] if pooled_wins else res.freq_hz[k])
+            f = float(freqs[k])
             conf = float(pooled[k])
             if self.cfg.frequency_gate_hz is not None:
                 lo, hi = self.cfg.frequency_gate_hz
@@ -234,7 +242,7 @@ class EventRadar:
                     support=c.support,
                     window_confidence=float(res.confidence[k]),
                     in_view=self._in_view(c.bbox),
-                    accepted=conf >= self.threshold,
+                    accepted=conf >= self.threshold and not veto[k],
                 )
             )
         self._track(t_ref, [d for d in dets if d.accepted])
@@ -276,6 +284,39 @@ class EventRadar:
             windows = progress_iter(windows, max(1, -(-(poses.t1_us - t_start) // w)))
         for t0, ev in windows:
             yield t0, self.process(ev, poses, t0_us=t0, t1_us=t0 + w)
+
+
+CROSSING_RATIOS = (1 / 3, 1 / 2, 1.0, 2.0, 3.0)
+"""Multiples of a pixel-crossing rate :func:`crossing_vetoed` rejects (the comb's fundamental
+may land on the line, its second or third harmonic, or below it)."""
+
+
+def pixel_crossing_rates_hz(
+    camera: CameraModel, poses: PoseTrack, cands: list[Candidate], t0_us: int, t1_us: int
+) -> np.ndarray:
+    """(n, 2) column and row crossing rates ``|v_x|, |v_y|`` [px/s = Hz] of a static scene
+    point at each candidate's bearing, from the poses: its image speed per axis averaged
+    over the window's quarters (a static edge sweeping at v px/s fires its columns 1/v
+    apart, er_core.sim.edges). NaN where the bearing is off the sensor all window."""
+    t = np.clip(np.linspace(t0_us, t1_us - 1, 5).astype(np.int64), poses.t0_us, poses.t1_us)
+    if t[-1] <= t[0] or not cands:
+        return np.full((len(cands), 2), np.nan)
+    az = np.array([c.az_rad for c in cands])
+    rays_W = ray_of_bearing(az, np.array([c.el_rad for c in cands]))  # (n, 3)
+    px = np.stack([np.stack(camera.ray_to_pixel(rays_W @ R)[:2], 1) for R in poses.at(t)])
+    speed = np.abs(np.diff(px, axis=0)) / (np.diff(t) * 1e-6)[:, None, None]  # (4, n, 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: off the sensor
+        return np.nanmean(speed, axis=0)
+
+
+def crossing_vetoed(freq_hz: np.ndarray, rates_hz: np.ndarray, tol_hz: float) -> np.ndarray:
+    """(n,) bool: the fundamental ``freq_hz`` (n,) lies within ``tol_hz`` of a multiple
+    (:data:`CROSSING_RATIOS`) of either crossing rate ``rates_hz`` (n, 2)."""
+    lines = rates_hz[:, :, None] * np.array(CROSSING_RATIOS)  # (n, 2, 5)
+    with np.errstate(invalid="ignore"):
+        near = np.abs(freq_hz[:, None, None] - lines) <= tol_hz
+    return near.reshape(len(freq_hz), -1).any(axis=1)
 
 
 def progress_iter(

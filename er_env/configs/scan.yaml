@@ -43,6 +43,8 @@ detector:
     pipeline.threshold: 1.2
     # v0's operating point was measured on per-window confidences (no evidence pooling)
     pipeline.integration.windows: 1
+    # v0's scenes have uniform edge timing (no pixel-crossing lines): no veto, as measured
+    pipeline.crossing_veto_bins: 0.0
 
 action:
   type: discrete_grid          # discrete_grid | continuous | sector

@@ -157,3 +157,26 @@ def test_site_threshold_meets_the_false_detection_budget_exactly():
     run.labels[0] = lab
     with pytest.raises(ValueError, match="1 visible drone rows: calibrate on a drone-free"):
         site_threshold(run, 0.2)
+
+
+def test_crossing_rates_of_a_yaw_pan_are_omega_over_the_ifov_and_veto_their_multiples():
+    """A 2 deg/s yaw pan moves a static point at the image centre (level horizon) by
+    omega * f_px px/s in x and not in y: the rate at which a static edge crosses columns.
+    A fundamental within the tolerance of 1/3 .. 3 x that rate is vetoed, others are not."""
+    import numpy as np
+
+    from er_core.camera import CameraModel
+    from er_core.pipeline import crossing_vetoed, pixel_crossing_rates_hz
+    from er_core.pose import PoseTrack
+    from er_core.sage import Candidate
+
+    cam = CameraModel.default()
+    t = np.arange(0, 100_001, 1000)
+    poses = PoseTrack.from_gimbal(t, np.radians(2.0) * t * 1e-6, np.zeros(t.size))
+    cand = Candidate((0, 0, 1, 1), math.radians(0.1), 0.0, 50_000, 1, 0.0, np.zeros(1, np.int64),
+                     np.zeros(1, np.int64))  # fmt: skip
+    v = pixel_crossing_rates_hz(cam, poses, [cand], 0, 100_000)[0]
+    assert v[0] == pytest.approx(math.radians(2.0) / cam.ifov_rad, rel=1e-3) and v[1] < 0.5
+    rates = np.array([v, v, v, v, v, [0.0, 0.0]])
+    f = np.array([v[0] - 9.0, 2 * v[0] + 9.0, v[0] / 3, v[0] * 1.5, np.nan, 200.0])
+    assert crossing_vetoed(f, rates, 10.0).tolist() == [True, True, True, False, False, False]
