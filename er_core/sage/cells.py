@@ -78,10 +78,90 @@ def persistence_ratio(
 
 
 # ----------------------------------------------------------------------------- bearing -> cells
+@numba.njit(cache=True, inline="always")
+def _coarse_of(a, e, c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_c):  # pragma: no cover
+    dc = a - c_az0
+    if wrap_c:
+        two_pi = np.float32(2 * np.pi)
+        dc = dc - two_pi * np.floor(dc / two_pi)
+    cf = dc * c_inv_daz
+    rc = (c_el1 - e) * c_inv_del
+    if cf >= 0 and cf < c_naz and rc >= 0 and rc < c_nel:
+        return np.int64(rc) * c_naz + np.int64(cf)
+    return np.int64(-1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _neighbour_cells_jit(az, el, f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_scale, f_off,
+                         f_ncol, c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f,
+                         wrap_c, margin, alt, alt_coarse):  # pragma: no cover  # fmt: skip
+    two_pi = np.float32(2 * np.pi)
+    half = np.float32(0.5)
+    for i in range(az.shape[0]):
+        alt[i] = -1
+        alt_coarse[i] = -1
+        d = az[i] - f_az0
+        if wrap_f:
+            d = d - two_pi * np.floor(d / two_pi)
+        rf = (el[i] - f_el0) * f_inv_cell
+        if not (rf >= 0 and rf < f_rows and d >= 0 and d < f_span_in):
+            continue
+        r = np.int64(rf)
+        cf = d * f_scale[r]
+        col = np.int64(cf)
+        fr = rf - np.float32(r)
+        fc = cf - np.float32(col)
+        d_row = min(fr, 1 - fr)
+        d_col = min(fc, 1 - fc)
+        if min(d_row, d_col) >= margin:
+            continue
+        if d_row <= d_col:  # across the nearer row boundary
+            r2 = r - 1 if fr < half else r + 1
+            if r2 < 0 or r2 >= f_rows:
+                continue
+            c2 = min(np.int64(d * f_scale[r2]), f_ncol[r2] - 1)
+        else:  # across the nearer column boundary
+            r2 = r
+            c2 = col - 1 if fc < half else col + 1
+            if c2 < 0 or c2 >= f_ncol[r]:
+                if not wrap_f:
+                    continue
+                c2 = c2 % f_ncol[r]
+        alt[i] = f_off[r2] + c2
+        e2 = f_el0 + (np.float32(r2) + half) / f_inv_cell
+        a2 = f_az0 + (np.float32(c2) + half) / f_scale[r2]
+        alt_coarse[i] = _coarse_of(a2, e2, c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel,
+                                   wrap_c)  # fmt: skip
+
+
+def neighbour_cells(
+    grid: SphereGrid, polar: PolarGrid, az: np.ndarray, el: np.ndarray, margin: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each bearing within ``margin`` (a fraction of a fine cell) of its fine cell's
+    nearer edge: the fine cell across that edge and the coarse cell of its centre; -1
+    elsewhere. An event's anchored bearing is uncertain by about a pixel (pixel
+    quantisation, the fast path's rotation bound), so a static point near a cell edge fires
+    either cell from one pass to the next; the explanation looks at both."""
+    az = np.ascontiguousarray(az, np.float32)
+    el = np.ascontiguousarray(el, np.float32)
+    alt = np.empty(az.size, np.int64)
+    alt_coarse = np.empty(az.size, np.int64)
+    wrap_f = grid.az0 < -math.pi or grid.az0 + grid.span_az > math.pi
+    wrap_c = polar.az0 < -math.pi or polar.az0 + polar.span_az > math.pi
+    _neighbour_cells_jit(
+        az, el, np.float32(grid.az0), np.float32(grid.el0), np.float32(1.0 / grid.cell_rad),
+        grid.n_rows, grid.span_in32, grid.row_scale32, grid.row_start, grid.row_cells,
+        np.float32(polar.az0), np.float32(polar.el1), np.float32(1.0 / polar.d_az),
+        np.float32(1.0 / polar.d_el), polar.n_az, polar.n_el, wrap_f, wrap_c,
+        np.float32(margin), alt, alt_coarse,
+    )  # fmt: skip
+    return alt, alt_coarse
+
+
 @numba.njit(cache=True, nogil=True)
 def _bearing_cells_jit(az, el, f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_scale, f_off,
                        c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f, wrap_c,
-                       cells, coarse):  # pragma: no cover  # fmt: skip
+                       of_cell, cells, coarse):  # pragma: no cover  # fmt: skip
     two_pi = np.float32(2 * np.pi)
     for i in range(az.shape[0]):
         a = az[i]
@@ -92,7 +172,11 @@ def _bearing_cells_jit(az, el, f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_sc
         rf = (e - f_el0) * f_inv_cell
         if rf >= 0 and rf < f_rows and d >= 0 and d < f_span_in:
             r = np.int64(rf)
-            cells[i] = f_off[r] + np.int64(d * f_scale[r])
+            col = np.int64(d * f_scale[r])
+            cells[i] = f_off[r] + col
+            if of_cell:  # the coarse cell of the fine cell's centre
+                e = f_el0 + (np.float32(r) + np.float32(0.5)) / f_inv_cell
+                a = f_az0 + (np.float32(col) + np.float32(0.5)) / f_scale[r]
         else:
             cells[i] = -1
         dc = a - c_az0
@@ -107,10 +191,12 @@ def _bearing_cells_jit(az, el, f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_sc
 
 
 def bearing_cells(
-    grid: SphereGrid, polar: PolarGrid, az: np.ndarray, el: np.ndarray
+    grid: SphereGrid, polar: PolarGrid, az: np.ndarray, el: np.ndarray, of_cell: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fine (:class:`SphereGrid`) and coarse (:class:`PolarGrid`) cell of every bearing in
-    one compiled pass; equal to ``grid.index(az, el), polar.index(az, el)`` (tested)."""
+    one compiled pass; equal to ``grid.index(az, el), polar.index(az, el)`` (tested). With
+    ``of_cell``, the coarse cell is that of the fine cell's centre, so that every event of
+    a fine cell has the same coarse cell (bearings outside the fine grid keep their own)."""
     az = np.ascontiguousarray(az, np.float32)
     el = np.ascontiguousarray(el, np.float32)
     cells = np.empty(az.size, np.int64)
@@ -121,7 +207,8 @@ def bearing_cells(
         az, el, np.float32(grid.az0), np.float32(grid.el0), np.float32(1.0 / grid.cell_rad),
         grid.n_rows, grid.span_in32, grid.row_scale32, grid.row_start,
         np.float32(polar.az0), np.float32(polar.el1), np.float32(1.0 / polar.d_az),
-        np.float32(1.0 / polar.d_el), polar.n_az, polar.n_el, wrap_f, wrap_c, cells, coarse,
+        np.float32(1.0 / polar.d_el), polar.n_az, polar.n_el, wrap_f, wrap_c, bool(of_cell),
+        cells, coarse,
     )  # fmt: skip
     return cells, coarse
 
@@ -296,3 +383,246 @@ def absorb_events(state, count, cells, bounds, protect, hot, b_first, b_last, ga
     """Compiled :func:`absorb_events_numpy` (one pass, no masks)."""
     _absorb_jit(state, count, cells, bounds.astype(np.int64), protect, hot, int(b_first),
                 int(b_last), np.float32(gain))  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- ring "observed"
+# The ring of a cell's fired bits advances with its coarse cell's *observations* instead of
+# time: slot s of a cell is the s-th bin in which its coarse cell was in view while the
+# camera moved (``n_moving``), and a second ring does the same for still bins
+# (``n_still``). The packed layout is the time ring's, with the slot in place of the bin.
+
+
+def _ring_share(state, slot_now, n_bins):
+    """(fired count in the newest ``n_bins`` slots up to ``slot_now``, observed slots)."""
+    last, bits = unpack_state(state)
+    lag = slot_now - last
+    fired = aligned_bits(bits, lag) & np.uint32((1 << n_bins) - 1)
+    return np.where(lag >= 0, np.bitwise_count(fired), 0), np.minimum(slot_now, n_bins)
+
+
+def ring_ratio(state: np.ndarray, slot_now: np.ndarray, n_bins: int) -> np.ndarray:
+    """Persistence (n,) float32 of packed observed rings: fired / observed slots among the
+    newest ``n_bins`` up to ``slot_now`` (0 where nothing was observed)."""
+    fired, n_obs = _ring_share(state, slot_now, n_bins)
+    return (fired / np.maximum(n_obs, 1)).astype(np.float32)
+
+
+def _observed_evidence_numpy(cells, coarse, state, still, n_moving, n_still, n_bins, min_obs,
+                             still_thr):  # fmt: skip
+    """(p, known, source) of valid cells: the ratio over the newest observed moving slots,
+    whether it is trusted, and whether the cell fires in ``still_thr`` of its still slots."""
+    valid = (cells >= 0) & (coarse >= 0)
+    c = np.where(valid, cells, 0)
+    q = np.where(valid, coarse, 0)
+    n_f, n_obs = _ring_share(state[c], n_moving[q], n_bins)
+    s_f, s_obs = _ring_share(still[c], n_still[q], n_bins)
+    p = np.where(valid, n_f.astype(np.float32) / np.maximum(n_obs, 1), np.float32(0))
+    known = (n_obs >= min_obs) & valid
+    source = valid & (s_obs >= min_obs) & (s_f.astype(np.float32) >= np.float32(still_thr) * s_obs)
+    return p.astype(np.float32), known, source
+
+
+def explain_observed_numpy(
+    cells, coarse, alt, alt_coarse, bounds, state, still, n_moving, n_still, protect,
+    moving_bins, hot, b_first, n_bins, thr, min_obs, still_thr,
+):  # fmt: skip
+    """Reference of the explanation on the observed rings: like
+    :func:`explain_events_numpy`, with the ratio over the cell's newest ``n_bins`` observed
+    moving bins (or its neighbour's across a near edge, :func:`neighbour_cells`, when that
+    is trusted and higher), and no event explained where the cell or that neighbour fires in
+    ``still_thr`` of its newest still bins (a source of its own: it fires while the camera
+    does not move).
+
+    Args:
+        alt, alt_coarse: (n,) the neighbour cell and its coarse cell (-1: none).
+        state, still: (cells,) packed moving / still rings; n_moving, n_still: (coarse,)
+            int64 observed-bin counts before this window; the rest as
+            :func:`explain_events_numpy`.
+    """
+    n = cells.size
+    ev_bin = np.repeat(np.arange(b_first, b_first + bounds.size - 1), np.diff(bounds))
+    args = (state, still, n_moving, n_still, n_bins, min_obs, still_thr)
+    p, known, source = _observed_evidence_numpy(cells, coarse, *args)
+    p2, known2, source2 = _observed_evidence_numpy(alt, alt_coarse, *args)
+    own = (cells >= 0) & (coarse >= 0)  # the neighbour counts only beside a valid cell
+    known2, source2 = known2 & own, source2 & own
+    use2 = known2 & (p2 > np.where(known, p, np.float32(-1)))
+    p, known, source = np.where(use2, p2, p), known | known2, source | source2
+    protected = protect[np.where(cells >= 0, cells, 0)].astype(np.int64) - OFFSET >= ev_bin
+    moving = moving_bins[ev_bin - b_first] if n else np.zeros(0, bool)
+    explained = known & (p >= thr) & moving & ~protected & ~hot & ~source
+    return p, known, explained
+
+
+@numba.njit(cache=True, inline="always")
+def _ring_count(s, slot_now, n_bins):  # pragma: no cover
+    """Fired slots among the newest ``n_bins`` up to ``slot_now`` of a packed ring."""
+    last = np.int64(s >> np.uint64(32)) - OFFSET
+    lag = slot_now - last
+    if lag >= n_bins or lag < 0:
+        return 0
+    x = ((s & np.uint64(0xFFFFFFFF)) << np.uint64(lag)) & np.uint64((1 << n_bins) - 1)
+    k = 0
+    while x:
+        x &= x - np.uint64(1)
+        k += 1
+    return k
+
+
+@numba.njit(cache=True, inline="always")
+def _is_source(still, c, slots, n_bins, min_obs, still_thr):  # pragma: no cover
+    s_obs = min(slots, n_bins)
+    return s_obs >= min_obs and np.float32(_ring_count(still[c], slots, n_bins)) >= (
+        still_thr * s_obs
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _explain_observed_jit(cells, coarse, alt, alt_coarse, bounds, state, still, n_moving,
+                          n_still, protect, moving_bins, hot, b_first, n_bins, thr, min_obs,
+                          still_thr, p, known, explained):  # pragma: no cover  # fmt: skip
+    for k in range(bounds.shape[0] - 1):
+        b = b_first + k
+        mov = moving_bins[k]
+        for i in range(bounds[k], bounds[k + 1]):
+            c = cells[i]
+            q = coarse[i]
+            p[i] = 0.0
+            known[i] = False
+            explained[i] = False
+            if c < 0 or q < 0:
+                continue
+            n_obs = min(n_moving[q], n_bins)
+            pi = np.float32(_ring_count(state[c], n_moving[q], n_bins)) / np.float32(max(n_obs, 1))
+            kn = n_obs >= min_obs
+            c2 = alt[i]
+            q2 = alt_coarse[i]
+            if c2 >= 0 and q2 >= 0:
+                n2 = min(n_moving[q2], n_bins)
+                p2 = np.float32(_ring_count(state[c2], n_moving[q2], n_bins)) / np.float32(
+                    max(n2, 1)
+                )
+                if n2 >= min_obs and (not kn or p2 > pi):
+                    pi = p2
+                kn = kn or n2 >= min_obs
+            p[i] = pi
+            known[i] = kn
+            if not (kn and pi >= thr and mov and not hot[i]):
+                continue
+            if np.int64(protect[c]) - OFFSET >= b:
+                continue
+            if _is_source(still, c, n_still[q], n_bins, min_obs, still_thr):
+                continue
+            if c2 >= 0 and q2 >= 0 and _is_source(still, c2, n_still[q2], n_bins, min_obs,
+                                                  still_thr):  # fmt: skip
+                continue
+            explained[i] = True
+
+
+def explain_observed(
+    cells, coarse, alt, alt_coarse, bounds, state, still, n_moving, n_still, protect,
+    moving_bins, hot, b_first, n_bins, thr, min_obs, still_thr,
+):  # fmt: skip
+    """Compiled :func:`explain_observed_numpy` (one pass over the events)."""
+    n = cells.size
+    p = np.empty(n, np.float32)
+    known = np.empty(n, np.bool_)
+    explained = np.empty(n, np.bool_)
+    _explain_observed_jit(cells, coarse, alt, alt_coarse, bounds.astype(np.int64), state,
+                          still, n_moving, n_still, protect, moving_bins, hot, int(b_first),
+                          int(n_bins), np.float32(thr), int(min_obs), np.float32(still_thr),
+                          p, known, explained)  # fmt: skip
+    return p, known, explained
+
+
+def window_slots(n_seen: np.ndarray, win_bits: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Slot of bin ``k`` of a booked chunk: the count of observed bins up to and including
+    it (``n_seen`` after the chunk, minus those of the chunk's later bins in ``win_bits``)."""
+    later = np.right_shift(win_bits, (np.asarray(k, np.uint64) + np.uint64(1)))
+    later[np.asarray(k) >= 63] = 0
+    return n_seen - np.bitwise_count(later).astype(np.int64)
+
+
+def absorb_observed_numpy(state, still, last_bin, count, cells, coarse, bounds, hot, n_moving,
+                          n_still, win_moving, win_still, moving_bins, still_bins, b0,
+                          gain):  # fmt: skip
+    """Reference: write a booked chunk's events (in the field, not hot; protected or not:
+    protection gates the explanation only) into the moving ring of their cell in moving
+    bins and into its still ring in still bins, set the cell's newest fired bin, and add
+    ``gain`` to its count.
+
+    Args:
+        last_bin: (cells,) int32 newest fired bin minus NEVER (0 = never).
+        coarse: (n,) coarse cell of each event's fine cell; bounds: (nb + 1,) bins
+            ``b0 ..`` of the chunk (nb <= 63); win_moving, win_still: (coarse,) uint64 bit
+            k = observed in the chunk's bin k; moving_bins, still_bins: (nb,) bool.
+    """
+    ev_k = np.repeat(np.arange(bounds.size - 1), np.diff(bounds))
+    ok = (cells >= 0) & (coarse >= 0) & ~hot
+    for ring, n_seen, win, sel in (
+        (state, n_moving, win_moving, moving_bins),
+        (still, n_still, win_still, still_bins),
+    ):
+        m = ok & sel[ev_k]
+        c, q, k = cells[m], coarse[m], ev_k[m]
+        slots = window_slots(n_seen[q], win[q], k)
+        for cc, s in zip(c, slots, strict=True):  # in time order: slots never decrease per cell
+            last, bits = unpack_state(ring[cc : cc + 1])
+            bits = aligned_bits(bits, s - last) | np.uint32(1)
+            ring[cc] = pack_state(np.full(1, s), bits)[0]
+    last_bin[cells[ok]] = (b0 + ev_k[ok] - NEVER).astype(np.int32)
+    np.add.at(count, cells[ok], np.float32(gain))
+
+
+@numba.njit(cache=True, inline="always")
+def _ring_write(ring, c, s):  # pragma: no cover
+    hi = np.uint64(s + OFFSET)
+    old = ring[c]
+    lag = hi - min(old >> np.uint64(32), hi)
+    f = old & np.uint64(0xFFFFFFFF)
+    if lag > np.uint64(31):
+        f = np.uint64(0)
+    elif lag > np.uint64(0):
+        f = (f << lag) & np.uint64(0xFFFFFFFF)
+    ring[c] = (hi << np.uint64(32)) | f | np.uint64(1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _absorb_observed_jit(state, still, last_bin, count, cells, coarse, bounds, hot, n_moving,
+                         n_still, win_moving, win_still, moving_bins, still_bins, b0,
+                         gain):  # pragma: no cover  # fmt: skip
+    for k in range(bounds.shape[0] - 1):
+        mov = moving_bins[k]
+        sti = still_bins[k]
+        lb = np.int32(b0 + k - NEVER)
+        for i in range(bounds[k], bounds[k + 1]):
+            c = cells[i]
+            q = coarse[i]
+            if c < 0 or q < 0 or hot[i]:
+                continue
+            count[c] += gain
+            last_bin[c] = lb
+            if mov:
+                later = win_moving[q] >> np.uint64(k + 1) if k < 63 else np.uint64(0)
+                n = 0
+                while later:
+                    later &= later - np.uint64(1)
+                    n += 1
+                _ring_write(state, c, n_moving[q] - n)
+            elif sti:
+                later = win_still[q] >> np.uint64(k + 1) if k < 63 else np.uint64(0)
+                n = 0
+                while later:
+                    later &= later - np.uint64(1)
+                    n += 1
+                _ring_write(still, c, n_still[q] - n)
+
+
+def absorb_observed(state, still, last_bin, count, cells, coarse, bounds, hot, n_moving,
+                    n_still, win_moving, win_still, moving_bins, still_bins, b0,
+                    gain):  # fmt: skip
+    """Compiled :func:`absorb_observed_numpy` (one pass)."""
+    _absorb_observed_jit(state, still, last_bin, count, cells, coarse,
+                         bounds.astype(np.int64), hot, n_moving, n_still, win_moving,
+                         win_still, moving_bins, still_bins, int(b0),
+                         np.float32(gain))  # fmt: skip

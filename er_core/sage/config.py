@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 from er_core.config import Defaults, load_section
 
@@ -39,10 +40,17 @@ class PersistenceConfig(Defaults):
     DEFAULTS = ("er_core", "configs/pipeline/default.yaml", "sage.persistence")
 
     bin_us: int  # short time bin [us]
-    n_bins: int  # bins in the recent scan window (<= 32): 320 ms by default
+    # what the ring of a cell's fired bits advances with: "observed" = the bins in which
+    # its coarse cell was in view while the camera moved (or was still); "time" = every bin
+    # (the env v0 ids)
+    ring: Literal["observed", "time"]
+    n_bins: int  # bins in a cell's ring (<= 32): observed bins, or 320 ms of time
     background_ratio: float  # persistence at or above which a swept cell is background
     min_observed_bins: int  # observed-while-moving bins before a cell's ratio is trusted
     moving_rate_deg_s: float  # camera rate above which static edges emit events [deg/s]
+    still_rate_deg_s: float  # ring "observed": camera rate below which a bin is still [deg/s]
+    still_ratio: float  # ring "observed": a cell firing in this share of its still bins is
+    # a source of its own (never background)
     count_tau_s: float  # decay time of the per-cell event count [s]
     readout_tau_s: float  # decay time of the polar readout's event channels [s]
 
@@ -51,6 +59,11 @@ class PersistenceConfig(Defaults):
             raise ValueError(f"n_bins={self.n_bins} must be in [1, 32]")
         if self.bin_us <= 0:
             raise ValueError(f"bin_us={self.bin_us} must be > 0")
+        if not 0 <= self.still_rate_deg_s <= self.moving_rate_deg_s:
+            raise ValueError(
+                f"still_rate_deg_s={self.still_rate_deg_s} must be in [0, moving_rate_deg_s="
+                f"{self.moving_rate_deg_s}]"
+            )
 
 
 @dataclass(frozen=True)

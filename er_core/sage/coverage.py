@@ -49,6 +49,13 @@ class Coverage:
         self.observed = np.zeros(self.grid.size, np.uint64)
         self.last_observed_us = np.full(self.grid.size, np.iinfo(np.int64).min, np.int64)
         self.bin_done: int | None = None  # newest bin whose coverage is booked
+        # (coarse,) bins observed while moving / while still so far (the slots of the memory's
+        # "observed" rings), and bit k = observed in bin k of the last booked chunk
+        self.n_moving = np.zeros(self.grid.size, np.int64)
+        self.n_still = np.zeros(self.grid.size, np.int64)
+        self.win_moving = np.zeros(self.grid.size, np.uint64)
+        self.win_still = np.zeros(self.grid.size, np.uint64)
+        self._win_cells = np.zeros(0, np.int64)
 
     def book(
         self,
@@ -57,11 +64,17 @@ class Coverage:
         b_first: int,
         b_last: int,
         moving_bins: np.ndarray,
+        still_bins: np.ndarray | None = None,
     ) -> None:
         """Mark the cells in view during bins ``b_first .. b_last`` (those not booked yet) as
-        observed, and as observed-while-moving in the bins where ``moving_bins`` (nb,)."""
+        observed, and as observed-while-moving in the bins where ``moving_bins`` (nb,), or
+        observed-while-still where ``still_bins``; the counts and the chunk bits
+        (:attr:`win_moving`, :attr:`win_still`, bit ``b - b_first``) need nb <= 63."""
+        self.win_moving[self._win_cells] = 0
+        self.win_still[self._win_cells] = 0
         start = b_first if self.bin_done is None else max(b_first, self.bin_done + 1)
         if start > b_last:
+            self._win_cells = self._win_cells[:0]
             return
         mids = t_origin_us + self.bin_us * np.arange(start, b_last + 1) + self.bin_us // 2
         mids = np.clip(mids, poses.t0_us, poses.t1_us)
@@ -77,10 +90,17 @@ class Coverage:
                 R_seen = R[i]
                 seen = near[in_view(rays, R[i], self.camera, pad)]
             self.last_observed_us[seen] = int(mids[i])
+            bit = np.uint64(1) << np.uint64(b - b_first) if b - b_first < 64 else np.uint64(0)
             if moving_bins[b - b_first]:
                 last_obs, bits = unpack_state(self.observed[seen])
                 bits = aligned_bits(bits, b - last_obs) | np.uint32(1)
                 self.observed[seen] = pack_state(np.full(1, b), bits)
+                self.n_moving[seen] += 1
+                self.win_moving[seen] |= bit
+            elif still_bins is not None and still_bins[b - b_first]:
+                self.n_still[seen] += 1
+                self.win_still[seen] |= bit
+        self._win_cells = near
         self.bin_done = b_last
 
     def _cells_near(self, R_WC: np.ndarray) -> np.ndarray:

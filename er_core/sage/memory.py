@@ -46,9 +46,13 @@ from er_core.sage.canvas import canvas_cells_projected
 from er_core.sage.cells import (
     NEVER,
     absorb_events,
+    absorb_observed,
     bearing_cells,
     explain_events,
+    explain_observed,
+    neighbour_cells,
     persistence_ratio,
+    ring_ratio,
     unpack_state,
 )
 from er_core.sage.clustering import Scratch
@@ -89,6 +93,8 @@ class Anchored:
     dirs_W: np.ndarray  # (3, n) float32 world directions (not normalised)
     cells: np.ndarray  # (n,) int64 fine cell, -1 outside the field
     coarse: np.ndarray  # (n,) int64 coarse (coverage / readout) cell, -1 outside
+    alt: np.ndarray | None  # ring "observed": (n,) int64 fine cell across a near edge, or -1
+    alt_coarse: np.ndarray | None  # ... and its coarse cell
     az: np.ndarray  # (n,) float32 bearing [rad]
     el: np.ndarray  # (n,) float32
     bounds: np.ndarray  # (nb + 1,) event index bounds of the window's bins
@@ -100,6 +106,7 @@ class Anchored:
     rate: float  # largest bin-averaged angular rate in the window [rad/s]
     sub_us: int
     moving_bins: np.ndarray  # (nb,) bool: the camera turns faster than the moving rate
+    still_bins: np.ndarray  # (nb,) bool: ... slower than the still rate
     shift_rad: float  # largest attitude change from the window's start [rad]
 
 
@@ -166,6 +173,11 @@ class SceneMemory:
         # in which the cell fired (bit k = k bins before the newest), the high 32 bits that
         # newest bin (offset by 2**31).
         self._state = np.zeros(n, np.uint64)  # == pack_state(NEVER, 0): zero pages until touched
+        # ring "observed": the same layout with slots (the coarse cell's observed bins) for
+        # bins; _state holds the moving slots, _still the still ones; _last_bin the newest
+        # bin in which the cell fired, minus NEVER (0 = never)
+        self._still = np.zeros(n, np.uint64)
+        self._last_bin = np.zeros(n, np.int32)
         # (cells,) event count scaled by exp(+t/tau) from _count_ref_us: decay costs nothing
         # per event (a scalar-weight add.at), and reading multiplies by exp(-t/tau).
         self._count = np.zeros(n, np.float32)
@@ -212,10 +224,10 @@ class SceneMemory:
         clock.append(time.perf_counter())
         candidates, in_cand = self._propose(w, poses, prop, p_prior, known)
         clock.append(time.perf_counter())
-        # candidate and protected events stay out of the background
+        # ring "time": candidate and protected events stay out of the background; ring
+        # "observed": they are recorded, and protection gates the explanation only
         self._protect_candidates(w, in_cand)
-        self._update_cells(w.cells, w.bounds, w.b_first, w.b_last, hot)
-        self.coverage.book(poses, self._t_origin_us, w.b_first, w.b_last, w.moving_bins)
+        self._write(w, poses, hot)
         self.readout_sums.add(w.t1_us, w.coarse, explained, in_cand, hot)
         if w.shift_rad >= self.cfg.hot_pixels.min_motion_px * self.camera.ifov_rad:
             self.hot.update(w.pix)
@@ -234,8 +246,7 @@ class SceneMemory:
         """Anchor a window's events and write them all into the memory, proposing nothing
         (e.g. to pre-load the background from a recorded sweep)."""
         w = self.anchor(events, poses, t0_us, t1_us)
-        self._update_cells(w.cells, w.bounds, w.b_first, w.b_last, self.hot.is_hot(w.pix))
-        self.coverage.book(poses, self._t_origin_us, w.b_first, w.b_last, w.moving_bins)
+        self._write(w, poses, self.hot.is_hot(w.pix))
 
     # ----------------------------------------------------------------- stages
     def _window_span(
@@ -278,13 +289,20 @@ class SceneMemory:
         sub_edges, R_sub = poses.sub_window_rotations(t0_us, t1_us, sub_us)
         dirs_W = world_directions(cam, events, sub_edges, R_sub)  # (3, n) float32
         az, el = bearings_of_directions(dirs_W)
-        cells, coarse = bearing_cells(self.grid, self.coarse, az, el)
+        observed = pc.ring == "observed"
+        cells, coarse = bearing_cells(self.grid, self.coarse, az, el, of_cell=observed)
+        alt = alt_coarse = None
+        if observed:  # the anchoring's uncertainty: pixel quantisation + the rotation bound
+            margin = (self.cfg.max_rotation_err_px + 0.5) * cam.ifov_rad / self.grid.cell_rad
+            alt, alt_coarse = neighbour_cells(self.grid, self.coarse, az, el, min(margin, 0.5))
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
         return Anchored(
-            t=t, pix=pix, dirs_W=dirs_W, cells=cells, coarse=coarse, az=az, el=el,
+            t=t, pix=pix, dirs_W=dirs_W, cells=cells, coarse=coarse, alt=alt,
+            alt_coarse=alt_coarse, az=az, el=el,
             bounds=searchsorted_left(t, edges), b_first=b_first, b_last=b_last, t0_us=t0_us,
             t1_us=t1_us, t_ref=t_ref, rate=rate, sub_us=int(sub_us),
-            moving_bins=bin_rate >= math.radians(pc.moving_rate_deg_s), shift_rad=shift,
+            moving_bins=bin_rate >= math.radians(pc.moving_rate_deg_s),
+            still_bins=bin_rate < math.radians(pc.still_rate_deg_s), shift_rad=shift,
         )  # fmt: skip
 
     def _bin_motion(self, poses: PoseTrack, b_first: int, b_last: int) -> tuple[np.ndarray, float]:
@@ -306,9 +324,15 @@ class SceneMemory:
     def _explain(self, w: Anchored, hot: np.ndarray):
         """Prior persistence (n,) float32, its trust (n,) bool, and whether the memory (as of
         the windows before this one) explains each event as background (n,) bool."""
-        pc = self.cfg.persistence
+        pc, cov = self.cfg.persistence, self.coverage
+        if pc.ring == "observed":
+            return explain_observed(
+                w.cells, w.coarse, w.alt, w.alt_coarse, w.bounds, self._state, self._still,
+                cov.n_moving, cov.n_still, self._protect, w.moving_bins, hot, w.b_first, pc.n_bins,
+                pc.background_ratio, pc.min_observed_bins, pc.still_ratio,
+            )  # fmt: skip
         return explain_events(
-            w.cells, w.coarse, w.bounds, self._state, self.coverage.observed, self._protect,
+            w.cells, w.coarse, w.bounds, self._state, cov.observed, self._protect,
             w.moving_bins, hot, w.b_first, pc.n_bins, pc.background_ratio,
             pc.min_observed_bins,
         )  # fmt: skip
@@ -349,25 +373,49 @@ class SceneMemory:
         fresh = cc[self._protect[cc] == 0]
         self._protect[fresh] = w.b_last + hold - NEVER
 
-    def _update_cells(
-        self, cells: np.ndarray, bounds: np.ndarray, b_first: int, b_last: int, hot: np.ndarray
-    ) -> None:
-        """Write the window's events into their cells, except events outside the field, on
-        hot pixels, or in cells protected at the event's bin (before this window or freshly
-        by its candidates). ``cells`` are time-sorted; ``bounds`` (nb + 1,) splits them
-        into the window's bins."""
+    def _write(self, w: Anchored, poses: PoseTrack, hot: np.ndarray) -> None:
+        """The memory write of a window: its coverage and its events (hot-pixel events and
+        events outside the field are never written).
+
+        Ring "time": events in cells protected at the event's bin (before this window or
+        freshly by its candidates) are left out too. Ring "observed": every event goes into
+        its cell's moving or still ring at the slot of its bin, booked chunk by chunk (at
+        most 63 bins each) so that each bin's slot is known."""
+        pc, cov = self.cfg.persistence, self.coverage
+        gain = self._count_gain(w.b_last)
+        if pc.ring == "time":
+            absorb_events(
+                self._state, self._count, w.cells, w.bounds, self._protect, hot, w.b_first,
+                w.b_last, gain,
+            )  # fmt: skip
+            cov.book(poses, self._t_origin_us, w.b_first, w.b_last, w.moving_bins)
+            return
+        for k0 in range(0, w.b_last - w.b_first + 1, 63):
+            k1 = min(k0 + 63, w.b_last - w.b_first + 1)
+            cov.book(
+                poses, self._t_origin_us, w.b_first + k0, w.b_first + k1 - 1,
+                w.moving_bins[k0:k1], w.still_bins[k0:k1],
+            )  # fmt: skip
+            i0, i1 = int(w.bounds[k0]), int(w.bounds[k1])
+            absorb_observed(
+                self._state, self._still, self._last_bin, self._count, w.cells[i0:i1],
+                w.coarse[i0:i1], w.bounds[k0 : k1 + 1] - i0, hot[i0:i1], cov.n_moving,
+                cov.n_still, cov.win_moving, cov.win_still, w.moving_bins[k0:k1],
+                w.still_bins[k0:k1], w.b_first + k0, gain,
+            )  # fmt: skip
+
+    def _count_gain(self, b_last: int) -> float:
+        """The count increment of an event up to bin ``b_last``: counts are stored scaled by
+        exp(+t/tau) from ``_count_ref_us`` (renormalised before float32 overflows)."""
         pc = self.cfg.persistence
         t_last = self._t_origin_us + (b_last + 1) * pc.bin_us
         if self._count_ref_us is None:
             self._count_ref_us = t_last
         gain = (t_last - self._count_ref_us) * 1e-6 / pc.count_tau_s
-        if gain > 40.0:  # renormalise before float32 overflows
+        if gain > 40.0:
             self._count *= np.float32(math.exp(-gain))
             self._count_ref_us, gain = t_last, 0.0
-        absorb_events(
-            self._state, self._count, cells, bounds, self._protect, hot, b_first, b_last,
-            math.exp(gain),
-        )  # fmt: skip
+        return math.exp(gain)
 
     # ----------------------------------------------------------------- feedback and queries
     def protect(self, az_rad: float, el_rad: float, radius_rad: float, until_us: int) -> None:
@@ -410,6 +458,13 @@ class SceneMemory:
         if b_now is None or not ok.any():
             return np.where(ok, 0.0, np.nan).astype(np.float32)
         pc = self.cfg.persistence
+        if pc.ring == "observed":
+            _, coarse = bearing_cells(self.grid, self.coarse, az, el, of_cell=True)
+            ok &= coarse >= 0
+            out[ok] = ring_ratio(
+                self._state[cells[ok]], self.coverage.n_moving[coarse[ok]], pc.n_bins
+            )
+            return out
         p, _ = persistence_ratio(
             self._state, self.coverage.observed, cells[ok], coarse[ok], b_now, pc.n_bins,
             pc.min_observed_bins,
@@ -429,7 +484,10 @@ class SceneMemory:
     def last_seen_us_at(self, az_rad, el_rad) -> np.ndarray:
         """Time [us] of the newest bin in which the cells fired (int64; -1 if never)."""
         cells = self.grid.index(np.atleast_1d(az_rad), np.atleast_1d(el_rad))
-        lb, _ = unpack_state(self._state[np.maximum(cells, 0)])
+        if self.cfg.persistence.ring == "observed":
+            lb = self._last_bin[np.maximum(cells, 0)].astype(np.int64) + NEVER
+        else:
+            lb, _ = unpack_state(self._state[np.maximum(cells, 0)])
         origin = self._t_origin_us or 0
         t = origin + lb * self.cfg.persistence.bin_us
         return np.where((cells >= 0) & (lb > NEVER), t, -1)

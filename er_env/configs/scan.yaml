@@ -43,6 +43,9 @@ detector:
     pipeline.threshold: 1.2
     # v0's operating point was measured on per-window confidences (no evidence pooling)
     pipeline.integration.windows: 1
+    # v0's memory: the ring of fired bits advances per time bin (the detector's default
+    # now advances it per observed bin, which absorbs compact static clutter)
+    sage.persistence.ring: time
 
 action:
   type: discrete_grid          # discrete_grid | continuous | sector

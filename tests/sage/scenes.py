@@ -30,6 +30,8 @@ class Scene:
     target_bearing: Callable  # t_us -> (az_rad, el_rad)
     hot_xy: np.ndarray  # (h, 2) hot pixel coordinates
     duration_us: int
+    point_az_rad: np.ndarray | None = None  # (m,) compact static features
+    point_el_rad: np.ndarray | None = None
 
 
 def triangle_yaw(t_s: np.ndarray, amp_rad: float, rate_rad_s: float) -> np.ndarray:
@@ -76,6 +78,10 @@ def scan_scene(
     noise_hz_px: float = 0.2,
     hot_pixels: int = 0,
     hot_rate_hz: float = 500.0,
+    n_points: int = 0,
+    point_events_per_px: float = 4.0,
+    point_span_deg: float = 22.0,
+    target_t0_s: float = 0.0,
 ) -> Scene:
     rng = np.random.default_rng(seed)
     cam = CameraModel.default()
@@ -101,6 +107,16 @@ def scan_scene(
         el = rng.uniform(edge_el[k, 0], edge_el[k, 1], t.size)
         packets.append((t, az, el))
 
+    # compact static features (distant lights, pole and tree tops): a pixel wide, firing
+    # only while the camera turns, ``point_events_per_px`` per pixel of image motion
+    point_az = rng.uniform(-math.radians(point_span_deg), math.radians(point_span_deg), n_points)
+    point_el = rng.uniform(math.radians(-1.5), math.radians(5.0), n_points)
+    for k in range(n_points):
+        t = _moving_times(rng, per_rad * point_events_per_px * rng.uniform(0.5, 1.5), rate_fn,
+                          dur_us)  # fmt: skip
+        packets.append((t, point_az[k] + rng.normal(0, 0.3 * cam.ifov_rad, t.size),
+                        point_el[k] + rng.normal(0, 0.3 * cam.ifov_rad, t.size)))  # fmt: skip
+
     v_az = math.radians(target_rate_deg_s)
 
     def target_bearing(t_us):
@@ -121,6 +137,7 @@ def scan_scene(
         t_flick = np.repeat(pulses, per_pulse) + rng.normal(0, 0.04 * period_us, per_pulse.sum())
         t_flick = np.clip(np.round(t_flick), 0, dur_us - 1).astype(np.int64)
     t = np.concatenate([t_sweep, t_flick])
+    t = t[t >= int(target_t0_s * 1e6)]  # the target appears at target_t0_s
     r = target_radius_px * cam.ifov_rad
     rho = r * np.sqrt(rng.uniform(0, 1, t.size))
     phi = rng.uniform(0, 2 * math.pi, t.size)
@@ -152,7 +169,8 @@ def scan_scene(
     ev = np.empty(t.size, EVENTS_DTYPE)
     ev["t"], ev["x"], ev["y"] = t[order], x[order], y[order]
     ev["p"] = rng.integers(0, 2, t.size)
-    return Scene(cam, ev, poses, edge_az, edge_el, target_bearing, hot_xy, dur_us)
+    return Scene(cam, ev, poses, edge_az, edge_el, target_bearing, hot_xy, dur_us, point_az,
+                 point_el)  # fmt: skip
 
 
 def sweep_scene(
@@ -161,3 +179,43 @@ def sweep_scene(
     """A back-and-forth sweep at ``rate_deg_s`` over +-``amp_deg``."""
     amp, rate = math.radians(amp_deg), math.radians(rate_deg_s)
     return scan_scene(lambda t: triangle_yaw(t, amp, rate), duration_s, seed, **kw)
+
+
+def step_raster_yaw(amp_deg: float, step_deg: float, rate_deg_s: float, dwell_s: float):
+    """Short sweeps between long dwells: from -amp to +amp and back in steps of ``step_deg``
+    at ``rate_deg_s``, dwelling ``dwell_s`` at each stop (starting with a dwell at -amp)."""
+    n = round(2 * amp_deg / step_deg)
+    stops = np.radians(-amp_deg + step_deg * np.arange(n + 1))
+    stops = np.concatenate([stops, stops[-2:0:-1]])  # there and back, periodic
+    move_s = math.radians(step_deg) / math.radians(rate_deg_s)
+    leg = dwell_s + move_s
+
+    def yaw(t_s):
+        t_s = np.asarray(t_s, np.float64)
+        k = np.floor(t_s / leg).astype(np.int64)
+        frac = np.clip((t_s - k * leg - dwell_s) / move_s, 0.0, 1.0)
+        a, b = stops[k % stops.size], stops[(k + 1) % stops.size]
+        return a + (b - a) * frac
+
+    return yaw
+
+
+def random_slew_yaw(amp_deg: float, rate_deg_s: float, dwell_s: tuple[float, float], seed: int):
+    """Random slews at ``rate_deg_s`` to uniform stops in +-amp, with random dwells."""
+    rng = np.random.default_rng(seed)
+    stops = np.radians(rng.uniform(-amp_deg, amp_deg, 400))
+    dwells = rng.uniform(*dwell_s, 400)
+    rate = math.radians(rate_deg_s)
+    t_starts = [0.0]
+    for i in range(1, stops.size):
+        t_starts.append(t_starts[-1] + dwells[i - 1] + abs(stops[i] - stops[i - 1]) / rate)
+    t_starts = np.array(t_starts)  # when the camera leaves stop i-1 ... arrives at stop i
+
+    def yaw(t_s):
+        t_s = np.asarray(t_s, np.float64)
+        i = np.clip(np.searchsorted(t_starts, t_s, side="right") - 1, 0, stops.size - 2)
+        move_t = t_s - t_starts[i] - dwells[i]
+        d = stops[i + 1] - stops[i]
+        return stops[i] + np.sign(d) * np.clip(move_t * rate, 0.0, np.abs(d))
+
+    return yaw

@@ -9,7 +9,7 @@ from er_core.events import make_events
 from er_core.pose import PoseTrack
 from er_core.sage import SageConfig, SceneMemory
 from er_core.sage.anchoring import world_directions, world_directions_numpy
-from er_core.sage.cells import OFFSET
+from er_core.sage.cells import NEVER, OFFSET
 from er_core.sage.config import HotPixelConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
 from er_core.sage.hotpixels import HotPixelMap
@@ -343,3 +343,114 @@ def test_coverage_in_view_reaches_half_a_cell_past_the_image():
     R = PoseTrack.from_gimbal([0, 1], [0.4, 0.4], [0.1, 0.1]).at([0])[0]
     rays_W = rays @ R.T
     assert in_view(rays_W, R, cam, pad).tolist() == [True, True, False, True, False, False]
+
+
+def _random_observed_rings(rng, n_cells, n_coarse):
+    """Packed observed rings (newest slots 30-39) and coarse slot counts (40-59)."""
+
+    def ring(n):
+        s = (np.uint64(OFFSET) + rng.integers(30, 40, n).astype(np.uint64)) << np.uint64(32)
+        s |= rng.integers(0, 2**32, n).astype(np.uint64)
+        s[: n // 8] = 0  # never fired
+        return s
+
+    return (
+        ring(n_cells),
+        ring(n_cells),
+        rng.integers(40, 60, n_coarse),
+        rng.integers(0, 60, n_coarse),
+    )
+
+
+def test_compiled_observed_explain_and_absorb_equal_numpy_references():
+    from er_core.sage.cells import (
+        absorb_observed,
+        absorb_observed_numpy,
+        explain_observed,
+        explain_observed_numpy,
+    )
+
+    rng = np.random.default_rng(11)
+    n_cells, n_coarse, n, b_first, nb = 4000, 300, 6000, 50, 10
+    state, still, n_moving, n_still = _random_observed_rings(rng, n_cells, n_coarse)
+    protect = np.where(rng.random(n_cells) < 0.1, OFFSET + rng.integers(45, 60, n_cells), 0)
+    protect = protect.astype(np.int32)
+    cells = rng.integers(-50, n_cells, n)
+    coarse = np.where(cells >= 0, rng.integers(-5, n_coarse, n), -1)
+    alt = np.where(rng.random(n) < 0.5, rng.integers(-5, n_cells, n), -1)
+    alt_coarse = np.where(alt >= 0, rng.integers(-5, n_coarse, n), -1)
+    bounds = np.concatenate([[0], np.sort(rng.integers(0, n, nb - 1)), [n]])
+    moving = rng.random(nb) < 0.6
+    still_bins = ~moving & (rng.random(nb) < 0.7)
+    hot = rng.random(n) < 0.05
+    args = (cells, coarse, alt, alt_coarse, bounds, state, still, n_moving, n_still, protect,
+            moving, hot, b_first, 32, 0.5, 3, 0.25)  # fmt: skip
+    got, want = explain_observed(*args), explain_observed_numpy(*args)
+    for a, b in zip(got, want, strict=True):
+        assert np.array_equal(a, b)
+    assert got[2].any() and not got[2].all()
+    # absorb: a booked chunk (bit k of win_* = the coarse cell observed in bin k)
+    win_moving = rng.integers(0, 2**nb, n_coarse).astype(np.uint64)
+    win_still = rng.integers(0, 2**nb, n_coarse).astype(np.uint64)
+    out = []
+    for fn in (absorb_observed, absorb_observed_numpy):
+        s1, s2, lb = state.copy(), still.copy(), np.zeros(n_cells, np.int32)
+        cnt = np.zeros(n_cells, np.float32)
+        fn(s1, s2, lb, cnt, cells, coarse, bounds, hot, n_moving, n_still, win_moving, win_still,
+           moving, still_bins, b_first, 2.0)  # fmt: skip
+        out.append((s1, s2, lb, cnt))
+    for a, b in zip(*out, strict=True):
+        assert np.array_equal(a, b)
+    assert not np.array_equal(out[0][0], state) and not np.array_equal(out[0][1], still)
+
+
+def test_observed_slots_count_the_coarse_cells_observed_bins():
+    """Closed form: a cell firing in bins 0 and 2 of a chunk in which its coarse cell was
+    observed in bins 0, 2 and 3 (4 observed bins before) sits at slots 5 and 6, newest 6."""
+    from er_core.sage.cells import absorb_observed, ring_ratio, unpack_state
+
+    state, still = np.zeros(1, np.uint64), np.zeros(1, np.uint64)
+    lb, cnt = np.zeros(1, np.int32), np.zeros(1, np.float32)
+    n_moving = np.array([4 + 3])  # after booking the chunk
+    win = np.array([0b1101], np.uint64)
+    cells, coarse = np.array([0, 0]), np.array([0, 0])
+    bounds = np.array([0, 1, 1, 2, 2])  # one event in bin 0, one in bin 2
+    moving = np.ones(4, bool)
+    absorb_observed(state, still, lb, cnt, cells, coarse, bounds, np.zeros(2, bool), n_moving,
+                    np.zeros(1, np.int64), win, np.zeros(1, np.uint64), moving, ~moving, 100,
+                    1.0)  # fmt: skip
+    last, bits = unpack_state(state)
+    assert last[0] == 6 and bits[0] == 0b11  # slots 6 and 5
+    assert ring_ratio(state, n_moving, 32)[0] == pytest.approx(2 / 7)
+    assert lb[0] + NEVER == 102 and cnt[0] == 2.0
+
+
+def test_neighbour_cells_are_across_the_nearer_edge_within_the_margin():
+    from er_core.sage.cells import bearing_cells, neighbour_cells
+
+    g = SphereGrid((-math.pi, math.pi), (math.radians(-10), math.radians(30)), math.radians(0.03))
+    p = PolarGrid((-math.pi, math.pi), (math.radians(-10), math.radians(30)), math.radians(1.0))
+    rng = np.random.default_rng(3)
+    az = rng.uniform(-math.pi, math.pi, 20000).astype(np.float32)
+    el = rng.uniform(math.radians(-9.9), math.radians(29.9), 20000).astype(np.float32)
+    alt, alt_coarse = neighbour_cells(g, p, az, el, 0.3)
+    own = g.index(az, el)
+    # distance to the nearer row / column edge, in cells
+    rf = (el - np.float32(g.el0)) / np.float32(g.cell_rad)
+    row = rf.astype(np.int64)
+    cf = ((az - np.float32(g.az0)) * g.row_scale32[row]).astype(np.float64)
+    fr, fc = rf - row, cf - np.floor(cf)
+    d_row, d_col = np.minimum(fr, 1 - fr), np.minimum(fc, 1 - fc)
+    near = np.minimum(d_row, d_col) < 0.3
+    assert np.array_equal(alt >= 0, near)
+    # alt is the cell a bearing just across that edge falls in
+    eps = 0.05  # of a cell: well past float32 rounding, far from the other edge
+    by_row = near & (d_row <= d_col)
+    el2 = el + np.where(fr < 0.5, -(fr + eps), 1 - fr + eps) * g.cell_rad
+    az2 = az + np.where(fc < 0.5, -(fc + eps), 1 - fc + eps) / g.row_scale32[row]
+    want = np.where(by_row, g.index(az, el2), g.index(az2, el))
+    assert np.array_equal(alt[near], want[near])
+    assert np.all(alt[near] != own[near])
+    # ... and its coarse cell is the one the cell's own events are booked in
+    c_az, c_el = g.center(alt[near])
+    assert np.array_equal(alt_coarse[near], bearing_cells(g, p, c_az, c_el, of_cell=True)[1])

@@ -34,10 +34,13 @@ sage:
     coarse_deg: 0.25            # coverage / polar readout cell [deg]
   persistence:
     bin_us: 10000               # short time bin [us]
-    n_bins: 32                  # bins in the recent scan window (<= 32) [bins]
+    ring: observed              # a cell's ring advances per observed bin | per time bin (time: env v0)
+    n_bins: 32                  # bins in a cell's ring (<= 32) [bins]
     background_ratio: 0.5       # persistence ratio at which a swept cell is background [0..1]
     min_observed_bins: 3        # observed-while-moving bins before the ratio is trusted [bins]
     moving_rate_deg_s: 1.0      # camera rate above which static edges fire [deg/s]
+    still_rate_deg_s: 0.25      # camera rate below which a bin is still (ring: observed) [deg/s]
+    still_ratio: 0.25           # firing in this share of still bins: a source, never background [0..1]
     count_tau_s: 5.0            # decay of the per-cell event count [s]
     readout_tau_s: 1.0          # decay of the polar readout's event channels [s]
   proposal:
