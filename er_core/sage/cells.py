@@ -549,7 +549,10 @@ def absorb_observed_numpy(state, still, last_bin, count, cells, coarse, bounds, 
     """Reference: write a booked chunk's events (in the field, not hot; protected or not:
     protection gates the explanation only) into the moving ring of their cell in moving
     bins and into its still ring in still bins, set the cell's newest fired bin, and add
-    ``gain`` to its count.
+    ``gain`` to its count. A still bin counts as fired from a cell's second event in it: a
+    lone event is background activity or an unlearnt hot pixel's spike (a 100 Hz hot
+    pixel fires once per 10 ms bin), while a source that fires while the camera is still
+    (propellers) puts several events into its cells per bin.
 
     Args:
         last_bin: (cells,) int32 newest fired bin minus NEVER (0 = never).
@@ -559,11 +562,17 @@ def absorb_observed_numpy(state, still, last_bin, count, cells, coarse, bounds, 
     """
     ev_k = np.repeat(np.arange(bounds.size - 1), np.diff(bounds))
     ok = (cells >= 0) & (coarse >= 0) & ~hot
+    again = np.zeros(cells.size, bool)  # the cell already fired in this bin
+    seen = last_bin.copy()
+    for i in np.flatnonzero(ok):
+        b = np.int32(b0 + ev_k[i] - NEVER)
+        again[i] = seen[cells[i]] == b
+        seen[cells[i]] = b
     for ring, n_seen, win, sel in (
-        (state, n_moving, win_moving, moving_bins),
-        (still, n_still, win_still, still_bins),
+        (state, n_moving, win_moving, moving_bins[ev_k]),
+        (still, n_still, win_still, still_bins[ev_k] & again),
     ):
-        m = ok & sel[ev_k]
+        m = ok & sel
         c, q, k = cells[m], coarse[m], ev_k[m]
         slots = window_slots(n_seen[q], win[q], k)
         for cc, s in zip(c, slots, strict=True):  # in time order: slots never decrease per cell
@@ -601,6 +610,7 @@ def _absorb_observed_jit(state, still, last_bin, count, cells, coarse, bounds, h
             if c < 0 or q < 0 or hot[i]:
                 continue
             count[c] += gain
+            again = last_bin[c] == lb
             last_bin[c] = lb
             if mov:
                 later = win_moving[q] >> np.uint64(k + 1) if k < 63 else np.uint64(0)
@@ -609,7 +619,7 @@ def _absorb_observed_jit(state, still, last_bin, count, cells, coarse, bounds, h
                     later &= later - np.uint64(1)
                     n += 1
                 _ring_write(state, c, n_moving[q] - n)
-            elif sti:
+            elif sti and again:
                 later = win_still[q] >> np.uint64(k + 1) if k < 63 else np.uint64(0)
                 n = 0
                 while later:

@@ -49,6 +49,7 @@ class PersistenceConfig(Defaults):
     min_observed_bins: int  # observed-while-moving bins before a cell's ratio is trusted
     moving_rate_deg_s: float  # camera rate above which static edges emit events [deg/s]
     still_rate_deg_s: float  # ring "observed": camera rate below which a bin is still [deg/s]
+    still_settle_us: int  # ... once it has been below that rate this long (settling) [us]
     still_ratio: float  # ring "observed": a cell firing in this share of its still bins is
     # a source of its own (never background)
     count_tau_s: float  # decay time of the per-cell event count [s]

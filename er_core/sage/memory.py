@@ -3,24 +3,48 @@
 Design notes. Under active scanning a static edge fires whenever the camera sweeps across it
 and stays quiet in a dwell, while a drone fires in dwells too (propellers) and is new or
 moving relative to the memory. The memory therefore keeps, per equal-area bearing cell, a
-ring of short time bins in which the cell fired, and compares it with the bins in which the
-cell was *observed while the camera moved* (kept on the coarse coverage grid). The
-**persistence ratio** is ``|fired & observed_moving| / |observed_moving|`` over the recent scan
-window: a swept background bearing scores near 1 on every pass; a bearing a target has left,
-or has never occupied, scores low. An event is *explained* by the memory only when its cell's
+ring of the bins in which the cell fired, and compares it with the bins in which the cell
+was *observed while the camera moved* (kept on the coarse coverage grid). The
+**persistence ratio** is ``|fired & observed_moving| / |observed_moving|`` over the ring: a
+swept background bearing scores near 1 on every pass; a bearing a target has left, or has
+never occupied, scores low. An event is *explained* by the memory only when its cell's
 ratio (from windows before this one) reaches ``background_ratio`` with enough observations,
 the camera is moving at that instant (static structure cannot fire otherwise), and the cell
-is not protected. Consequences:
+is not protected.
+
+What the ring advances with (``persistence.ring``):
+
+* ``observed`` (the default): the cell's ring holds its coarse cell's newest ``n_bins``
+  *observed-while-moving bins*, however long ago, so a bearing that fires on every pass is
+  background after a few passes whatever the scan pattern (continuous sweeps, short sweeps
+  between long dwells, random slews). Every event is written, proposed or not; protection
+  (below) gates only the explanation, so a compact feature (a distant light, a pole top)
+  that is proposed on its first pass has its history when the protection ends. A second
+  ring does the same over the bins observed while the camera is *still* (it has stayed
+  within the cone of ``still_rate_deg_s`` for ``still_settle_us``: a settling gimbal still
+  fires edges): static structure cannot fire then, so a cell that fires (two or more
+  events in a bin: one is background activity or an unlearnt hot pixel's spike) in
+  ``still_ratio`` of those is a source of its own (a hovering drone, a flicker) and is
+  never explained, even while the camera sweeps over it. An anchored bearing is uncertain
+  by about a pixel (pixel quantisation, the fast path's rotation bound), so a point near a
+  cell edge fires either cell from pass to pass; the explanation also reads the cell across
+  the nearer edge within that margin.
+* ``time`` (the env v0 ids): the ring holds the newest ``n_bins`` time bins (320 ms), and
+  the events of proposed or protected cells are not written. With dwells longer than the
+  ring, the previous pass has left it before the next one starts, so compact features are
+  proposed on every pass (issue 19's finding; ``tests/sage/test_sage_compact.py``).
+
+Either way:
 
 * in a dwell nothing is explained, so a hovering drone is proposed (hot pixels are removed by
   the image-plane map instead);
-* the events of proposed candidates are *not* written into the background bits: the cells of
-  a *new* candidate stay protected for ``protect_hold_us``, long enough for the verifier to
-  see several windows. Protection from proposal is granted once per cell; afterwards a
-  bearing that keeps firing whenever the camera sweeps over it (a short post, a tree top)
-  is absorbed like any background. Only the verifier's feedback, :meth:`SceneMemory.protect`
-  (a confirmed track), keeps a persistent bearing such as a drone hovering in the sweep out
-  of the background for longer; a slowly moving target keeps reaching new cells anyway;
+* the cells of a *new* candidate stay protected for ``protect_hold_us``, long enough for the
+  verifier to see several windows. Protection from proposal is granted once per cell;
+  afterwards a bearing that keeps firing whenever the camera sweeps over it is absorbed
+  like any background. Only the verifier's feedback, :meth:`SceneMemory.protect` (a
+  confirmed track), keeps a persistent bearing such as a drone hovering in the sweep out
+  of the background for longer (with the ``observed`` ring, firing while still does too);
+  a slowly moving target keeps reaching new cells anyway;
 * in the very first pass over a region nothing is known yet; extended structure is then
   rejected by the proposal's size gate, and absorbed into the memory for the next window.
 
@@ -188,6 +212,9 @@ class SceneMemory:
         self.coverage.reset()
         self.readout_sums.reset()
         self._t_origin_us: int | None = None
+        # attitudes at the newest bin edges (bin index of each edge), for the still test
+        self._edge_bins = np.zeros(0, np.int64)
+        self._edge_R = np.zeros((0, 3, 3))
         self.hot = HotPixelMap(self.camera.width, self.camera.height, self.cfg.hot_pixels)
         self.stats = WindowStats()
         self.t_us: int | None = None
@@ -281,7 +308,7 @@ class SceneMemory:
         t0_us, t1_us = self._window_span(events, poses, t0_us, t1_us)
         self.t_us = t_ref = (t0_us + t1_us) // 2
         b_first, b_last = int(self._bin(t0_us)), int(self._bin(t1_us - 1))
-        bin_rate, shift = self._bin_motion(poses, b_first, b_last)
+        bin_rate, shift, R_edges = self._bin_motion(poses, b_first, b_last)
         rate = float(bin_rate.max())
         sub_us = sub_window_us(rate, self.cfg.max_rotation_err_px * cam.ifov_rad, t1_us - t0_us)
         t = events["t"]
@@ -302,12 +329,38 @@ class SceneMemory:
             bounds=searchsorted_left(t, edges), b_first=b_first, b_last=b_last, t0_us=t0_us,
             t1_us=t1_us, t_ref=t_ref, rate=rate, sub_us=int(sub_us),
             moving_bins=bin_rate >= math.radians(pc.moving_rate_deg_s),
-            still_bins=bin_rate < math.radians(pc.still_rate_deg_s), shift_rad=shift,
+            still_bins=self._settled_bins(R_edges, b_first) if observed else
+            np.zeros(b_last - b_first + 1, bool), shift_rad=shift,
         )  # fmt: skip
+
+    def _settled_bins(self, R_edges: np.ndarray, b_first: int) -> np.ndarray:
+        """(nb,) bool: bins at whose end the camera has stayed within the cone it sweeps at
+        ``still_rate_deg_s`` in ``still_settle_us`` (edges of earlier windows included).
+
+        A settling gimbal moves the image enough to fire static edges, and the still ring
+        must see only a camera that cannot; over a bin, encoder noise alone reads as ~0.15
+        deg/s, over the settle time it is ten times smaller (the cone test)."""
+        pc = self.cfg.persistence
+        settle = max(1, pc.still_settle_us // pc.bin_us)
+        cone = math.radians(pc.still_rate_deg_s) * settle * pc.bin_us * 1e-6
+        e_bins = np.arange(b_first, b_first + R_edges.shape[0])
+        keep = self._edge_bins < b_first
+        bins = np.concatenate([self._edge_bins[keep], e_bins])
+        R = np.concatenate([self._edge_R[keep], R_edges])
+        out = np.zeros(R_edges.shape[0] - 1, bool)
+        for k in range(out.size):
+            end = bins.size - R_edges.shape[0] + k + 1  # index of bin k's closing edge
+            lo = end - settle
+            if lo < 0 or bins[end] - bins[lo] != settle:
+                continue  # not enough contiguous history
+            tr = np.einsum("ij,nij->n", R[end], R[lo:end])
+            out[k] = np.arccos(np.clip((tr - 1) / 2, -1.0, 1.0)).max() < cone
+        self._edge_bins, self._edge_R = bins[-(settle + 1) :], R[-(settle + 1) :]
+        return out
 
     def _bin_motion(self, poses: PoseTrack, b_first: int, b_last: int) -> tuple[np.ndarray, float]:
         """Per-bin mean angular rate (nb,) [rad/s], from the attitudes at the bins' edges,
-        and the largest attitude change from the first edge [rad].
+        the largest attitude change from the first edge [rad], and those attitudes.
 
         Rates over a whole 10 ms bin, not between consecutive feedback samples: encoder
         noise of a still gimbal divided by a 1 ms sample interval looks like several deg/s
@@ -319,7 +372,7 @@ class SceneMemory:
         tr = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
         rate = np.arccos(tr) / (pc.bin_us * 1e-6)
         tr0 = np.clip((np.einsum("ij,nij->n", R[0], R) - 1) / 2, -1.0, 1.0)
-        return rate, float(np.arccos(tr0).max())
+        return rate, float(np.arccos(tr0).max()), R
 
     def _explain(self, w: Anchored, hot: np.ndarray):
         """Prior persistence (n,) float32, its trust (n,) bool, and whether the memory (as of

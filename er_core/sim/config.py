@@ -113,12 +113,19 @@ class SceneConfig(Defaults):
     cloud_blur_px: float  # soft edge width (sigma) [px]
     cloud_drift_deg_s: float  # drift in azimuth [deg/s]
     sky_gradient_per_deg: float  # sky log-brightness gradient in elevation [1/deg]
+    n_points: int  # compact static features (lights, pole and tree tops, antenna tips) [-]
+    point_size_deg: tuple[float, float]  # their side, uniform [deg]
+    point_contrast: tuple[float, float]  # |log contrast| against the background, uniform
+    point_el_deg: tuple[float, float]  # elevation above the local horizon, uniform [deg]
 
     def __post_init__(self) -> None:
         if not self.field_az_deg[0] < self.field_az_deg[1]:
             raise ValueError(f"field_az_deg={self.field_az_deg} must increase")
-        if min(self.n_buildings, self.n_trees, self.n_masts, self.n_clouds) < 0:
+        counts = (self.n_buildings, self.n_trees, self.n_masts, self.n_clouds, self.n_points)
+        if min(counts) < 0:
             raise ValueError("object counts must be >= 0")
+        if not 0 < self.point_size_deg[0] <= self.point_size_deg[1]:
+            raise ValueError(f"point_size_deg={self.point_size_deg} must be > 0 and increase")
 
 
 @dataclass(frozen=True)
@@ -131,12 +138,15 @@ class ScanConfig(Defaults):
     rate_deg_s: float  # sweep rate [deg/s]
     step_deg: float  # raster step between dwells [deg]
     dwell_ms: float  # raster dwell [ms]
+    slew_rate_deg_s: float  # raster: rate cap of the steps; 0 = the gimbal's own limit [deg/s]
 
     def __post_init__(self) -> None:
         if not self.az_range_deg[0] <= self.az_range_deg[1] or not self.el_deg:
             raise ValueError("az_range_deg must increase and el_deg be non-empty")
         if self.rate_deg_s <= 0 or self.step_deg <= 0 or self.dwell_ms < 0:
             raise ValueError("rate_deg_s and step_deg must be > 0, dwell_ms >= 0")
+        if self.slew_rate_deg_s < 0:
+            raise ValueError(f"slew_rate_deg_s={self.slew_rate_deg_s} must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -151,8 +161,11 @@ class TargetConfig:
     rotor_rev_s: float = 0.0  # hover rotor speed; 0 = the model's default [rev/s]
     spin_deg_s: float = 90.0  # yaw rate in the spin state [deg/s]
     contrast: float = -0.5  # body contrast against the sky at 0 m (dark < 0) [-]
+    appear_s: float = 0.0  # absent before this time (takes off, clears cover) [s]
 
     def __post_init__(self) -> None:
+        if self.appear_s < 0:
+            raise ValueError(f"appear_s={self.appear_s} must be >= 0")
         if not 50 <= self.range_m <= 20_000 or self.speed_m_s < 0:
             raise ValueError(f"range_m={self.range_m} must be in [50, 2e4], speed_m_s >= 0")
         if self.rotor_rev_s and not 20 <= self.rotor_rev_s <= 250:

@@ -83,6 +83,7 @@ class WorldObject:
     contrast0: float = -0.5  # at zero range [-]
     image_plane: bool = False
     alive: bool = True
+    appear_us: int = 0  # absent (no events, not on the sensor) before this time [us]
     extra: dict = field(default_factory=dict)
 
     def position_m(self, t_s: np.ndarray) -> np.ndarray:  # (n, 3)
@@ -111,6 +112,7 @@ class Drone(WorldObject):
 
     def __init__(self, cfg: TargetConfig, track_id: int, rng: np.random.Generator) -> None:
         super().__init__(track_id, "drone", cfg.model, cfg.state, cfg.contrast)
+        self.appear_us = round(cfg.appear_s * 1e6)
         self.cfg = cfg
         self.spec = DRONE_MODELS[cfg.model]
         self.rng = rng

@@ -31,7 +31,8 @@ class Sweep:
 
 
 class Raster:
-    """Boustrophedon over the rows ``el_deg``: step ``step_deg``, dwell ``dwell_ms`` each."""
+    """Boustrophedon over the rows ``el_deg``: step ``step_deg`` (at ``slew_rate_deg_s`` if
+    set), dwell ``dwell_ms`` each."""
 
     def __init__(self, cfg: ScanConfig) -> None:
         lo, hi = cfg.az_range_deg
@@ -42,6 +43,7 @@ class Raster:
             row = azs if r % 2 == 0 else azs[::-1]
             self.points += [(a, math.radians(el)) for a in row]
         self.dwell_us = int(cfg.dwell_ms * 1000)
+        self.rate = math.radians(cfg.slew_rate_deg_s) if cfg.slew_rate_deg_s > 0 else None
         self.i = 0
         self.arrived_us: int | None = None
 
@@ -55,7 +57,7 @@ class Raster:
                 self.i = (self.i + 1) % len(self.points)
                 self.arrived_us = None
                 az, el = self.points[self.i]
-        world.command(az, el)
+        world.command(az, el, rate_rad_s=self.rate)
 
 
 class Stare:

@@ -202,6 +202,27 @@ def mast(site: Site, rng: np.random.Generator) -> list[Segments]:
     return [edges, braces]
 
 
+def point_feature(site: Site, rng: np.random.Generator) -> Segments:
+    """One compact static feature (a distant light, a pole or tree top, an antenna tip): a
+    square one or two pixels wide, brighter or darker than its surroundings, at a random
+    height above the local horizon."""
+    cfg, deg = site.cfg, _DEG
+    az0, az1 = np.radians(cfg.field_az_deg)
+    a = rng.uniform(az0, az1)
+    e = float(site.horizon_el(a)) + rng.uniform(*cfg.point_el_deg) * deg
+    h = 0.5 * rng.uniform(*cfg.point_size_deg) * deg
+    dL = rng.uniform(*cfg.point_contrast) * site.contrast_scale
+    ha = h / math.cos(e)
+    pa = np.array([a - ha, a + ha, a + ha, a - ha])  # counter-clockwise in (az, el)
+    pe = np.array([e - h, e - h, e + h, e + h])
+    return _segments(
+        np.stack([pa, np.roll(pa, -1)], 1),
+        np.stack([pe, np.roll(pe, -1)], 1),
+        dL,
+        float(rng.choice([-1.0, 1.0])),  # +1: brighter inside (on the left of a ccw outline)
+    )
+
+
 def cloud(site: Site, rng: np.random.Generator) -> Segments:
     """One soft, drifting cloud outline (brighter inside)."""
     cfg, contrast_scale, deg = site.cfg, site.contrast_scale, _DEG
@@ -225,14 +246,15 @@ class Scene:
     """The static site and its clouds, built once from ``cfg.layout_seed``.
 
     Attributes:
-        structure: static segments (horizon, buildings, trees, masts).
+        structure: static segments (horizon, buildings, trees, masts, compact features).
         clouds: drifting soft segments.
     """
 
     def __init__(self, cfg: SceneConfig, contrast_scale: float = 1.0) -> None:
         self.cfg = cfg
         rng = np.random.default_rng(cfg.layout_seed)
-        g_hor, g_bld, g_tree, g_mast, g_cloud = rng.spawn(5)
+        # spawn(6)'s first five children are spawn(5)'s: adding points moved nothing
+        g_hor, g_bld, g_tree, g_mast, g_cloud, g_point = rng.spawn(6)
         self._hor_az, self._hor_el = horizon_profile(cfg, g_hor)
         parts = [
             _segments(
@@ -250,6 +272,7 @@ class Scene:
         ):
             for _ in range(n):
                 parts += build(site, g)
+        parts += [point_feature(site, g_point) for _ in range(cfg.n_points)]
         self.structure = Segments.concat(parts)
         cl = [cloud(site, g_cloud) for _ in range(cfg.n_clouds)]
         self.clouds = Segments.concat(cl) if cl else _segments([], [], [], [])

@@ -330,7 +330,9 @@ class SyntheticWorld:
             np.asarray(az, float),
             np.asarray(el, float),
             rng_m,
-            np.asarray(valid, bool) & (rays_C[:, 2] > 0),
+            np.asarray(valid, bool)
+            & (rays_C[:, 2] > 0)
+            & np.array([t_us >= d.appear_us for d in drones], bool),
         )
 
     # ----------------------------------------------------------------- step
@@ -547,6 +549,7 @@ class SyntheticWorld:
         c0 = np.array([o.contrast0 for o in objs]) * self.light.contrast_scale
         world_idx = [i for i, o in enumerate(objs) if not o.image_plane]
         P = self._world_views(world_idx, t_sub_us, R_WC, centre, size, rng_m, front, c0)
+        front &= np.array([int(t_sub_us[0]) >= o.appear_us for o in objs], bool)
         for i, o in enumerate(objs):
             if o.image_plane:
                 centre[i] = o.centre_px(t_sub_us)

@@ -454,3 +454,36 @@ def test_neighbour_cells_are_across_the_nearer_edge_within_the_margin():
     # ... and its coarse cell is the one the cell's own events are booked in
     c_az, c_el = g.center(alt[near])
     assert np.array_equal(alt_coarse[near], bearing_cells(g, p, c_az, c_el, of_cell=True)[1])
+
+
+def test_still_bins_start_once_the_camera_has_settled():
+    """A slew that ends at 100 ms: bins count as still from the one whose closing edge is
+    ``still_settle_us`` (50 ms) past the slew's end, i.e. from bin 14 (140-150 ms)."""
+    cam = CameraModel.default()
+    t = np.arange(0, 200_001, 1000)
+    yaw = np.where(t < 100_000, np.radians(5.0) * (t - 100_000) / 100_000, 0.0)
+    poses = PoseTrack.from_gimbal(t, yaw, np.zeros(t.size))
+    mem = SceneMemory(cam)
+    none = make_events([], [], [], [])
+    first = mem.anchor(none, poses.slice(0, 100_000), 0, 100_000)
+    second = mem.anchor(none, poses.slice(100_000, 200_000), 100_000, 200_000)
+    assert not first.still_bins.any() and first.moving_bins.all()
+    assert second.still_bins.tolist() == [False] * 4 + [True] * 6
+
+
+def test_a_lone_event_in_a_still_bin_does_not_fire_the_still_ring():
+    from er_core.sage.cells import absorb_observed
+
+    def still_ring_after(n_events):
+        state, still = np.zeros(1, np.uint64), np.zeros(1, np.uint64)
+        lb, cnt = np.zeros(1, np.int32), np.zeros(1, np.float32)
+        cells = np.zeros(n_events, np.int64)
+        absorb_observed(state, still, lb, cnt, cells, cells.copy(), np.array([0, n_events]),
+                        np.zeros(n_events, bool), np.zeros(1, np.int64), np.array([5]),
+                        np.zeros(1, np.uint64), np.array([1], np.uint64), np.array([False]),
+                        np.array([True]), 7, 1.0)  # fmt: skip
+        assert state[0] == 0  # nothing in the moving ring
+        return still[0]
+
+    assert still_ring_after(1) == 0
+    assert still_ring_after(2) != 0 and still_ring_after(3) == still_ring_after(2)

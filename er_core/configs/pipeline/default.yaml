@@ -40,6 +40,7 @@ sage:
     min_observed_bins: 3        # observed-while-moving bins before the ratio is trusted [bins]
     moving_rate_deg_s: 1.0      # camera rate above which static edges fire [deg/s]
     still_rate_deg_s: 0.25      # camera rate below which a bin is still (ring: observed) [deg/s]
+    still_settle_us: 50000      # ... after this long below it (a settling gimbal still fires edges) [us]
     still_ratio: 0.25           # firing in this share of still bins: a source, never background [0..1]
     count_tau_s: 5.0            # decay of the per-cell event count [s]
     readout_tau_s: 1.0          # decay of the polar readout's event channels [s]

@@ -62,6 +62,10 @@ scene:
   cloud_blur_px: 6.0           # soft edge sigma [px]
   cloud_drift_deg_s: 0.05      # [deg/s]
   sky_gradient_per_deg: 0.03   # sky log-brightness gradient in elevation [1/deg]
+  n_points: 0                  # compact static features: lights, pole and tree tops [-]
+  point_size_deg: [0.008, 0.02] # their side (1-2 px at 30 mm) [deg]
+  point_contrast: [0.2, 1.0]   # |log contrast|, bright or dark at random [log_e]
+  point_el_deg: [-0.2, 1.2]    # above the local horizon [deg]
 
 scan:                          # the scan policy `eventradar simulate` drives the gimbal with
   pattern: sweep               # sweep | raster | stare
@@ -70,6 +74,7 @@ scan:                          # the scan policy `eventradar simulate` drives th
   rate_deg_s: 60.0             # sweep rate [deg/s]
   step_deg: 8.0                # raster step [deg]
   dwell_ms: 300.0              # raster dwell [ms]
+  slew_rate_deg_s: 0.0         # raster step rate cap; 0 = the gimbal's max_rate_deg_s [deg/s]
 
 targets:
   - model: m30t                # m30t (0.9 m class) | mavic3 (0.38 m class)
@@ -82,6 +87,7 @@ targets:
     rotor_rev_s: 0.0           # 0 = model default [rev/s]
     spin_deg_s: 90.0           # [deg/s]
     contrast: -0.5             # body against the sky [-]
+    appear_s: 0.0              # absent before this time [s]
 
 random_targets:
   count: 0
