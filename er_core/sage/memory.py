@@ -3,24 +3,48 @@
 Design notes. Under active scanning a static edge fires whenever the camera sweeps across it
 and stays quiet in a dwell, while a drone fires in dwells too (propellers) and is new or
 moving relative to the memory. The memory therefore keeps, per equal-area bearing cell, a
-ring of short time bins in which the cell fired, and compares it with the bins in which the
-cell was *observed while the camera moved* (kept on the coarse coverage grid). The
-**persistence ratio** is ``|fired & observed_moving| / |observed_moving|`` over the recent scan
-window: a swept background bearing scores near 1 on every pass; a bearing a target has left,
-or has never occupied, scores low. An event is *explained* by the memory only when its cell's
+ring of the bins in which the cell fired, and compares it with the bins in which the cell
+was *observed while the camera moved* (kept on the coarse coverage grid). The
+**persistence ratio** is ``|fired & observed_moving| / |observed_moving|`` over the ring: a
+swept background bearing scores near 1 on every pass; a bearing a target has left, or has
+never occupied, scores low. An event is *explained* by the memory only when its cell's
 ratio (from windows before this one) reaches ``background_ratio`` with enough observations,
 the camera is moving at that instant (static structure cannot fire otherwise), and the cell
-is not protected. Consequences:
+is not protected.
+
+What the ring advances with (``persistence.ring``):
+
+* ``observed`` (the default): the cell's ring holds its coarse cell's newest ``n_bins``
+  *observed-while-moving bins*, however long ago, so a bearing that fires on every pass is
+  background after a few passes whatever the scan pattern (continuous sweeps, short sweeps
+  between long dwells, random slews). Every event is written, proposed or not; protection
+  (below) gates only the explanation, so a compact feature (a distant light, a pole top)
+  that is proposed on its first pass has its history when the protection ends. A second
+  ring does the same over the bins observed while the camera is *still* (it has stayed
+  within the cone of ``still_rate_deg_s`` for ``still_settle_us``: a settling gimbal still
+  fires edges): static structure cannot fire then, so a cell that fires (two or more
+  events in a bin: one is background activity or an unlearnt hot pixel's spike) in
+  ``still_ratio`` of those is a source of its own (a hovering drone, a flicker) and is
+  never explained, even while the camera sweeps over it. An anchored bearing is uncertain
+  by about a pixel (pixel quantisation, the fast path's rotation bound), so a point near a
+  cell edge fires either cell from pass to pass; the explanation also reads the cell across
+  the nearer edge within that margin.
+* ``time`` (the env v0 ids): the ring holds the newest ``n_bins`` time bins (320 ms), and
+  the events of proposed or protected cells are not written. With dwells longer than the
+  ring, the previous pass has left it before the next one starts, so compact features are
+  proposed on every pass (issue 19's finding; ``tests/sage/test_sage_compact.py``).
+
+Either way:
 
 * in a dwell nothing is explained, so a hovering drone is proposed (hot pixels are removed by
   the image-plane map instead);
-* the events of proposed candidates are *not* written into the background bits: the cells of
-  a *new* candidate stay protected for ``protect_hold_us``, long enough for the verifier to
-  see several windows. Protection from proposal is granted once per cell; afterwards a
-  bearing that keeps firing whenever the camera sweeps over it (a short post, a tree top)
-  is absorbed like any background. Only the verifier's feedback, :meth:`SceneMemory.protect`
-  (a confirmed track), keeps a persistent bearing such as a drone hovering in the sweep out
-  of the background for longer; a slowly moving target keeps reaching new cells anyway;
+* the cells of a *new* candidate stay protected for ``protect_hold_us``, long enough for the
+  verifier to see several windows. Protection from proposal is granted once per cell;
+  afterwards a bearing that keeps firing whenever the camera sweeps over it is absorbed
+  like any background. Only the verifier's feedback, :meth:`SceneMemory.protect` (a
+  confirmed track), keeps a persistent bearing such as a drone hovering in the sweep out
+  of the background for longer (with the ``observed`` ring, firing while still does too);
+  a slowly moving target keeps reaching new cells anyway;
 * in the very first pass over a region nothing is known yet; extended structure is then
   rejected by the proposal's size gate, and absorbed into the memory for the next window.
 
@@ -46,9 +70,13 @@ from er_core.sage.canvas import canvas_cells_projected
 from er_core.sage.cells import (
     NEVER,
     absorb_events,
+    absorb_observed,
     bearing_cells,
     explain_events,
+    explain_observed,
+    neighbour_cells,
     persistence_ratio,
+    ring_ratio,
     unpack_state,
 )
 from er_core.sage.clustering import Scratch
@@ -89,6 +117,8 @@ class Anchored:
     dirs_W: np.ndarray  # (3, n) float32 world directions (not normalised)
     cells: np.ndarray  # (n,) int64 fine cell, -1 outside the field
     coarse: np.ndarray  # (n,) int64 coarse (coverage / readout) cell, -1 outside
+    alt: np.ndarray | None  # ring "observed": (n,) int64 fine cell across a near edge, or -1
+    alt_coarse: np.ndarray | None  # ... and its coarse cell
     az: np.ndarray  # (n,) float32 bearing [rad]
     el: np.ndarray  # (n,) float32
     bounds: np.ndarray  # (nb + 1,) event index bounds of the window's bins
@@ -100,6 +130,7 @@ class Anchored:
     rate: float  # largest bin-averaged angular rate in the window [rad/s]
     sub_us: int
     moving_bins: np.ndarray  # (nb,) bool: the camera turns faster than the moving rate
+    still_bins: np.ndarray  # (nb,) bool: ... slower than the still rate
     shift_rad: float  # largest attitude change from the window's start [rad]
 
 
@@ -166,6 +197,11 @@ class SceneMemory:
         # in which the cell fired (bit k = k bins before the newest), the high 32 bits that
         # newest bin (offset by 2**31).
         self._state = np.zeros(n, np.uint64)  # == pack_state(NEVER, 0): zero pages until touched
+        # ring "observed": the same layout with slots (the coarse cell's observed bins) for
+        # bins; _state holds the moving slots, _still the still ones; _last_bin the newest
+        # bin in which the cell fired, minus NEVER (0 = never)
+        self._still = np.zeros(n, np.uint64)
+        self._last_bin = np.zeros(n, np.int32)
         # (cells,) event count scaled by exp(+t/tau) from _count_ref_us: decay costs nothing
         # per event (a scalar-weight add.at), and reading multiplies by exp(-t/tau).
         self._count = np.zeros(n, np.float32)
@@ -176,6 +212,9 @@ class SceneMemory:
         self.coverage.reset()
         self.readout_sums.reset()
         self._t_origin_us: int | None = None
+        # attitudes at the newest bin edges (bin index of each edge), for the still test
+        self._edge_bins = np.zeros(0, np.int64)
+        self._edge_R = np.zeros((0, 3, 3))
         self.hot = HotPixelMap(self.camera.width, self.camera.height, self.cfg.hot_pixels)
         self.stats = WindowStats()
         self.t_us: int | None = None
@@ -212,10 +251,10 @@ class SceneMemory:
         clock.append(time.perf_counter())
         candidates, in_cand = self._propose(w, poses, prop, p_prior, known)
         clock.append(time.perf_counter())
-        # candidate and protected events stay out of the background
+        # ring "time": candidate and protected events stay out of the background; ring
+        # "observed": they are recorded, and protection gates the explanation only
         self._protect_candidates(w, in_cand)
-        self._update_cells(w.cells, w.bounds, w.b_first, w.b_last, hot)
-        self.coverage.book(poses, self._t_origin_us, w.b_first, w.b_last, w.moving_bins)
+        self._write(w, poses, hot)
         self.readout_sums.add(w.t1_us, w.coarse, explained, in_cand, hot)
         if w.shift_rad >= self.cfg.hot_pixels.min_motion_px * self.camera.ifov_rad:
             self.hot.update(w.pix)
@@ -234,8 +273,7 @@ class SceneMemory:
         """Anchor a window's events and write them all into the memory, proposing nothing
         (e.g. to pre-load the background from a recorded sweep)."""
         w = self.anchor(events, poses, t0_us, t1_us)
-        self._update_cells(w.cells, w.bounds, w.b_first, w.b_last, self.hot.is_hot(w.pix))
-        self.coverage.book(poses, self._t_origin_us, w.b_first, w.b_last, w.moving_bins)
+        self._write(w, poses, self.hot.is_hot(w.pix))
 
     # ----------------------------------------------------------------- stages
     def _window_span(
@@ -270,7 +308,7 @@ class SceneMemory:
         t0_us, t1_us = self._window_span(events, poses, t0_us, t1_us)
         self.t_us = t_ref = (t0_us + t1_us) // 2
         b_first, b_last = int(self._bin(t0_us)), int(self._bin(t1_us - 1))
-        bin_rate, shift = self._bin_motion(poses, b_first, b_last)
+        bin_rate, shift, R_edges = self._bin_motion(poses, b_first, b_last)
         rate = float(bin_rate.max())
         sub_us = sub_window_us(rate, self.cfg.max_rotation_err_px * cam.ifov_rad, t1_us - t0_us)
         t = events["t"]
@@ -278,18 +316,51 @@ class SceneMemory:
         sub_edges, R_sub = poses.sub_window_rotations(t0_us, t1_us, sub_us)
         dirs_W = world_directions(cam, events, sub_edges, R_sub)  # (3, n) float32
         az, el = bearings_of_directions(dirs_W)
-        cells, coarse = bearing_cells(self.grid, self.coarse, az, el)
+        observed = pc.ring == "observed"
+        cells, coarse = bearing_cells(self.grid, self.coarse, az, el, of_cell=observed)
+        alt = alt_coarse = None
+        if observed:  # the anchoring's uncertainty: pixel quantisation + the rotation bound
+            margin = (self.cfg.max_rotation_err_px + 0.5) * cam.ifov_rad / self.grid.cell_rad
+            alt, alt_coarse = neighbour_cells(self.grid, self.coarse, az, el, min(margin, 0.5))
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
         return Anchored(
-            t=t, pix=pix, dirs_W=dirs_W, cells=cells, coarse=coarse, az=az, el=el,
+            t=t, pix=pix, dirs_W=dirs_W, cells=cells, coarse=coarse, alt=alt,
+            alt_coarse=alt_coarse, az=az, el=el,
             bounds=searchsorted_left(t, edges), b_first=b_first, b_last=b_last, t0_us=t0_us,
             t1_us=t1_us, t_ref=t_ref, rate=rate, sub_us=int(sub_us),
-            moving_bins=bin_rate >= math.radians(pc.moving_rate_deg_s), shift_rad=shift,
+            moving_bins=bin_rate >= math.radians(pc.moving_rate_deg_s),
+            still_bins=self._settled_bins(R_edges, b_first) if observed else
+            np.zeros(b_last - b_first + 1, bool), shift_rad=shift,
         )  # fmt: skip
+
+    def _settled_bins(self, R_edges: np.ndarray, b_first: int) -> np.ndarray:
+        """(nb,) bool: bins at whose end the camera has stayed within the cone it sweeps at
+        ``still_rate_deg_s`` in ``still_settle_us`` (edges of earlier windows included).
+
+        A settling gimbal moves the image enough to fire static edges, and the still ring
+        must see only a camera that cannot; over a bin, encoder noise alone reads as ~0.15
+        deg/s, over the settle time it is ten times smaller (the cone test)."""
+        pc = self.cfg.persistence
+        settle = max(1, pc.still_settle_us // pc.bin_us)
+        cone = math.radians(pc.still_rate_deg_s) * settle * pc.bin_us * 1e-6
+        e_bins = np.arange(b_first, b_first + R_edges.shape[0])
+        keep = self._edge_bins < b_first
+        bins = np.concatenate([self._edge_bins[keep], e_bins])
+        R = np.concatenate([self._edge_R[keep], R_edges])
+        out = np.zeros(R_edges.shape[0] - 1, bool)
+        for k in range(out.size):
+            end = bins.size - R_edges.shape[0] + k + 1  # index of bin k's closing edge
+            lo = end - settle
+            if lo < 0 or bins[end] - bins[lo] != settle:
+                continue  # not enough contiguous history
+            tr = np.einsum("ij,nij->n", R[end], R[lo:end])
+            out[k] = np.arccos(np.clip((tr - 1) / 2, -1.0, 1.0)).max() < cone
+        self._edge_bins, self._edge_R = bins[-(settle + 1) :], R[-(settle + 1) :]
+        return out
 
     def _bin_motion(self, poses: PoseTrack, b_first: int, b_last: int) -> tuple[np.ndarray, float]:
         """Per-bin mean angular rate (nb,) [rad/s], from the attitudes at the bins' edges,
-        and the largest attitude change from the first edge [rad].
+        the largest attitude change from the first edge [rad], and those attitudes.
 
         Rates over a whole 10 ms bin, not between consecutive feedback samples: encoder
         noise of a still gimbal divided by a 1 ms sample interval looks like several deg/s
@@ -301,14 +372,20 @@ class SceneMemory:
         tr = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
         rate = np.arccos(tr) / (pc.bin_us * 1e-6)
         tr0 = np.clip((np.einsum("ij,nij->n", R[0], R) - 1) / 2, -1.0, 1.0)
-        return rate, float(np.arccos(tr0).max())
+        return rate, float(np.arccos(tr0).max()), R
 
     def _explain(self, w: Anchored, hot: np.ndarray):
         """Prior persistence (n,) float32, its trust (n,) bool, and whether the memory (as of
         the windows before this one) explains each event as background (n,) bool."""
-        pc = self.cfg.persistence
+        pc, cov = self.cfg.persistence, self.coverage
+        if pc.ring == "observed":
+            return explain_observed(
+                w.cells, w.coarse, w.alt, w.alt_coarse, w.bounds, self._state, self._still,
+                cov.n_moving, cov.n_still, self._protect, w.moving_bins, hot, w.b_first, pc.n_bins,
+                pc.background_ratio, pc.min_observed_bins, pc.still_ratio,
+            )  # fmt: skip
         return explain_events(
-            w.cells, w.coarse, w.bounds, self._state, self.coverage.observed, self._protect,
+            w.cells, w.coarse, w.bounds, self._state, cov.observed, self._protect,
             w.moving_bins, hot, w.b_first, pc.n_bins, pc.background_ratio,
             pc.min_observed_bins,
         )  # fmt: skip
@@ -349,25 +426,49 @@ class SceneMemory:
         fresh = cc[self._protect[cc] == 0]
         self._protect[fresh] = w.b_last + hold - NEVER
 
-    def _update_cells(
-        self, cells: np.ndarray, bounds: np.ndarray, b_first: int, b_last: int, hot: np.ndarray
-    ) -> None:
-        """Write the window's events into their cells, except events outside the field, on
-        hot pixels, or in cells protected at the event's bin (before this window or freshly
-        by its candidates). ``cells`` are time-sorted; ``bounds`` (nb + 1,) splits them
-        into the window's bins."""
+    def _write(self, w: Anchored, poses: PoseTrack, hot: np.ndarray) -> None:
+        """The memory write of a window: its coverage and its events (hot-pixel events and
+        events outside the field are never written).
+
+        Ring "time": events in cells protected at the event's bin (before this window or
+        freshly by its candidates) are left out too. Ring "observed": every event goes into
+        its cell's moving or still ring at the slot of its bin, booked chunk by chunk (at
+        most 63 bins each) so that each bin's slot is known."""
+        pc, cov = self.cfg.persistence, self.coverage
+        gain = self._count_gain(w.b_last)
+        if pc.ring == "time":
+            absorb_events(
+                self._state, self._count, w.cells, w.bounds, self._protect, hot, w.b_first,
+                w.b_last, gain,
+            )  # fmt: skip
+            cov.book(poses, self._t_origin_us, w.b_first, w.b_last, w.moving_bins)
+            return
+        for k0 in range(0, w.b_last - w.b_first + 1, 63):
+            k1 = min(k0 + 63, w.b_last - w.b_first + 1)
+            cov.book(
+                poses, self._t_origin_us, w.b_first + k0, w.b_first + k1 - 1,
+                w.moving_bins[k0:k1], w.still_bins[k0:k1],
+            )  # fmt: skip
+            i0, i1 = int(w.bounds[k0]), int(w.bounds[k1])
+            absorb_observed(
+                self._state, self._still, self._last_bin, self._count, w.cells[i0:i1],
+                w.coarse[i0:i1], w.bounds[k0 : k1 + 1] - i0, hot[i0:i1], cov.n_moving,
+                cov.n_still, cov.win_moving, cov.win_still, w.moving_bins[k0:k1],
+                w.still_bins[k0:k1], w.b_first + k0, gain,
+            )  # fmt: skip
+
+    def _count_gain(self, b_last: int) -> float:
+        """The count increment of an event up to bin ``b_last``: counts are stored scaled by
+        exp(+t/tau) from ``_count_ref_us`` (renormalised before float32 overflows)."""
         pc = self.cfg.persistence
         t_last = self._t_origin_us + (b_last + 1) * pc.bin_us
         if self._count_ref_us is None:
             self._count_ref_us = t_last
         gain = (t_last - self._count_ref_us) * 1e-6 / pc.count_tau_s
-        if gain > 40.0:  # renormalise before float32 overflows
+        if gain > 40.0:
             self._count *= np.float32(math.exp(-gain))
             self._count_ref_us, gain = t_last, 0.0
-        absorb_events(
-            self._state, self._count, cells, bounds, self._protect, hot, b_first, b_last,
-            math.exp(gain),
-        )  # fmt: skip
+        return math.exp(gain)
 
     # ----------------------------------------------------------------- feedback and queries
     def protect(self, az_rad: float, el_rad: float, radius_rad: float, until_us: int) -> None:
@@ -410,6 +511,13 @@ class SceneMemory:
         if b_now is None or not ok.any():
             return np.where(ok, 0.0, np.nan).astype(np.float32)
         pc = self.cfg.persistence
+        if pc.ring == "observed":
+            _, coarse = bearing_cells(self.grid, self.coarse, az, el, of_cell=True)
+            ok &= coarse >= 0
+            out[ok] = ring_ratio(
+                self._state[cells[ok]], self.coverage.n_moving[coarse[ok]], pc.n_bins
+            )
+            return out
         p, _ = persistence_ratio(
             self._state, self.coverage.observed, cells[ok], coarse[ok], b_now, pc.n_bins,
             pc.min_observed_bins,
@@ -429,7 +537,10 @@ class SceneMemory:
     def last_seen_us_at(self, az_rad, el_rad) -> np.ndarray:
         """Time [us] of the newest bin in which the cells fired (int64; -1 if never)."""
         cells = self.grid.index(np.atleast_1d(az_rad), np.atleast_1d(el_rad))
-        lb, _ = unpack_state(self._state[np.maximum(cells, 0)])
+        if self.cfg.persistence.ring == "observed":
+            lb = self._last_bin[np.maximum(cells, 0)].astype(np.int64) + NEVER
+        else:
+            lb, _ = unpack_state(self._state[np.maximum(cells, 0)])
         origin = self._t_origin_us or 0
         t = origin + lb * self.cfg.persistence.bin_us
         return np.where((cells >= 0) & (lb > NEVER), t, -1)
