@@ -93,7 +93,9 @@ def test_an_env_file_overrides_one_detector_key(tmp_path):
     )
     cfg = load_env_config(tmp_path / "mine.yaml")  # inherit finds the packaged scan.yaml
     assert cfg.detector.overrides == {"pipeline.threshold": 2.0,
-                                      "pipeline.integration.windows": 1}  # fmt: skip
+                                      "pipeline.integration.windows": 1,
+                                      "pipeline.crossing_veto_bins": 0.0,
+                                      "sage.persistence.ring": "time"}  # fmt: skip
 
 
 def test_literal_types_fail_with_the_valid_names():

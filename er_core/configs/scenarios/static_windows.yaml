@@ -10,8 +10,8 @@ scan:
   step_deg: 8.0
   dwell_ms: 400.0
 targets:
-  - {model: m30t, state: hover, az_deg: -16.0, range_m: 700.0, alt_m: 40.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5}
-  - {model: mavic3, state: hover, az_deg: -8.0, range_m: 900.0, alt_m: 50.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5}
-  - {model: m30t, state: hover, az_deg: 0.5, range_m: 1100.0, alt_m: 55.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5}
-  - {model: mavic3, state: hover, az_deg: 8.0, range_m: 1300.0, alt_m: 60.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5}
-  - {model: m30t, state: hover, az_deg: 16.0, range_m: 1500.0, alt_m: 70.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5}
+  - {model: m30t, state: hover, az_deg: -16.0, range_m: 700.0, alt_m: 40.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5, appear_s: 0.0}
+  - {model: mavic3, state: hover, az_deg: -8.0, range_m: 900.0, alt_m: 50.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5, appear_s: 0.0}
+  - {model: m30t, state: hover, az_deg: 0.5, range_m: 1100.0, alt_m: 55.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5, appear_s: 0.0}
+  - {model: mavic3, state: hover, az_deg: 8.0, range_m: 1300.0, alt_m: 60.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5, appear_s: 0.0}
+  - {model: m30t, state: hover, az_deg: 16.0, range_m: 1500.0, alt_m: 70.0, speed_m_s: 0.0, direction: 1.0, rotor_rev_s: 0.0, spin_deg_s: 0.0, contrast: -0.5, appear_s: 0.0}
