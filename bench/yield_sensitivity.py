@@ -16,10 +16,12 @@ the scoring ablation (frozen SAGE pool of the ablation benchmark) at each gain.
 Each gain runs once per ``--pool-windows`` value (the detector's evidence pooling per
 bearing, ``er_core.evidence``; 1 = the paper's per-window scores).
 
-Found with it (December 2026): SAGE proposes 95-98 % of the drone windows at every gain;
+Found with it (December 2026, before issue 19's pixel-crossing timing, observed ring and
+crossing veto; not re-run since): SAGE proposes 95-98 % of the drone windows at every gain;
 at the shipped yield (gain 1, ~180 propeller events per drone window) the pooled detector
 reaches mAP.3 0.87 / F1.3 0.61 at the verifier's threshold on seed 1 (per window: 0.48 / 0.16;
-over seeds 1-5 pooled mAP.3 0.84-0.90, F1.3 0.55-0.63: README, docs/figures.md), and
+over seeds 1-5 pooled mAP.3 0.84-0.90, F1.3 0.55-0.63; README and docs/figures.md
+have the current 5-seed table), and
 at gain 4-8 it meets the paper's field row (mAP.3 0.96-0.98, F1.3 0.90-0.96, no false
 positive), while per-window scoring stays at mAP.3 0.76-0.86: the remaining gap to the
 paper is the simulated signal, which no public recording calibrates.

@@ -91,47 +91,92 @@ def _coarse_of(a, e, c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_c): 
     return np.int64(-1)
 
 
+def grid_args(grid: SphereGrid, polar: PolarGrid, margin: float = 0.0) -> tuple:
+    """The fine and coarse grids' constants as the compiled passes of the ``observed`` ring
+    take them (one tuple), with the neighbour margin (a fraction of a fine cell)."""
+    rc = np.floor((polar.el1 - grid.row_el_rad) / polar.d_el)
+    return (
+        np.float32(grid.az0), np.float32(grid.el0), np.float32(1.0 / grid.cell_rad),
+        grid.n_rows, grid.span_in32, grid.row_scale32, grid.row_start, grid.row_cells,
+        grid.row_inv_scale32, grid.row_el32,
+        # per fine row: the coarse row of its centre, and coarse columns per fine column
+        np.where((rc >= 0) & (rc < polar.n_el), rc, -1).astype(np.int64),
+        (grid.row_inv_scale32 / np.float32(polar.d_az)).astype(np.float32),
+        np.float32((grid.az0 - polar.az0) / polar.d_az),
+        np.float32(polar.az0), np.float32(polar.el1), np.float32(1.0 / polar.d_az),
+        np.float32(1.0 / polar.d_el), polar.n_az, polar.n_el,
+        grid.az0 < -math.pi or grid.az0 + grid.span_az > math.pi,
+        polar.az0 < -math.pi or polar.az0 + polar.span_az > math.pi,
+        np.float32(margin),
+    )  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def _centre_coarse(rc, col, col_k, c_off, c_naz):  # pragma: no cover
+    """Coarse cell of the centre of fine column ``col`` in a row whose centre is in coarse
+    row ``rc`` (-1: none) with ``col_k`` coarse columns per fine column (no wrap)."""
+    cf = c_off + (np.float32(col) + np.float32(0.5)) * col_k
+    if rc < 0 or cf < 0 or cf >= c_naz:
+        return np.int64(-1)
+    return rc * c_naz + np.int64(cf)
+
+
+# Design note: the compiled passes below take the grids' constants as one tuple (grid_args)
+# but unpack it before their loops and call helpers with scalars only: an array handed to a
+# function per event costs a reference count each time (~100 ns per event).
+
+
 @numba.njit(cache=True, nogil=True)
-def _neighbour_cells_jit(az, el, f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_scale, f_off,
-                         f_ncol, c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f,
-                         wrap_c, margin, alt, alt_coarse):  # pragma: no cover  # fmt: skip
+def _observed_cells_jit(az, el, g, cells, coarse):  # pragma: no cover
+    f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_scale, f_off = (
+        g[0],
+        g[1],
+        g[2],
+        g[3],
+        g[4],
+        g[5],
+        g[6],
+    )
+    f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8], g[9], g[10], g[11], g[12]
+    c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel = g[13], g[14], g[15], g[16], g[17], g[18]
+    wrap_f, wrap_c = g[19], g[20]
     two_pi = np.float32(2 * np.pi)
     half = np.float32(0.5)
     for i in range(az.shape[0]):
-        alt[i] = -1
-        alt_coarse[i] = -1
-        d = az[i] - f_az0
+        a = az[i]
+        e = el[i]
+        d = a - f_az0
         if wrap_f:
             d = d - two_pi * np.floor(d / two_pi)
-        rf = (el[i] - f_el0) * f_inv_cell
+        rf = (e - f_el0) * f_inv_cell
         if not (rf >= 0 and rf < f_rows and d >= 0 and d < f_span_in):
+            cells[i] = -1
+            coarse[i] = _coarse_of(a, e, c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel,
+                                   wrap_c)  # fmt: skip
             continue
         r = np.int64(rf)
-        cf = d * f_scale[r]
-        col = np.int64(cf)
-        fr = rf - np.float32(r)
-        fc = cf - np.float32(col)
-        d_row = min(fr, 1 - fr)
-        d_col = min(fc, 1 - fc)
-        if min(d_row, d_col) >= margin:
-            continue
-        if d_row <= d_col:  # across the nearer row boundary
-            r2 = r - 1 if fr < half else r + 1
-            if r2 < 0 or r2 >= f_rows:
-                continue
-            c2 = min(np.int64(d * f_scale[r2]), f_ncol[r2] - 1)
-        else:  # across the nearer column boundary
-            r2 = r
-            c2 = col - 1 if fc < half else col + 1
-            if c2 < 0 or c2 >= f_ncol[r]:
-                if not wrap_f:
-                    continue
-                c2 = c2 % f_ncol[r]
-        alt[i] = f_off[r2] + c2
-        e2 = f_el0 + (np.float32(r2) + half) / f_inv_cell
-        a2 = f_az0 + (np.float32(c2) + half) / f_scale[r2]
-        alt_coarse[i] = _coarse_of(a2, e2, c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel,
-                                   wrap_c)  # fmt: skip
+        col = np.int64(d * f_scale[r])
+        cells[i] = f_off[r] + col
+        if wrap_c:  # a coarse field across the back: the general mapping of the centre
+            coarse[i] = _coarse_of(f_az0 + (np.float32(col) + half) * f_inv_scale[r],
+                                   f_row_el[r], c_az0, c_el1, c_inv_daz, c_inv_del, c_naz,
+                                   c_nel, wrap_c)  # fmt: skip
+        else:
+            coarse[i] = _centre_coarse(f_row_coarse[r], col, f_col_k[r], c_off, c_naz)
+
+
+def observed_cells(
+    grid: SphereGrid, polar: PolarGrid, az: np.ndarray, el: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The cells of the memory's ``observed`` ring: the fine cell of every bearing and the
+    coarse cell of that fine cell's centre, so that every event of a fine cell books the
+    same coarse cell (bearings outside the fine grid keep their own), in one compiled
+    pass."""
+    az = np.ascontiguousarray(az, np.float32)
+    el = np.ascontiguousarray(el, np.float32)
+    cells, coarse = np.empty(az.size, np.int64), np.empty(az.size, np.int64)
+    _observed_cells_jit(az, el, grid_args(grid, polar), cells, coarse)
+    return cells, coarse
 
 
 def neighbour_cells(
@@ -139,29 +184,56 @@ def neighbour_cells(
 ) -> tuple[np.ndarray, np.ndarray]:
     """For each bearing within ``margin`` (a fraction of a fine cell) of its fine cell's
     nearer edge: the fine cell across that edge and the coarse cell of its centre; -1
-    elsewhere. An event's anchored bearing is uncertain by about a pixel (pixel
-    quantisation, the fast path's rotation bound), so a static point near a cell edge fires
-    either cell from one pass to the next; the explanation looks at both."""
-    az = np.ascontiguousarray(az, np.float32)
-    el = np.ascontiguousarray(el, np.float32)
-    alt = np.empty(az.size, np.int64)
-    alt_coarse = np.empty(az.size, np.int64)
-    wrap_f = grid.az0 < -math.pi or grid.az0 + grid.span_az > math.pi
-    wrap_c = polar.az0 < -math.pi or polar.az0 + polar.span_az > math.pi
-    _neighbour_cells_jit(
-        az, el, np.float32(grid.az0), np.float32(grid.el0), np.float32(1.0 / grid.cell_rad),
-        grid.n_rows, grid.span_in32, grid.row_scale32, grid.row_start, grid.row_cells,
-        np.float32(polar.az0), np.float32(polar.el1), np.float32(1.0 / polar.d_az),
-        np.float32(1.0 / polar.d_el), polar.n_az, polar.n_el, wrap_f, wrap_c,
-        np.float32(margin), alt, alt_coarse,
-    )  # fmt: skip
+    elsewhere (numpy; the explanation's compiled pass finds the same cells itself, only for
+    the events their own cell does not explain). An event's anchored bearing is uncertain by
+    about a pixel (pixel quantisation, the fast path's rotation bound), so a static point
+    near a cell edge fires either cell from one pass to the next."""
+    az = np.asarray(az, np.float32)
+    el = np.asarray(el, np.float32)
+    own = grid.index(az, el)
+    alt = np.full(az.size, -1, np.int64)
+    ok = own >= 0
+    rf = (el - np.float32(grid.el0)) * np.float32(1.0 / grid.cell_rad)
+    r = np.clip(rf.astype(np.int64), 0, grid.n_rows - 1)
+    d = _rel_az32(az, grid)
+    cf = d * grid.row_scale32[r]
+    col = cf.astype(np.int64)
+    fr, fc = rf - r.astype(np.float32), cf - col.astype(np.float32)
+    d_row = np.minimum(fr, np.float32(1) - fr)
+    d_col = np.minimum(fc, np.float32(1) - fc)
+    near = ok & ((d_row < np.float32(margin)) | (d_col < np.float32(margin)))
+    by_row = d_row <= d_col
+    r2 = np.where(by_row, np.where(fr < 0.5, r - 1, r + 1), r)
+    in_rows = (r2 >= 0) & (r2 < grid.n_rows)
+    r2c = np.clip(r2, 0, grid.n_rows - 1)
+    c_row = np.minimum((d * grid.row_scale32[r2c]).astype(np.int64), grid.row_cells[r2c] - 1)
+    c_col = np.where(fc < 0.5, col - 1, col + 1)
+    wraps = grid.az0 < -math.pi or grid.az0 + grid.span_az > math.pi
+    in_cols = (c_col >= 0) & (c_col < grid.row_cells[r])
+    c_col = np.mod(c_col, grid.row_cells[r]) if wraps else c_col
+    c2 = np.where(by_row, c_row, c_col)
+    good = near & np.where(by_row, in_rows, in_cols | wraps)
+    alt[good] = grid.row_start[r2c[good]] + c2[good]
+    alt_coarse = np.full(az.size, -1, np.int64)
+    if good.any():
+        c_az, c_el = grid.center(alt[good])
+        alt_coarse[good] = observed_cells(grid, polar, c_az, c_el)[1]
     return alt, alt_coarse
+
+
+def _rel_az32(az: np.ndarray, grid: SphereGrid) -> np.ndarray:
+    """float32 azimuth from the fine grid's start, as the compiled passes compute it."""
+    d = az - np.float32(grid.az0)
+    if grid.az0 < -math.pi or grid.az0 + grid.span_az > math.pi:
+        two_pi = np.float32(2 * np.pi)
+        d = d - two_pi * np.floor(d / two_pi)
+    return d
 
 
 @numba.njit(cache=True, nogil=True)
 def _bearing_cells_jit(az, el, f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_scale, f_off,
                        c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f, wrap_c,
-                       of_cell, cells, coarse):  # pragma: no cover  # fmt: skip
+                       cells, coarse):  # pragma: no cover  # fmt: skip
     two_pi = np.float32(2 * np.pi)
     for i in range(az.shape[0]):
         a = az[i]
@@ -172,11 +244,7 @@ def _bearing_cells_jit(az, el, f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_sc
         rf = (e - f_el0) * f_inv_cell
         if rf >= 0 and rf < f_rows and d >= 0 and d < f_span_in:
             r = np.int64(rf)
-            col = np.int64(d * f_scale[r])
-            cells[i] = f_off[r] + col
-            if of_cell:  # the coarse cell of the fine cell's centre
-                e = f_el0 + (np.float32(r) + np.float32(0.5)) / f_inv_cell
-                a = f_az0 + (np.float32(col) + np.float32(0.5)) / f_scale[r]
+            cells[i] = f_off[r] + np.int64(d * f_scale[r])
         else:
             cells[i] = -1
         dc = a - c_az0
@@ -195,8 +263,9 @@ def bearing_cells(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fine (:class:`SphereGrid`) and coarse (:class:`PolarGrid`) cell of every bearing in
     one compiled pass; equal to ``grid.index(az, el), polar.index(az, el)`` (tested). With
-    ``of_cell``, the coarse cell is that of the fine cell's centre, so that every event of
-    a fine cell has the same coarse cell (bearings outside the fine grid keep their own)."""
+    ``of_cell``, the coarse cell is that of the fine cell's centre (:func:`observed_cells`)."""
+    if of_cell:
+        return observed_cells(grid, polar, az, el)
     az = np.ascontiguousarray(az, np.float32)
     el = np.ascontiguousarray(el, np.float32)
     cells = np.empty(az.size, np.int64)
@@ -207,8 +276,7 @@ def bearing_cells(
         az, el, np.float32(grid.az0), np.float32(grid.el0), np.float32(1.0 / grid.cell_rad),
         grid.n_rows, grid.span_in32, grid.row_scale32, grid.row_start,
         np.float32(polar.az0), np.float32(polar.el1), np.float32(1.0 / polar.d_az),
-        np.float32(1.0 / polar.d_el), polar.n_az, polar.n_el, wrap_f, wrap_c, bool(of_cell),
-        cells, coarse,
+        np.float32(1.0 / polar.d_el), polar.n_az, polar.n_el, wrap_f, wrap_c, cells, coarse,
     )  # fmt: skip
     return cells, coarse
 
@@ -428,10 +496,10 @@ def explain_observed_numpy(
 ):  # fmt: skip
     """Reference of the explanation on the observed rings: like
     :func:`explain_events_numpy`, with the ratio over the cell's newest ``n_bins`` observed
-    moving bins (or its neighbour's across a near edge, :func:`neighbour_cells`, when that
-    is trusted and higher), and no event explained where the cell or that neighbour fires in
-    ``still_thr`` of its newest still bins (a source of its own: it fires while the camera
-    does not move).
+    moving bins; where that is not trusted or below ``thr``, the neighbour across a near
+    edge (:func:`neighbour_cells`) stands in when it is trusted and higher; and no event is
+    explained where its cell (or the neighbour it read) fires in ``still_thr`` of its newest
+    still bins (a source of its own: it fires while the camera does not move).
 
     Args:
         alt, alt_coarse: (n,) the neighbour cell and its coarse cell (-1: none).
@@ -443,9 +511,10 @@ def explain_observed_numpy(
     ev_bin = np.repeat(np.arange(b_first, b_first + bounds.size - 1), np.diff(bounds))
     args = (state, still, n_moving, n_still, n_bins, min_obs, still_thr)
     p, known, source = _observed_evidence_numpy(cells, coarse, *args)
+    own = (cells >= 0) & (coarse >= 0)
+    read = own & ~(known & (p >= np.float32(thr)))  # the neighbour is read
+    alt, alt_coarse = np.where(read, alt, -1), np.where(read, alt_coarse, -1)
     p2, known2, source2 = _observed_evidence_numpy(alt, alt_coarse, *args)
-    own = (cells >= 0) & (coarse >= 0)  # the neighbour counts only beside a valid cell
-    known2, source2 = known2 & own, source2 & own
     use2 = known2 & (p2 > np.where(known, p, np.float32(-1)))
     p, known, source = np.where(use2, p2, p), known | known2, source | source2
     protected = protect[np.where(cells >= 0, cells, 0)].astype(np.int64) - OFFSET >= ev_bin
@@ -455,32 +524,51 @@ def explain_observed_numpy(
 
 
 @numba.njit(cache=True, inline="always")
+def _popcount(x):  # pragma: no cover
+    """Set bits of a uint64 (SWAR: a dozen operations, no loop over the bits)."""
+    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return np.int64((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
+
+
+@numba.njit(cache=True, inline="always")
 def _ring_count(s, slot_now, n_bins):  # pragma: no cover
     """Fired slots among the newest ``n_bins`` up to ``slot_now`` of a packed ring."""
     last = np.int64(s >> np.uint64(32)) - OFFSET
     lag = slot_now - last
     if lag >= n_bins or lag < 0:
         return 0
-    x = ((s & np.uint64(0xFFFFFFFF)) << np.uint64(lag)) & np.uint64((1 << n_bins) - 1)
-    k = 0
-    while x:
-        x &= x - np.uint64(1)
-        k += 1
-    return k
+    return _popcount(((s & np.uint64(0xFFFFFFFF)) << np.uint64(lag)) & np.uint64((1 << n_bins) - 1))
 
 
 @numba.njit(cache=True, inline="always")
-def _is_source(still, c, slots, n_bins, min_obs, still_thr):  # pragma: no cover
+def _is_source(s_state, slots, n_bins, min_obs, still_thr):  # pragma: no cover
     s_obs = min(slots, n_bins)
-    return s_obs >= min_obs and np.float32(_ring_count(still[c], slots, n_bins)) >= (
+    return s_obs >= min_obs and np.float32(_ring_count(s_state, slots, n_bins)) >= (
         still_thr * s_obs
     )
 
 
 @numba.njit(cache=True, nogil=True)
-def _explain_observed_jit(cells, coarse, alt, alt_coarse, bounds, state, still, n_moving,
-                          n_still, protect, moving_bins, hot, b_first, n_bins, thr, min_obs,
-                          still_thr, p, known, explained):  # pragma: no cover  # fmt: skip
+def _explain_observed_jit(cells, coarse, az, el, g, bounds, state, still, n_moving, n_still,
+                          protect, moving_bins, hot, b_first, n_bins, thr, min_obs, still_thr,
+                          p, known, explained):  # pragma: no cover  # fmt: skip
+    f_az0, f_el0, f_inv_cell, f_rows, f_scale, f_off, f_ncol = (
+        g[0],
+        g[1],
+        g[2],
+        g[3],
+        g[5],
+        g[6],
+        g[7],
+    )
+    f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8], g[9], g[10], g[11], g[12]
+    c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel = g[13], g[14], g[15], g[16], g[17], g[18]
+    wrap_f, wrap_c, margin = g[19], g[20], g[21]
+    two_pi = np.float32(2 * np.pi)
+    half = np.float32(0.5)
+    one = np.float32(1.0)
     for k in range(bounds.shape[0] - 1):
         b = b_first + k
         mov = moving_bins[k]
@@ -495,43 +583,76 @@ def _explain_observed_jit(cells, coarse, alt, alt_coarse, bounds, state, still, 
             n_obs = min(n_moving[q], n_bins)
             pi = np.float32(_ring_count(state[c], n_moving[q], n_bins)) / np.float32(max(n_obs, 1))
             kn = n_obs >= min_obs
-            c2 = alt[i]
-            q2 = alt_coarse[i]
-            if c2 >= 0 and q2 >= 0:
-                n2 = min(n_moving[q2], n_bins)
-                p2 = np.float32(_ring_count(state[c2], n_moving[q2], n_bins)) / np.float32(
-                    max(n2, 1)
-                )
-                if n2 >= min_obs and (not kn or p2 > pi):
-                    pi = p2
-                kn = kn or n2 >= min_obs
+            c2 = np.int64(-1)
+            q2 = np.int64(-1)
+            if not (kn and pi >= thr) and margin > 0:  # the neighbour across a near edge
+                d = az[i] - f_az0
+                if wrap_f:
+                    d = d - two_pi * np.floor(d / two_pi)
+                rf = (el[i] - f_el0) * f_inv_cell
+                r = np.int64(rf)
+                cf = d * f_scale[r]
+                col = np.int64(cf)
+                fr = rf - np.float32(r)
+                fc = cf - np.float32(col)
+                d_row = min(fr, one - fr)
+                d_col = min(fc, one - fc)
+                if d_row < margin or d_col < margin:
+                    r2 = r
+                    if d_row <= d_col:  # across the nearer row boundary
+                        r2 = r - 1 if fr < half else r + 1
+                        if 0 <= r2 < f_rows:
+                            c2 = min(np.int64(d * f_scale[r2]), f_ncol[r2] - 1)
+                    else:  # across the nearer column boundary
+                        c2 = col - 1 if fc < half else col + 1
+                        if c2 < 0 or c2 >= f_ncol[r]:
+                            c2 = c2 % f_ncol[r] if wrap_f else np.int64(-1)
+                    if c2 >= 0:
+                        if wrap_c:
+                            q2 = _coarse_of(f_az0 + (np.float32(c2) + half) * f_inv_scale[r2],
+                                            f_row_el[r2], c_az0, c_el1, c_inv_daz, c_inv_del,
+                                            c_naz, c_nel, wrap_c)  # fmt: skip
+                        else:
+                            q2 = _centre_coarse(f_row_coarse[r2], c2, f_col_k[r2], c_off, c_naz)
+                        c2 = f_off[r2] + c2
+                if c2 >= 0 and q2 >= 0:
+                    n2 = min(n_moving[q2], n_bins)
+                    p2 = np.float32(_ring_count(state[c2], n_moving[q2], n_bins)) / np.float32(
+                        max(n2, 1)
+                    )
+                    if n2 >= min_obs and (not kn or p2 > pi):
+                        pi = p2
+                    kn = kn or n2 >= min_obs
             p[i] = pi
             known[i] = kn
             if not (kn and pi >= thr and mov and not hot[i]):
                 continue
             if np.int64(protect[c]) - OFFSET >= b:
                 continue
-            if _is_source(still, c, n_still[q], n_bins, min_obs, still_thr):
+            if _is_source(still[c], n_still[q], n_bins, min_obs, still_thr):
                 continue
-            if c2 >= 0 and q2 >= 0 and _is_source(still, c2, n_still[q2], n_bins, min_obs,
+            if c2 >= 0 and q2 >= 0 and _is_source(still[c2], n_still[q2], n_bins, min_obs,
                                                   still_thr):  # fmt: skip
                 continue
             explained[i] = True
 
 
 def explain_observed(
-    cells, coarse, alt, alt_coarse, bounds, state, still, n_moving, n_still, protect,
-    moving_bins, hot, b_first, n_bins, thr, min_obs, still_thr,
+    cells, coarse, az, el, g, bounds, state, still, n_moving, n_still, protect, moving_bins,
+    hot, b_first, n_bins, thr, min_obs, still_thr,
 ):  # fmt: skip
-    """Compiled :func:`explain_observed_numpy` (one pass over the events)."""
+    """Compiled :func:`explain_observed_numpy` (one pass over the events); the neighbour
+    of an event is found from its bearing ``az, el`` and the grids' :func:`grid_args`
+    ``g``, only where its own cell does not explain it."""
     n = cells.size
     p = np.empty(n, np.float32)
     known = np.empty(n, np.bool_)
     explained = np.empty(n, np.bool_)
-    _explain_observed_jit(cells, coarse, alt, alt_coarse, bounds.astype(np.int64), state,
-                          still, n_moving, n_still, protect, moving_bins, hot, int(b_first),
-                          int(n_bins), np.float32(thr), int(min_obs), np.float32(still_thr),
-                          p, known, explained)  # fmt: skip
+    _explain_observed_jit(cells, coarse, np.ascontiguousarray(az, np.float32),
+                          np.ascontiguousarray(el, np.float32), g, bounds.astype(np.int64),
+                          state, still, n_moving, n_still, protect, moving_bins, hot,
+                          int(b_first), int(n_bins), np.float32(thr), int(min_obs),
+                          np.float32(still_thr), p, known, explained)  # fmt: skip
     return p, known, explained
 
 
@@ -584,16 +705,16 @@ def absorb_observed_numpy(state, still, last_bin, count, cells, coarse, bounds, 
 
 
 @numba.njit(cache=True, inline="always")
-def _ring_write(ring, c, s):  # pragma: no cover
+def _ring_written(old, s):  # pragma: no cover
+    """A packed ring with slot ``s`` set (aged to it first)."""
     hi = np.uint64(s + OFFSET)
-    old = ring[c]
     lag = hi - min(old >> np.uint64(32), hi)
     f = old & np.uint64(0xFFFFFFFF)
     if lag > np.uint64(31):
         f = np.uint64(0)
     elif lag > np.uint64(0):
         f = (f << lag) & np.uint64(0xFFFFFFFF)
-    ring[c] = (hi << np.uint64(32)) | f | np.uint64(1)
+    return (hi << np.uint64(32)) | f | np.uint64(1)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -614,18 +735,10 @@ def _absorb_observed_jit(state, still, last_bin, count, cells, coarse, bounds, h
             last_bin[c] = lb
             if mov:
                 later = win_moving[q] >> np.uint64(k + 1) if k < 63 else np.uint64(0)
-                n = 0
-                while later:
-                    later &= later - np.uint64(1)
-                    n += 1
-                _ring_write(state, c, n_moving[q] - n)
+                state[c] = _ring_written(state[c], n_moving[q] - _popcount(later))
             elif sti and again:
                 later = win_still[q] >> np.uint64(k + 1) if k < 63 else np.uint64(0)
-                n = 0
-                while later:
-                    later &= later - np.uint64(1)
-                    n += 1
-                _ring_write(still, c, n_still[q] - n)
+                still[c] = _ring_written(still[c], n_still[q] - _popcount(later))
 
 
 def absorb_observed(state, still, last_bin, count, cells, coarse, bounds, hot, n_moving,

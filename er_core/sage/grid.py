@@ -44,6 +44,8 @@ class SphereGrid:
         self.row_start = self.row_offset[:-1].astype(np.int64)  # (n_rows,) first cell of a row
         # float32 azimuth span [rad], shrunk by a few ulps so that rounding never gives col == n_row
         self.span_in32 = np.float32(self.span_az * (1 - 1e-6))
+        self.row_inv_scale32 = (1.0 / self.row_scale32).astype(np.float32)  # (n_rows,) [rad]
+        self.row_el32 = self.row_el_rad.astype(np.float32)  # (n_rows,) row centres [rad]
 
     def index(self, az_rad: np.ndarray, el_rad: np.ndarray) -> np.ndarray:
         """Flat cell index (n,) int64 of each bearing; -1 outside the field."""

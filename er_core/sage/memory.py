@@ -74,7 +74,7 @@ from er_core.sage.cells import (
     bearing_cells,
     explain_events,
     explain_observed,
-    neighbour_cells,
+    grid_args,
     persistence_ratio,
     ring_ratio,
     unpack_state,
@@ -117,8 +117,6 @@ class Anchored:
     dirs_W: np.ndarray  # (3, n) float32 world directions (not normalised)
     cells: np.ndarray  # (n,) int64 fine cell, -1 outside the field
     coarse: np.ndarray  # (n,) int64 coarse (coverage / readout) cell, -1 outside
-    alt: np.ndarray | None  # ring "observed": (n,) int64 fine cell across a near edge, or -1
-    alt_coarse: np.ndarray | None  # ... and its coarse cell
     az: np.ndarray  # (n,) float32 bearing [rad]
     el: np.ndarray  # (n,) float32
     bounds: np.ndarray  # (nb + 1,) event index bounds of the window's bins
@@ -187,6 +185,10 @@ class SceneMemory:
         self.coverage = Coverage(camera, self.coarse, pc.bin_us)
         self.readout_sums = PolarReadout(self.coarse.size, pc.readout_tau_s)
         self._scratch = Scratch()
+        # the anchoring's uncertainty (pixel quantisation + the rotation bound) as a fraction
+        # of a fine cell: the explanation's neighbour margin (ring "observed")
+        margin = (self.cfg.max_rotation_err_px + 0.5) * camera.ifov_rad / self.grid.cell_rad
+        self._grid_args = grid_args(self.grid, self.coarse, min(margin, 0.5))
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -198,10 +200,15 @@ class SceneMemory:
         # newest bin (offset by 2**31).
         self._state = np.zeros(n, np.uint64)  # == pack_state(NEVER, 0): zero pages until touched
         # ring "observed": the same layout with slots (the coarse cell's observed bins) for
-        # bins; _state holds the moving slots, _still the still ones; _last_bin the newest
-        # bin in which the cell fired, minus NEVER (0 = never)
-        self._still = np.zeros(n, np.uint64)
-        self._last_bin = np.zeros(n, np.int32)
+        # bins; _state holds the moving slots, _still the still ones, side by side so that
+        # an event reads both from one cache line; _last_bin the newest bin in which the
+        # cell fired, minus NEVER (0 = never)
+        if self.cfg.persistence.ring == "observed":
+            rings = np.zeros((n, 2), np.uint64)
+            self._state, self._still = rings[:, 0], rings[:, 1]
+        else:
+            self._still = np.zeros(0, np.uint64)
+        self._last_bin = np.zeros(n if self.cfg.persistence.ring == "observed" else 0, np.int32)
         # (cells,) event count scaled by exp(+t/tau) from _count_ref_us: decay costs nothing
         # per event (a scalar-weight add.at), and reading multiplies by exp(-t/tau).
         self._count = np.zeros(n, np.float32)
@@ -318,14 +325,9 @@ class SceneMemory:
         az, el = bearings_of_directions(dirs_W)
         observed = pc.ring == "observed"
         cells, coarse = bearing_cells(self.grid, self.coarse, az, el, of_cell=observed)
-        alt = alt_coarse = None
-        if observed:  # the anchoring's uncertainty: pixel quantisation + the rotation bound
-            margin = (self.cfg.max_rotation_err_px + 0.5) * cam.ifov_rad / self.grid.cell_rad
-            alt, alt_coarse = neighbour_cells(self.grid, self.coarse, az, el, min(margin, 0.5))
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)
         return Anchored(
-            t=t, pix=pix, dirs_W=dirs_W, cells=cells, coarse=coarse, alt=alt,
-            alt_coarse=alt_coarse, az=az, el=el,
+            t=t, pix=pix, dirs_W=dirs_W, cells=cells, coarse=coarse, az=az, el=el,
             bounds=searchsorted_left(t, edges), b_first=b_first, b_last=b_last, t0_us=t0_us,
             t1_us=t1_us, t_ref=t_ref, rate=rate, sub_us=int(sub_us),
             moving_bins=bin_rate >= math.radians(pc.moving_rate_deg_s),
@@ -380,7 +382,7 @@ class SceneMemory:
         pc, cov = self.cfg.persistence, self.coverage
         if pc.ring == "observed":
             return explain_observed(
-                w.cells, w.coarse, w.alt, w.alt_coarse, w.bounds, self._state, self._still,
+                w.cells, w.coarse, w.az, w.el, self._grid_args, w.bounds, self._state, self._still,
                 cov.n_moving, cov.n_still, self._protect, w.moving_bins, hot, w.b_first, pc.n_bins,
                 pc.background_ratio, pc.min_observed_bins, pc.still_ratio,
             )  # fmt: skip

@@ -368,27 +368,35 @@ def test_compiled_observed_explain_and_absorb_equal_numpy_references():
         absorb_observed_numpy,
         explain_observed,
         explain_observed_numpy,
+        grid_args,
+        neighbour_cells,
+        observed_cells,
     )
 
     rng = np.random.default_rng(11)
-    n_cells, n_coarse, n, b_first, nb = 4000, 300, 6000, 50, 10
-    state, still, n_moving, n_still = _random_observed_rings(rng, n_cells, n_coarse)
-    protect = np.where(rng.random(n_cells) < 0.1, OFFSET + rng.integers(45, 60, n_cells), 0)
+    g = SphereGrid((-0.05, 0.05), (0.0, 0.02), math.radians(0.03))  # ~1,900 fine cells
+    pg = PolarGrid((-0.05, 0.05), (0.0, 0.02), math.radians(0.25))
+    n, b_first, nb = 6000, 50, 10
+    az = rng.uniform(-0.051, 0.051, n).astype(np.float32)
+    el = rng.uniform(-0.001, 0.021, n).astype(np.float32)
+    cells, coarse = observed_cells(g, pg, az, el)
+    state, still, n_moving, n_still = _random_observed_rings(rng, g.size, pg.size)
+    protect = np.where(rng.random(g.size) < 0.1, OFFSET + rng.integers(45, 60, g.size), 0)
     protect = protect.astype(np.int32)
-    cells = rng.integers(-50, n_cells, n)
-    coarse = np.where(cells >= 0, rng.integers(-5, n_coarse, n), -1)
-    alt = np.where(rng.random(n) < 0.5, rng.integers(-5, n_cells, n), -1)
-    alt_coarse = np.where(alt >= 0, rng.integers(-5, n_coarse, n), -1)
     bounds = np.concatenate([[0], np.sort(rng.integers(0, n, nb - 1)), [n]])
     moving = rng.random(nb) < 0.6
     still_bins = ~moving & (rng.random(nb) < 0.7)
     hot = rng.random(n) < 0.05
-    args = (cells, coarse, alt, alt_coarse, bounds, state, still, n_moving, n_still, protect,
-            moving, hot, b_first, 32, 0.5, 3, 0.25)  # fmt: skip
-    got, want = explain_observed(*args), explain_observed_numpy(*args)
+    rest = (bounds, state, still, n_moving, n_still, protect, moving, hot, b_first, 32, 0.5, 3,
+            0.25)  # fmt: skip
+    got = explain_observed(cells, coarse, az, el, grid_args(g, pg, 0.3), *rest)
+    want = explain_observed_numpy(cells, coarse, *neighbour_cells(g, pg, az, el, 0.3), *rest)
     for a, b in zip(got, want, strict=True):
         assert np.array_equal(a, b)
     assert got[2].any() and not got[2].all()
+    no_alt = explain_observed(cells, coarse, az, el, grid_args(g, pg, 0.0), *rest)
+    assert (got[2] & ~no_alt[2]).any() and not (no_alt[2] & ~got[2]).any()  # it only adds
+    n_cells, n_coarse = g.size, pg.size
     # absorb: a booked chunk (bit k of win_* = the coarse cell observed in bin k)
     win_moving = rng.integers(0, 2**nb, n_coarse).astype(np.uint64)
     win_still = rng.integers(0, 2**nb, n_coarse).astype(np.uint64)
@@ -426,7 +434,7 @@ def test_observed_slots_count_the_coarse_cells_observed_bins():
 
 
 def test_neighbour_cells_are_across_the_nearer_edge_within_the_margin():
-    from er_core.sage.cells import bearing_cells, neighbour_cells
+    from er_core.sage.cells import bearing_cells, neighbour_cells, observed_cells
 
     g = SphereGrid((-math.pi, math.pi), (math.radians(-10), math.radians(30)), math.radians(0.03))
     p = PolarGrid((-math.pi, math.pi), (math.radians(-10), math.radians(30)), math.radians(1.0))
@@ -434,6 +442,8 @@ def test_neighbour_cells_are_across_the_nearer_edge_within_the_margin():
     az = rng.uniform(-math.pi, math.pi, 20000).astype(np.float32)
     el = rng.uniform(math.radians(-9.9), math.radians(29.9), 20000).astype(np.float32)
     alt, alt_coarse = neighbour_cells(g, p, az, el, 0.3)
+    cells, _ = observed_cells(g, p, az, el)
+    assert np.array_equal(cells, g.index(az, el))
     own = g.index(az, el)
     # distance to the nearer row / column edge, in cells
     rf = (el - np.float32(g.el0)) / np.float32(g.cell_rad)
