@@ -38,9 +38,17 @@ EVK4_WIDTH = 1280
 EVK4_HEIGHT = 720
 EVK4_PIXEL_UM = 4.86
 DEFAULT_FOCAL_MM = 30.0
-"""Long lens of the default camera. IFOV = 4.86 um / 30 mm = 0.162 mrad, so a 0.35-0.9 m drone
-at 700-1500 m subtends 1.4-7.9 px before optical blur (about 2-8 px with it), as in the paper;
-HFOV 11.8 deg, VFOV 6.7 deg."""
+"""Long lens of the default camera: IFOV = 4.86 um / 30 mm = 0.162 mrad, HFOV 11.8 x VFOV 6.7 deg.
+
+How the lens is chosen: the longest focal length whose raster over the env's field of
+regard revisits every tile before the fastest intruder crosses the watch band (1.5 -> 0.5
+km at 25 m/s: 40 s). Up to that limit a longer lens helps: both drone classes should span
+several pixels at 700-1500 m (the paper's baselines return partial propeller regions
+inside full-body boxes there), and propeller events grow as f^2. ``bench/lens_table.py``
+measures all of this per lens (table and reading in ``docs/lens.md``). By that principle
+the choice is 50 mm (M30T 6-13 px, Mavic 3 2.6-5.6 px, revisit 37 s; at 30 mm the Mavic
+class spans 1.6-3.4 px). The default stays 30 mm until the env ids move to v1: the env's
+tile grid (``Discrete(24)``) and every published number follow the lens."""
 
 # Stopping criteria for iterative undistortion: converge to 1e-12 in normalised coordinates
 # (about 6e-9 px at f = 6000 px) or stop after 100 iterations.
