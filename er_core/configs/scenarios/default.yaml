@@ -12,7 +12,7 @@ sky_timing: independent        # sky events' times while pitching: independent o
 edge_timing: crossing          # swept edges' event times: pixel threshold crossings | uniform (env v0)
 
 camera:
-  focal_mm: 30.0               # EVK4 HD behind a 30 mm lens: IFOV 0.162 mrad, HFOV 11.84 deg
+  focal_mm: 50.0               # EVK4 HD behind a 50 mm lens: IFOV 0.097 mrad, HFOV 7.12 deg (docs/lens.md)
   binning: 1                   # 1 = 1280x720; 2 = 640x360, same field of view
 
 sensor:

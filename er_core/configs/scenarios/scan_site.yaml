@@ -9,3 +9,6 @@ targets: []
 sky_timing: sweep
 # and with the swept edges' event times uniform over each sub-step (no pixel-crossing line)
 edge_timing: uniform  # env v0
+# and behind the 30 mm lens (the scenarios' default is 50 mm since issue 19: docs/lens.md)
+camera:
+  focal_mm: 30.0               # env v0
