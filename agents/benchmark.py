@@ -90,7 +90,7 @@ class BenchmarkConfig:
             quick = {"max_episode_steps": self.max_steps, "eval_episodes": 1}
         return TrainConfig(
             algo, self.run_dir(task, algo, seed), env_id=f"EventRadar/{task}-v0",
-            steps=self.steps, seed=seed, n_envs=self.n_envs, progress=False, overwrite=True,
+            steps=self.steps, seed=seed, n_envs=self.n_envs, progress=True, overwrite=True,
             **quick,
         )  # fmt: skip
 
@@ -161,7 +161,33 @@ def markdown(rows: list[dict[str, str]]) -> str:
     return "\n".join(lines)
 
 
-def _train_all(cfg: BenchmarkConfig, task: str, command: Sequence[str]) -> list[str]:
+class JobClock:
+    """The benchmark's jobs (trainings and evaluations) counted, with the time left
+    estimated from the mean of the finished ones (rough: a training and an evaluation
+    differ; each job shows its own bar with its own estimate)."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.done, self.t0 = total, 0, time.perf_counter()
+
+    def start(self, what: str) -> None:
+        """Say which job starts, how far the benchmark is and what is left."""
+        elapsed = time.perf_counter() - self.t0
+        left = ""
+        if self.done:
+            left = f", about {_hms(elapsed / self.done * (self.total - self.done))} left"
+        print(f"[benchmark {self.done + 1}/{self.total}] {what} ({_hms(elapsed)} elapsed{left})",
+              flush=True)  # fmt: skip
+
+    def finish(self) -> None:
+        self.done += 1
+
+
+def _hms(seconds: float) -> str:
+    s = round(seconds)
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def _train_all(cfg: BenchmarkConfig, task: str, command: Sequence[str], clock: JobClock) -> list:
     """Every run of a task (kept where its model exists); their policy specs."""
     from agents.train import summary, train
 
@@ -172,10 +198,24 @@ def _train_all(cfg: BenchmarkConfig, task: str, command: Sequence[str]) -> list[
             specs.append(f"{algo}:{tc.out / 'model.zip'}")
             if (tc.out / "model.zip").is_file():
                 print(f"[benchmark] keep {tc.out}", flush=True)
+                clock.total -= 1
                 continue
-            print(f"[benchmark] train {algo} seed {seed} on {tc.env_id}: {tc.out}", flush=True)
+            clock.start(f"train {algo} seed {seed} on {tc.env_id}: {tc.out}")
             print(summary(train(tc, command)))
+            clock.finish()
     return specs
+
+
+def _config(cfg: BenchmarkConfig) -> dict[str, Any]:
+    """The resolved config of the benchmark's run.yaml."""
+    return {
+        "env_ids": [f"EventRadar/{t}-v0" for t in cfg.tasks],
+        "algos": list(cfg.algos),
+        "baselines": list(BASELINE_POLICIES),
+        "steps": cfg.steps,
+        "episodes": cfg.episodes,
+        "max_steps": cfg.max_steps,
+    }
 
 
 def benchmark(cfg: BenchmarkConfig, command: Sequence[str] = ()) -> list[dict[str, str]]:
@@ -184,7 +224,8 @@ def benchmark(cfg: BenchmarkConfig, command: Sequence[str] = ()) -> list[dict[st
     Args:
         cfg: the benchmark.
         command: the command line that ran it, recorded in every run's and evaluation's
-            run.yaml (their own configs are under ``args``); empty: this process's.
+            run.yaml (their own configs are under ``args``) and in ``out/run.yaml``;
+            empty: this process's.
 
     Raises:
         ValueError, FileNotFoundError, FileExistsError, gymnasium.error.Error: as
@@ -195,20 +236,27 @@ def benchmark(cfg: BenchmarkConfig, command: Sequence[str] = ()) -> list[dict[st
 
     import er_env  # noqa: F401
     from agents.evaluate import evaluate, write_csv
+    from agents.records import write_record
+    from agents.seeding import held_out_seeds
 
     t0 = time.perf_counter()
     for t in cfg.tasks:
         gym.spec(f"EventRadar/{t}-v0")
+    seeds = {"train": list(cfg.train_seeds), "test": held_out_seeds(cfg.episodes)}
+    write_record(cfg.out, command, cfg, config=_config(cfg), seeds=seeds)
+    clock = JobClock(len(cfg.tasks) * (len(cfg.algos) * len(cfg.train_seeds) + 1))
     for task in cfg.tasks:
-        models = _train_all(cfg, task, command)
+        models = _train_all(cfg, task, command, clock)
         ec = cfg.evaluation(task, models)
-        print(f"[benchmark] evaluate {len(ec.policies)} policies on {ec.env_id}: {ec.out}",
-              flush=True)  # fmt: skip
+        clock.start(f"evaluate {len(ec.policies)} policies on {ec.env_id}: {ec.out}")
         evaluate(ec, command)
+        clock.finish()
     out = cfg.out
     rows = leaderboard(out, cfg.tasks)
     write_csv(out / "leaderboard.csv", rows, COLUMNS)
     table = markdown(rows)
     (out / "leaderboard.md").write_text(f"# EventRadar benchmark leaderboard\n\n{table}\n")
-    print(f"\n{table}\n\nbenchmark done in {time.perf_counter() - t0:.0f} s; outputs in {out}/")
+    wall = time.perf_counter() - t0
+    write_record(out, command, cfg, config=_config(cfg), seeds=seeds, wall_time_s=round(wall, 1))
+    print(f"\n{table}\n\nbenchmark done in {wall:.0f} s; outputs in {out}/")
     return rows

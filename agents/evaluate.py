@@ -55,7 +55,7 @@ import math
 import sys
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -82,6 +82,10 @@ class EvaluateConfig:
         cache: directory of finished episodes to reuse and extend; None: no cache.
         normalise: the normalised scores (and the random / oracle runs they need).
         out: output directory.
+        clip: a spec of ``policies`` whose episode on the first seed is shown: the env's
+            panel of its first ``clip_steps`` windows in ``out/clip.mp4``, the whole
+            episode in ``out/episode.png`` (:mod:`agents.episode_view`); None: neither.
+        clip_steps: windows in the clip (0: the figure only).
 
     Raises:
         TypeError: ``policies`` is a single string.
@@ -99,6 +103,8 @@ class EvaluateConfig:
     cache: Path | None = None
     normalise: bool = True
     out: Path = Path("out/evaluate")
+    clip: str | None = None
+    clip_steps: int = 300
 
     def __post_init__(self) -> None:
         if isinstance(self.policies, str):
@@ -127,6 +133,10 @@ class EvaluateConfig:
             raise ValueError(f"workers={self.workers} must be >= 1")
         if self.reps < 10:
             raise ValueError(f"reps={self.reps} must be >= 10")
+        if self.clip is not None and self.clip not in self.policies:
+            raise ValueError(f"clip={self.clip!r} is not one of policies={self.policies}")
+        if self.clip_steps < 0:
+            raise ValueError(f"clip_steps={self.clip_steps} must be >= 0")
 
 
 @dataclass
@@ -176,15 +186,18 @@ class EpisodeLog:
     false_sectors: Counter[str] = field(default_factory=Counter)  # false tracks by sector
 
 
-def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Play one episode of ``policy`` (deterministic ``predict``) from ``reset(seed=seed)``.
+def run_episode(
+    env: Any, policy: Any, seed: int, on_step: Callable[[Any, dict], None] | None = None
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Play one episode of ``policy`` (deterministic ``predict``) from ``reset(seed=seed)``;
+    ``on_step(env, info)`` is called after every step (progress, rendering).
 
     Returns:
         ``(episode, targets)``: the episode's row and one row per drone (see the module
         docstring; times [s] from the episode start).
     """
     task = env.unwrapped.task
-    log = play_episode(env, policy, seed)
+    log = play_episode(env, policy, seed, on_step)
     targets = target_rows(task, log)
     episode = {
         "seed": int(seed),
@@ -205,7 +218,9 @@ def run_episode(env: Any, policy: Any, seed: int) -> tuple[dict[str, Any], list[
     return episode, targets
 
 
-def play_episode(env: Any, policy: Any, seed: int) -> EpisodeLog:
+def play_episode(
+    env: Any, policy: Any, seed: int, on_step: Callable[[Any, dict], None] | None = None
+) -> EpisodeLog:
     """The loop of :func:`run_episode`: returns, breaches and false tracks by sector (a
     window's false tracks are its newly confirmed tracks farthest from every drone)."""
     u = env.unwrapped
@@ -237,6 +252,8 @@ def play_episode(env: Any, policy: Any, seed: int) -> EpisodeLog:
         seen.update(tr.track_id for tr in new)
         for tr in attribute_false_tracks(new, info.get("truth"), task.false_tracks - false_before):
             log.false_sectors[task.sector_of(tr.az_rad, tr.el_rad) or "unsectored"] += 1
+        if on_step is not None:
+            on_step(env, info)
     return log
 
 
@@ -516,17 +533,22 @@ def plot_profile(path: Path, scores: dict[str, np.ndarray], *, reps: int) -> Non
 
 
 # --------------------------------------------------------------------------- running jobs
-_ENVS: dict[str, Any] = {}  # per process: one env per (id, env_kwargs, cap)
+_ENVS: dict[str, Any] = {}  # per process: one env per (id, env_kwargs, cap, render mode)
 _POLICIES: dict[str, Any] = {}  # per process: learned policies, loaded once
+_STEPS: Any = None  # in a worker process: the shared step counter (_init_worker)
 
 
-def _episode_env(env_id: str, kwargs: dict[str, Any], max_steps: int | None):
+def _episode_env(
+    env_id: str, kwargs: dict[str, Any], max_steps: int | None, render_mode: str | None = None
+):
     import gymnasium as gym
     import yaml
 
-    key = yaml.safe_dump([env_id, kwargs, max_steps], sort_keys=True)
+    key = yaml.safe_dump([env_id, kwargs, max_steps, render_mode], sort_keys=True)
     if key not in _ENVS:
-        extra = {} if max_steps is None else {"max_episode_steps": max_steps}
+        extra: dict[str, Any] = {} if max_steps is None else {"max_episode_steps": max_steps}
+        if render_mode is not None:
+            extra["render_mode"] = render_mode
         try:
             _ENVS[key] = gym.make(env_id, **kwargs, **extra)
         except TypeError as exc:
@@ -541,6 +563,23 @@ def _close_envs() -> None:
     _POLICIES.clear()
 
 
+def _init_worker(steps: Any) -> None:
+    """A worker process: Ctrl-C is the main process's to handle (it stops the workers, so
+    they print no traceback of their own), and steps are counted in ``steps``."""
+    import signal
+
+    global _STEPS
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _STEPS = steps
+
+
+def _count_step(env: Any, info: dict) -> None:
+    """The ``on_step`` of a worker's episodes: one more step on the shared counter."""
+    if _STEPS is not None:
+        with _STEPS.get_lock():
+            _STEPS.value += 1
+
+
 def _job(
     env_id: str,
     max_steps: int | None,
@@ -548,22 +587,34 @@ def _job(
     env_kwargs: dict[str, Any],
     seed: int,
     cache: str | None = None,
+    clip: tuple[str, str, int, str] | None = None,
+    on_step: Callable[[Any, dict], None] | None = None,
 ):
     """One episode of one policy (in this process or a worker): ``(episode, targets, wall)``,
     from ``cache`` when it holds it (looked up when the job starts, so evaluations sharing
-    a cache directory skip what another one has finished meanwhile)."""
+    a cache directory skip what another one has finished meanwhile). ``clip``: (mp4, png,
+    frames, title) of an episode to show (:mod:`agents.episode_view`), always played."""
     store = _Cache(cache) if cache else None
     call = (env_id, max_steps, spec, env_kwargs, seed)
-    hit = store.get(call) if store is not None else None
+    hit = store.get(call) if store is not None and clip is None else None
     if hit is not None:
         return (*hit[:2], 0.0)
-    res = _play(*call)
+    res = _play(*call, clip=clip, on_step=on_step or _count_step)
     if store is not None:
         store.put(call, res)
     return res
 
 
-def _play(env_id: str, max_steps: int | None, spec: str, env_kwargs: dict[str, Any], seed: int):
+def _play(
+    env_id: str,
+    max_steps: int | None,
+    spec: str,
+    env_kwargs: dict[str, Any],
+    seed: int,
+    *,
+    clip: tuple[str, str, int, str] | None = None,
+    on_step: Callable[[Any, dict], None] | None = None,
+):
     import torch
 
     import er_env  # noqa: F401  (registers the ids in a fresh worker)
@@ -571,7 +622,7 @@ def _play(env_id: str, max_steps: int | None, spec: str, env_kwargs: dict[str, A
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    env = _episode_env(env_id, env_kwargs, max_steps)
+    env = _episode_env(env_id, env_kwargs, max_steps, "rgb_array" if clip and clip[0] else None)
     if parse_spec(spec).learned:
         if spec not in _POLICIES:
             _POLICIES[spec] = load_policy(spec, env)
@@ -580,56 +631,123 @@ def _play(env_id: str, max_steps: int | None, spec: str, env_kwargs: dict[str, A
         # a baseline is built per episode, seeded by the scenario: an episode's result
         # does not depend on which other seeds are evaluated, or in which order
         policy = load_policy(spec, env, seed=seed)
-    ep, targets = run_episode(env, policy, seed)
+    hook = on_step
+    if clip is not None:
+        from agents.episode_view import EpisodeRecorder
+
+        mp4, png, frames, title = clip
+        recorder = EpisodeRecorder(Path(mp4) if mp4 else None, Path(png), steps=frames,
+                                   title=title)  # fmt: skip
+
+        def hook(env: Any, info: dict) -> None:
+            recorder(env, info)
+            if on_step is not None:
+                on_step(env, info)
+
+    ep, targets = run_episode(env, policy, seed, hook)
+    if clip is not None:
+        recorder.close()
     return ep, targets, time.perf_counter() - t0
 
 
-def _run_jobs(cfg: EvaluateConfig, specs: list, jobs: list) -> list:
-    """Every (policy, seed) episode, in job order whatever ``workers`` is (each episode
-    depends only on its policy and seed, so the outputs do not depend on the workers)."""
-    total = len(jobs)
+def episode_cap(env_id: str, max_steps: int | None) -> int:
+    """The step cap of one episode: ``max_steps``, else the id's TimeLimit (1200 without)."""
+    import gymnasium as gym
 
-    def report(n: int, job: tuple, res: tuple) -> None:
-        (i, _, seed), (ep, _, wall_s) = job, res
-        print(
-            f"[{n}/{len(todo)}] {specs[i][0]} seed={seed}: return={ep['return']:.3f} "
-            f"steps={ep['steps']} detected={ep['detected']}/{ep['drones']} "
-            f"breaches={ep['breaches']} false={ep['false_tracks']} ({wall_s:.1f} s)",
-            file=sys.stderr,
-            flush=True,
-        )
+    if max_steps is not None:
+        return max_steps
+    return gym.spec(env_id).max_episode_steps or 1200
 
+
+def _report_line(n: int, todo: int, label: str, seed: int, res: tuple) -> str:
+    ep, _, wall_s = res
+    return (
+        f"[{n}/{todo}] {label} seed={seed}: return={ep['return']:.3f} "
+        f"steps={ep['steps']} detected={ep['detected']}/{ep['drones']} "
+        f"breaches={ep['breaches']} false={ep['false_tracks']} ({wall_s:.1f} s)"
+    )
+
+
+def _run_jobs(cfg: EvaluateConfig, specs: list, jobs: list, out: list) -> list:
+    """Every (policy, seed) episode into ``out`` (one slot per job, None until finished, so
+    a Ctrl-C leaves the finished ones there), in job order whatever ``workers`` is (each
+    episode depends only on its policy and seed); a bar over their steps says how far."""
     cache = str(cfg.cache) if cfg.cache is not None else None
-    calls = [(cfg.env_id, cfg.max_steps, *specs[i], seed, cache) for i, _, seed in jobs]
-    out: list = [None] * total
-    todo = list(range(total))
+    calls = [[cfg.env_id, cfg.max_steps, *specs[i], seed, cache, None] for i, _, seed in jobs]
+    if cfg.clip is not None:
+        shown = _clip_job(cfg, specs, jobs)
+        calls[shown][-1] = _clip_args(cfg, jobs[shown][2])
+    todo = list(range(len(jobs)))
     if cache:
         store = _Cache(cache)
-        for n in range(total):
-            hit = store.get(calls[n][:5])
+        for n in todo:
+            hit = store.get(tuple(calls[n][:5])) if calls[n][-1] is None else None
             if hit is not None:
                 out[n] = (*hit[:2], 0.0)
         todo = [n for n in todo if out[n] is None]
-        print(f"cache {cache}: {total - len(todo)} of {total} episodes reused",
+        print(f"cache {cache}: {len(jobs) - len(todo)} of {len(jobs)} episodes reused",
               file=sys.stderr, flush=True)  # fmt: skip
+    # the shown episode first, then learned policies: the longest jobs start first
+    todo.sort(key=lambda n: (calls[n][-1] is None, not _learned(calls[n][2])))
+    from agents.progress import StepBar
 
-    def keep(n: int, res: tuple, done: int) -> None:
-        out[n] = res
-        report(done, jobs[n], res)
+    with StepBar(len(todo), episode_cap(cfg.env_id, cfg.max_steps), desc="episodes") as bar:
 
-    if cfg.workers <= 1:
-        for done, n in enumerate(todo, 1):
-            keep(n, _job(*calls[n]), done)
-        return out
+        def keep(n: int, res: tuple) -> None:
+            out[n] = res
+            line = _report_line(bar.finished + 1, len(todo), specs[jobs[n][0]][0], jobs[n][2], res)
+            bar.finish_episode(res[0]["steps"], line)
+
+        if cfg.workers <= 1:
+            for n in todo:
+                keep(n, _job(*calls[n], on_step=lambda env, info: bar.add_steps()))
+        else:
+            _run_pool(cfg.workers, [(n, calls[n]) for n in todo], keep, bar)
+    return out
+
+
+def _clip_job(cfg: EvaluateConfig, specs: list, jobs: list) -> int:
+    """The job whose episode is shown: ``cfg.clip`` on the first seed."""
+    return next(n for n, (i, k, _) in enumerate(jobs) if specs[i][0] == cfg.clip and k == 0)
+
+
+def _clip_args(cfg: EvaluateConfig, seed: int) -> tuple[str, str, int, str]:
+    """(mp4, png, frames, title) of the shown episode, under ``cfg.out``."""
+    from agents.policies import policy_label
+
+    mp4 = str(cfg.out / "clip.mp4") if cfg.clip_steps > 0 else ""
+    title = f"{policy_label(cfg.clip)} on {cfg.env_id}, seed {seed}"
+    return mp4, str(cfg.out / "episode.png"), cfg.clip_steps, title
+
+
+def _learned(spec: str) -> bool:
+    from agents.policies import parse_spec
+
+    return parse_spec(spec).learned
+
+
+def _run_pool(workers: int, calls: list, keep: Callable[[int, tuple], None], bar: Any) -> None:
+    """``calls`` ((slot, job args) pairs) on ``workers`` processes; ``keep(slot, result)`` as
+    each finishes, the bar fed from the workers' shared step counter. On Ctrl-C (or any
+    error) the workers are stopped at once: they ignore SIGINT, so only this process speaks."""
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-    with ProcessPoolExecutor(cfg.workers, mp_context=ctx) as pool:
-        futures = {pool.submit(_job, *calls[n]): n for n in todo}
-        for done, fut in enumerate(as_completed(futures), 1):
-            keep(futures[fut], fut.result(), done)
-    return out
+    steps = ctx.Value("q", 0)
+    pool = ctx.Pool(workers, initializer=_init_worker, initargs=(steps,))
+    try:
+        pending = {n: pool.apply_async(_job, args) for n, args in calls}
+        while pending:
+            next(iter(pending.values())).wait(0.25)
+            for n in [n for n, r in pending.items() if r.ready()]:
+                keep(n, pending.pop(n).get())
+            bar.set_steps(steps.value)
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
 
 
 class _Cache:
@@ -750,18 +868,50 @@ def _resolved_config(cfg: EvaluateConfig, seeds: list[int], entries: list[Entry]
 
 def _play_all(cfg: EvaluateConfig, entries: list[Entry], seeds: list[int]) -> list[str]:
     """Every entry on every seed, into ``entry.episodes`` / ``entry.targets``; returns the
-    env's protected sector names."""
+    env's protected sector names. On Ctrl-C the finished episodes are written to
+    ``episodes.csv`` first (:class:`er_core.outputs.PartialOutput` says so)."""
     jobs = [(i, k, seed) for i in range(len(entries)) for k, seed in enumerate(seeds)]
     specs = [(e.spec, e.env_kwargs) for e in entries]
     sectors = _episode_env(cfg.env_id, entries[0].env_kwargs, cfg.max_steps).unwrapped.task.sectors
-    results = _run_jobs(cfg, specs, jobs)
-    for (i, k, seed), (ep, targets, _) in zip(jobs, results, strict=True):
+    results: list = [None] * len(jobs)
+    try:
+        _run_jobs(cfg, specs, jobs, results)
+    except KeyboardInterrupt:
+        raise _partial(cfg, entries, jobs, results) from None
+    finally:
+        _close_envs()
+    _collect(entries, jobs, results)
+    return [s.name for s in sectors]
+
+
+def _collect(entries: list[Entry], jobs: list, results: list) -> None:
+    """The finished ``results`` of ``jobs`` into their entries' episodes and targets."""
+    for (i, k, seed), res in zip(jobs, results, strict=True):
+        if res is None:
+            continue
+        ep, targets, _ = res
         entry = entries[i]
         ep = {"policy": entry.label, "spec": entry.spec, "episode": k, **ep}
         entry.episodes.append(ep)
         entry.targets += [{"policy": entry.label, "seed": seed, "episode": k, **t} for t in targets]
-    _close_envs()
-    return [s.name for s in sectors]
+
+
+def _partial(cfg: EvaluateConfig, entries: list[Entry], jobs: list, results: list):
+    """What a Ctrl-C keeps: the finished episodes in ``episodes.csv``; the exception that
+    says so."""
+    from er_core.outputs import PartialOutput
+
+    _collect(entries, jobs, results)
+    done = [{k: v for k, v in ep.items() if k != "false_by_sector"}
+            for e in entries for ep in e.episodes]  # fmt: skip
+    if done and cfg.out.is_dir():
+        write_csv(cfg.out / "episodes.csv", done)
+    what = f"run.yaml, and episodes.csv with the {len(done)} of {len(jobs)} finished episodes"
+    if not done:
+        what = f"run.yaml; none of the {len(jobs)} episodes had finished"
+    if cfg.cache is not None:
+        what += f"; the cache {cfg.cache} keeps them for a rerun"
+    return PartialOutput(what)
 
 
 def write_tables(
@@ -803,13 +953,16 @@ def write_tables(
     return f"{head}\n\n{sectors_md}\n\n{scores_md}"
 
 
-def evaluate(cfg: EvaluateConfig, command: Sequence[str] = ()) -> dict[str, Any]:
+def evaluate(
+    cfg: EvaluateConfig, command: Sequence[str] = (), *, show: bool = True
+) -> dict[str, Any]:
     """Run an evaluation (see the module docstring for its outputs under ``cfg.out``) and
     print its tables.
 
     Args:
         cfg: the evaluation.
         command: the command line that ran it, for run.yaml (empty: this process's).
+        show: print the tables and notes at the end (the demo prints its own summary).
 
     Returns:
         The run record, as written to ``run.yaml``.
@@ -853,8 +1006,9 @@ def evaluate(cfg: EvaluateConfig, command: Sequence[str] = ()) -> dict[str, Any]
         wall_time_s=round(time.perf_counter() - t_start, 3),
         episodes=len(entries) * len(seeds), workers=cfg.workers, notes=notes,
     )  # fmt: skip
-    print(tables)
-    for n in notes:
-        print(f"note: {n}")
-    print(f"outputs in {cfg.out}/")
+    if show:
+        print(tables)
+        for n in notes:
+            print(f"note: {n}")
+        print(f"outputs in {cfg.out}/")
     return record

@@ -318,9 +318,10 @@ def paper_table(
     *,
     with_paper: bool = True,
     confirmed: DetectionReport | None = None,
+    by_range: bool = True,
 ) -> str:
     """Markdown table in the paper's columns: overall (+ the paper's row, + the detections
-    on confirmed tracks when given) and per range bin."""
+    on confirmed tracks when given) and, with ``by_range``, per range bin and stratum."""
     cols = TABLE_COLUMNS
     lines = ["| | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 1)]
 
@@ -335,6 +336,8 @@ def paper_table(
         row("EventRadar (ours, confirmed tracks)", confirmed.overall)
     if with_paper:
         row("EventRadar (paper, field data)", PAPER_ROW)
+    if not by_range:
+        return "\n".join(lines)
     for name, m in report.by_range.items():
         row(f"ours, {name}", m)
     for key, groups in report.by_stratum.items():

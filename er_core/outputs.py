@@ -23,12 +23,24 @@ INTERRUPTED_SUFFIX = ".interrupted"
 
 
 class Interrupted(Exception):
-    """A Ctrl-C, with the one line that says what was kept."""
+    """A Ctrl-C, with the one line that says what was kept (``what``: the job's own words
+    on the partial output, e.g. how many episodes had finished)."""
 
-    def __init__(self, kept: Path | None):
+    def __init__(self, kept: Path | None, what: str = ""):
         self.kept = kept
         where = f"partial output kept in {kept}" if kept is not None else "nothing was written"
+        if kept is not None and what:
+            where += f" ({what})"
         super().__init__(f"interrupted (Ctrl-C); {where}")
+
+
+class PartialOutput(KeyboardInterrupt):
+    """A Ctrl-C that a job caught to save what it had finished; ``what`` says what that is
+    (:func:`output_folder` puts it into the :class:`Interrupted` line)."""
+
+    def __init__(self, what: str):
+        super().__init__(what)
+        self.what = what
 
 
 def is_shipped(path: str | Path) -> bool:
@@ -103,5 +115,5 @@ def output_folder(path: str | Path, *, overwrite: bool) -> Iterator[Path]:
     path = prepare_output(path, overwrite=overwrite)
     try:
         yield path
-    except KeyboardInterrupt:
-        raise Interrupted(set_aside(path)) from None
+    except KeyboardInterrupt as exc:
+        raise Interrupted(set_aside(path), getattr(exc, "what", "")) from None

@@ -21,7 +21,9 @@ from typing import Any
 from eventradar.options import add_output, attach_values, overwrite_asked
 
 DESCRIPTIONS = {
-    "demo": "Scan policies compared on the default task (what make demo runs; see agents/demo.py).",
+    "demo": "The main job in three parts (what make demo runs; see agents/demo.py): the "
+    "detector on a simulated scenario, scan policies compared on the default task, one "
+    "episode rendered to a clip and a figure.",
     "train": "Train an SB3 agent on a scan-scheduling env (see agents/train.py).",
     "evaluate": "Compare scan policies on the same held-out scenario seeds "
     "(see agents/evaluate.py for the definitions).",
@@ -174,17 +176,34 @@ def evaluate_command(argv: list[str]) -> int:
 
 # --------------------------------------------------------------------------- demo
 def demo_parser() -> argparse.ArgumentParser:
+    from agents.demo import DemoConfig
+
+    d = DemoConfig()
     p = argparse.ArgumentParser(prog="eventradar demo", description=DESCRIPTIONS["demo"])
-    p.add_argument("--env", default="EventRadar/Scan-v0", help="env id (default Scan-v0)")
+    p.add_argument("--env", default=d.env_id, help=f"env id (default {d.env_id})")
     p.add_argument(
-        "--policies", default="raster,greedy,pretrained", help="as for eventradar evaluate"
-    )
-    p.add_argument("--episodes", type=int, default=3, help="held-out seeds per policy")
-    p.add_argument("--workers", type=int, default=2, help="parallel episode processes")
-    p.add_argument("--clip-steps", type=int, default=150, help="windows in clip.mp4 (0: none)")
+        "--policies", default=",".join(d.policies),
+        help="as for eventradar evaluate; the last one's episode is rendered",
+    )  # fmt: skip
+    p.add_argument(
+        "--episodes", type=int, default=d.episodes,
+        help=f"held-out seeds per policy (default {d.episodes}; 10 to rank)",
+    )  # fmt: skip
+    p.add_argument("--workers", type=int, default=d.workers, help="parallel episode processes")
+    p.add_argument(
+        "--clip-steps", type=int, default=d.clip_steps,
+        help=f"windows in clip.mp4 (default {d.clip_steps}; 0: the figure only)",
+    )  # fmt: skip
     p.add_argument("--max-steps", type=int, help="cap episodes [steps] (quick checks)")
-    p.add_argument("--reps", type=int, default=1000, help="bootstrap replications")
-    add_output(p, default="demo_out")
+    p.add_argument("--reps", type=int, default=d.reps, help="bootstrap replications")
+    p.add_argument(
+        "--scenario", default=d.scenario, help=f"the detector part's scenario ({d.scenario})"
+    )
+    p.add_argument(
+        "--detect-windows", type=int, default=d.detect_windows,
+        help=f"the detector part's 100 ms windows (default {d.detect_windows}; 0: skip it)",
+    )  # fmt: skip
+    add_output(p, default=str(d.out))
     return p
 
 
@@ -196,7 +215,8 @@ def demo_config(argv: list[str]) -> Any:
     a = demo_parser().parse_args(argv)
     return DemoConfig(
         a.env, tuple(split_policies(a.policies)), episodes=a.episodes, workers=a.workers,
-        clip_steps=a.clip_steps, max_steps=a.max_steps, reps=a.reps, out=a.out,
+        clip_steps=a.clip_steps, max_steps=a.max_steps, reps=a.reps, scenario=a.scenario,
+        detect_windows=a.detect_windows, out=a.out,
     )  # fmt: skip
 
 
@@ -359,7 +379,10 @@ def drive_command(argv: list[str]) -> int:
 
 
 COMMANDS: dict[str, tuple[str, Callable[[list[str]], int]]] = {
-    "demo": ("compare raster, greedy and the shipped policy on the default task", demo_command),
+    "demo": (
+        "the main job: detector table, raster vs greedy vs the shipped policy, a clip",
+        demo_command,
+    ),
     "train": ("train an SB3 agent on a scan-scheduling env (agents.train)", train_command),
     "evaluate": (
         "compare scan policies on held-out scenario seeds (agents.evaluate)",

@@ -142,9 +142,16 @@ def calibrate(argv: list[str]) -> int:
     except (RecordingError, ConfigError, ValueError, FileExistsError) as exc:
         print(f"eventradar calibrate: {exc}", file=sys.stderr)
         return 2
+    from er_core.runrecord import run_record
+
     pipe = dataclasses.replace(pipe, threshold=thr)
     out.parent.mkdir(parents=True, exist_ok=True)
     doc = {"pipeline": to_mapping(pipe), "sage": to_mapping(sage)}
+    # the run record, as every command writes it (detect --config reads only the sections)
+    doc["run"] = run_record(
+        ["eventradar", "calibrate", *argv], scorer=args.scorer, recording=str(args.recording),
+        threshold=thr, result=dict(info),
+    )  # fmt: skip
     head = (f"# eventradar calibrate {args.recording} --fp-per-window {args.fp_per_window} "
             f"(scorer {args.scorer}): {info}\n")  # fmt: skip
     out.write_text(head + yaml.safe_dump(doc, sort_keys=False))

@@ -540,20 +540,30 @@ def test_short_ppo_beats_random(tmp_path):
     assert ppo > before, (ppo, before)
 
 
-def test_demo_prints_the_sector_table_and_writes_a_clip(tmp_path):
+def test_demo_shows_its_three_parts_and_says_what_its_seeds_allow(tmp_path):
     out = tmp_path / "demo"
     res = _run(
         "demo", "--env", ENV, "--policies", "raster,greedy", "--episodes", "1",
         "--workers", "1", "--max-steps", "12", "--clip-steps", "4", "--reps", "50",
-        "--out", str(out),
+        "--detect-windows", "3", "--out", str(out),
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert "| policy | sector |" in res.stdout and "lat_median_lo" in res.stdout
-    assert (out / "sectors.md").is_file() and (out / "latency_cdf.png").is_file()
+    text = res.stdout
+    assert "[1/3] the detector" in text and "| EventRadar (ours, overall) |" in text
+    assert "mAP.3: average precision" in text and "tracks: " in text  # legend, summary
+    assert "| policy | detected | breaches | median_latency_s |" in text
+    assert "episodes capped at 12 windows: not comparable to any ranking" in text
+    assert "docs/benchmark.md" in text and "[3/3] greedy's episode on seed" in text
+    assert (out / "detector" / "table.md").is_file() and (out / "detector" / "run.yaml").is_file()
+    assert (out / "policies" / "sectors.md").is_file() and (out / "episode.png").is_file()
+    rec = yaml.safe_load((out / "run.yaml").read_text())
+    assert rec["command"][:2] == ["eventradar", "demo"] and rec["wall_time_s"] > 0
+    assert rec["seeds"] == {"scenario": 1, "episodes": [er_env.TEST_SEEDS[0]]}
+    assert "started_utc" in rec and rec["versions"]["eventradar"]
     import cv2
 
     cap = cv2.VideoCapture(str(out / "clip.mp4"))
-    assert cap.isOpened() and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 5  # reset + 4 steps
+    assert cap.isOpened() and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 4  # the first 4 steps
     cap.release()
 
 
