@@ -37,6 +37,8 @@ DEFAULT_POLICIES = ("raster", "greedy", "pretrained")
 LEADERBOARD = "docs/benchmark.md"
 PUBLISHED_EPISODES = Path("docs") / "results" / "scan_v0" / "episodes.csv"
 """The published leaderboard's raw episodes, relative to the checkout."""
+PUBLISHED_SCORES = PUBLISHED_EPISODES.with_name("scores.csv")
+"""The published leaderboard's normalised scores (IQM with its 95 % CI per policy)."""
 PUBLISHED_ENV = "EventRadar/Scan-v0"
 RANKING_SEEDS = 10  # the benchmark protocol's held-out seeds
 
@@ -206,12 +208,14 @@ def policies_part(cfg: DemoConfig, ev: Any, command: Sequence[str]) -> dict[str,
     drones = sum(int(r["detected"].split("/")[1]) for r in rows) // max(1, len(rows))
     verdict = ranking_note(len(seeds), drones, ev.max_steps)
     print(verdict)
+    published = published_ranking(cfg.env_id, [r["policy"] for r in rows])
     check = published_check(cfg.env_id, ev.max_steps, ev.out / "episodes.csv")
-    print(check)
+    print(f"{published}\n{check}")
     shown = _move_shown(ev.out, cfg.out)
     print(f"per-sector tables and latency CDFs: {ev.out}/ (sectors.md, latency_cdf.png)")
     print(f"\n[3/3] {cfg.policies[-1]}'s episode on seed {seeds[0]}: {shown}")
-    return {"seeds": seeds, "rows": rows, "ranking": verdict, "published_check": check}
+    return {"seeds": seeds, "rows": rows, "ranking": verdict, "published": published,
+            "published_check": check}  # fmt: skip
 
 
 def summary_rows(out: Path) -> list[dict[str, Any]]:
@@ -268,11 +272,36 @@ def ranking_note(n_seeds: int, drones: int, max_steps: int | None) -> str:
             f"(it adds the random and oracle references); {where}")  # fmt: skip
 
 
+def _checkout(relative: Path) -> Path:
+    """A file of the source checkout (absent from an installed package)."""
+    return Path(__file__).resolve().parents[1] / relative
+
+
+def published_ranking(env_id: str, policies: Sequence[str]) -> str:
+    """The published leaderboard's order of ``policies`` by normalised IQM, and which of
+    their 95 % CIs overlap the first's, read from the checkout's :data:`PUBLISHED_SCORES`."""
+    path = _checkout(PUBLISHED_SCORES)
+    if env_id != PUBLISHED_ENV or not path.is_file():
+        return f"(the published scores, {PUBLISHED_SCORES}, are not here or not of {env_id})"
+    with path.open() as f:
+        scores = {r["policy"]: r for r in csv.DictReader(f)}
+    ranked = sorted((p for p in policies if p in scores), key=lambda p: -float(scores[p]["iqm"]))
+    if not ranked:
+        return f"(none of {', '.join(policies)} is in {PUBLISHED_SCORES})"
+    top = scores[ranked[0]]
+    overlap = [p for p in ranked[1:] if float(scores[p]["iqm_hi"]) >= float(top["iqm_lo"])]
+    text = (f"published ({PUBLISHED_SCORES}, {top['seeds']} seeds), by normalised IQM: "
+            f"{' > '.join(ranked)}")  # fmt: skip
+    if overlap:
+        text += f"; the 95 % CI of {ranked[0]} overlaps those of {', '.join(overlap)}"
+    return text
+
+
 def published_check(env_id: str, max_steps: int | None, episodes_csv: Path) -> str:
     """Whether this run's episodes are the published leaderboard's own (same policy and
     seed: same steps, detections and return to 1e-6), from the checkout's
     :data:`PUBLISHED_EPISODES`; a sentence either way."""
-    path = Path(__file__).resolve().parents[1] / PUBLISHED_EPISODES
+    path = _checkout(PUBLISHED_EPISODES)
     if env_id != PUBLISHED_ENV or max_steps is not None:
         return f"(no check against {PUBLISHED_EPISODES}: it holds full {PUBLISHED_ENV} episodes)"
     if not path.is_file():

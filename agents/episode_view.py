@@ -92,20 +92,20 @@ class EpisodeRecorder:
         """Frames written into the clip."""
         return 0 if self.clip is None else self.clip.frames
 
-    def close(self) -> None:
-        """Finish the clip and write the figure."""
+    def close(self) -> list[str]:
+        """Finish the clip and write the figure; returns its legend's labels."""
         if self.clip is not None:
             self.clip.close()
-        plot_episode(self, self.png)
+        return plot_episode(self, self.png)
 
 
 SECTOR_COLOURS = ("tab:green", "tab:purple", "tab:olive", "tab:cyan", "tab:pink")
 
 
-def plot_episode(rec: EpisodeRecorder, path: Path) -> None:
+def plot_episode(rec: EpisodeRecorder, path: Path) -> list[str]:
     """Azimuth and elevation against time: the protected sectors (bands), the gimbal's
     pointing and field of view, each drone's true bearing with its watched / detected /
-    breached instants; a legend names every mark."""
+    breached instants; a legend names every mark (its labels are returned)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -134,10 +134,11 @@ def plot_episode(rec: EpisodeRecorder, path: Path) -> None:
     axes[1].set_xlabel("time [s]")
     detected = sum(d.detected_s is not None for d in rec.drones.values())
     axes[0].set_title(f"{rec.title}: {detected} of {len(rec.drones)} drones detected", fontsize=10)
-    axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    legend = axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return [t.get_text() for t in legend.get_texts()]
 
 
 MARKS = (

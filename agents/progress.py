@@ -31,8 +31,10 @@ class StepBar:
     def __init__(self, episodes: int, cap: int, *, desc: str = "episodes") -> None:
         from tqdm import tqdm
 
-        if episodes < 0 or cap < 1:
-            raise ValueError(f"episodes={episodes} must be >= 0 and cap={cap} >= 1")
+        if episodes < 0:
+            raise ValueError(f"episodes={episodes} must be >= 0")
+        if cap < 1:
+            raise ValueError(f"cap={cap} must be >= 1")
         self.cap = int(cap)
         self.episodes = int(episodes)
         self.finished = 0

@@ -322,19 +322,40 @@ def _eval_callback_class():
 
     class SeededEvalCallback(EvalCallback):
         """EvalCallback that rewinds the evaluation seeds before every evaluation (so each
-        one plays the same scenarios) and times the evaluations."""
+        one plays the same scenarios), times the evaluations and says as each of their
+        episodes ends how far the evaluation is (full episodes take minutes, and the
+        training bar stands still meanwhile)."""
 
         eval_s = 0.0
+        _episode_t0 = 0.0
+        _episodes_done = 0
 
         def _on_step(self) -> bool:
             if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
                 return super()._on_step()
             self.eval_env.env_method("rewind")
             t0 = time.perf_counter()
+            self._episode_t0, self._episodes_done = t0, 0
             try:
                 return super()._on_step()
             finally:
                 self.eval_s += time.perf_counter() - t0
+
+        def _log_success_callback(self, locals_: dict, globals_: dict) -> None:
+            super()._log_success_callback(locals_, globals_)
+            if not locals_["done"]:
+                return
+            self._episodes_done += 1
+            now = time.perf_counter()
+            i = locals_["i"]
+            print(
+                f"evaluation at {self.num_timesteps} steps: episode {self._episodes_done}/"
+                f"{self.n_eval_episodes} ended after {int(locals_['current_lengths'][i])} "
+                f"steps, return {float(locals_['current_rewards'][i]):.3f} "
+                f"({now - self._episode_t0:.0f} s)",
+                flush=True,
+            )
+            self._episode_t0 = now
 
     return SeededEvalCallback
 

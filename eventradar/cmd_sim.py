@@ -59,6 +59,7 @@ def simulate_parser() -> argparse.ArgumentParser:
         help="leave the scenario's drones out (birds, kites, insects kept): a site recording "
         "for eventradar calibrate",
     )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
@@ -83,7 +84,7 @@ def simulate(argv: list[str]) -> int:
         with output_folder(args.out, overwrite=args.overwrite) as out:
             simulate_recording(
                 cfg, out, duration_us, args.seed, events_format=args.format,
-                command=["eventradar", "simulate", *argv],
+                command=["eventradar", "simulate", *argv], progress=not args.no_progress,
             )  # fmt: skip
     except (ConfigError, ValueError, FileExistsError, ImportError) as exc:
         print(f"eventradar simulate: {exc}", file=sys.stderr)

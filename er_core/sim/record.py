@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -63,8 +64,10 @@ def simulate(
     events_format: str = "npy",
     command: list[str] | None = None,
     log=print,
+    progress: bool = False,
 ) -> Path:
-    """Simulate ``duration_us`` of ``cfg`` driven by its scan policy into recording ``out``."""
+    """Simulate ``duration_us`` of ``cfg`` driven by its scan policy into recording ``out``;
+    ``progress``: a bar over the windows (simulated time) with the time left, on stderr."""
     world = SyntheticWorld(cfg, seed=seed)
     scan = make_scan(cfg.scan)
     n_win = math.ceil(duration_us / cfg.window_us)
@@ -81,8 +84,13 @@ def simulate(
     }
     meta = recording_meta(world, seed, n_win * cfg.window_us)
     t_start = time.perf_counter()
+    windows: Iterable = range(n_win)
+    if progress:
+        from er_core.pipeline import progress_iter
+
+        windows = progress_iter(windows, n_win, unit="win", desc="simulating")
     with RecordingWriter(out, meta, events_format=events_format, extra_files=extra) as w:
-        for _ in range(n_win):
+        for _ in windows:
             scan(world, world.t_us)
             step = world.step()
             w.append(

@@ -3,6 +3,7 @@ half-written output under the final name (:mod:`er_core.outputs`)."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -107,3 +108,46 @@ def test_a_ctrl_c_ends_a_command_with_one_line(full, capsys):
 def test_the_readme_states_the_rule():
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     assert "refuses a non-empty `--out` unless `--overwrite`" in readme
+
+
+def test_a_ctrl_c_with_worker_processes_prints_one_line_and_keeps_no_final_folder(tmp_path):
+    """Issue 22, point 2: evaluate --workers 2 stopped by a terminal's Ctrl-C (SIGINT to
+    the whole process group, workers included) once the bar shows the workers' steps."""
+    import os
+    import select
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    repo = Path(__file__).resolve().parents[2]
+    out = tmp_path / "eval"
+    cmd = [sys.executable, "-m", "eventradar", "evaluate", "--policies", "raster,greedy",
+           "--env", "EventRadar/ScanEasy-Fast-v0", "--episodes", "2", "--max-steps", "1000",
+           "--workers", "2", "--no-normalise", "--out", str(out)]  # fmt: skip
+    env = dict(os.environ, PYTHONPATH=str(repo), OMP_NUM_THREADS="1")
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
+                            cwd=tmp_path, start_new_session=True)  # fmt: skip
+    seen, deadline = b"", time.monotonic() + 180  # a cold numba cache compiles for a while
+    try:
+        while time.monotonic() < deadline and not re.search(rb"\| [1-9]\d*/\d+ steps", seen):
+            if select.select([proc.stderr], [], [], 1.0)[0]:
+                chunk = os.read(proc.stderr.fileno(), 65536)
+                if not chunk:
+                    break
+                seen += chunk
+        os.killpg(proc.pid, signal.SIGINT)
+        _, rest = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    err = (seen + rest).decode()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.startswith("eventradar")]
+    aside = tmp_path / "eval.interrupted"
+    assert lines == [
+        f"eventradar evaluate: interrupted (Ctrl-C); partial output kept in {aside} "
+        "(run.yaml; none of the 4 episodes had finished)"
+    ], err
+    assert not out.exists() and (aside / "run.yaml").is_file()

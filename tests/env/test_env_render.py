@@ -95,3 +95,18 @@ def test_record_video_collects_the_panels_with_moviepy_stubbed(tmp_path, monkeyp
     env.close()
     ((frames, fps),) = written
     assert frames.shape[0] == 5 and frames.dtype == np.uint8 and fps == 10
+
+
+def test_the_panel_ends_with_a_legend_of_every_colour_it_draws():
+    from er_env.render import LEGEND, legend_strip
+
+    env = gym.make(FAST, render_mode="rgb_array")
+    env.reset(seed=0)
+    img = env.render()
+    strip = legend_strip(img.shape[1])
+    assert np.array_equal(img[-strip.shape[0] :], strip)  # the panel's foot is the legend
+    for _, rgb, label in LEGEND:
+        assert np.any(np.all(strip == rgb, axis=-1)), label  # each entry drawn in its colour
+    labels = " ".join(label for *_, label in LEGEND)
+    for word in ("persistent", "sector", "gimbal path", "drone", "ON", "OFF", "rejected"):
+        assert word in labels
