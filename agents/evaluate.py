@@ -831,7 +831,7 @@ def plan_line(env_id: str, asked: Sequence[Entry], extra: Sequence[Entry], n_see
     the normalisation adds (random, oracle, raster when not asked for)."""
     line = (
         f"evaluating {', '.join(e.label for e in asked)} on {env_id}: "
-        f"{len(asked) * n_seeds} episodes ({n_seeds} seeds)"
+        f"{len(asked) * n_seeds} episodes ({n_seeds} seed{'s' if n_seeds != 1 else ''})"
     )
     if extra:
         line += (

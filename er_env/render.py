@@ -9,6 +9,7 @@ Colours are RGB (the panel is an RGB array; :class:`ClipWriter` converts for Ope
 
 from __future__ import annotations
 
+import functools
 import math
 
 import cv2
@@ -163,6 +164,7 @@ def _legend_layout(width: int) -> list[tuple[int, int]]:
     return places
 
 
+@functools.lru_cache(maxsize=4)
 def legend_strip(width: int) -> np.ndarray:
     """(rows * LEGEND_ROW_PX, width, 3) uint8: the :data:`LEGEND` entries, each its marker
     (a filled swatch, an outline, a line or a circle in its colour) and label."""
@@ -182,6 +184,7 @@ def legend_strip(width: int) -> np.ndarray:
         else:
             cv2.circle(img, (x + 5, yc), 4, rgb, 1)
         cv2.putText(img, label, (x + 15, yc + 4), cv2.FONT_HERSHEY_PLAIN, 0.8, (220, 220, 220), 1)
+    img.flags.writeable = False  # cached: shared by every panel of this width
     return img
 
 

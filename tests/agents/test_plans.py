@@ -22,7 +22,7 @@ def test_evaluate_without_normalisation_runs_only_what_was_asked():
         "evaluating raster, greedy on EventRadar/Scan-v0: 6 episodes (3 seeds)"
     )
     asked = [Entry("random", "random", {}, False), Entry("oracle", "oracle", {}, False)]
-    assert plan_line("E", asked, [], 1).endswith("2 episodes (1 seeds)")
+    assert plan_line("E", asked, [], 1).endswith("2 episodes (1 seed)")
 
 
 def test_train_says_how_much_evaluation_its_budget_holds(tmp_path):
