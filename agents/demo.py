@@ -108,7 +108,7 @@ def demo(cfg: DemoConfig, command: Sequence[str] = ()) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     ev = cfg.evaluation()
-    _check(ev)
+    _check(cfg, ev)
     print(f"EventRadar {er_core.__version__} demo: the detector on a simulated scenario, then "
           f"scan policies compared on {cfg.env_id}, one episode rendered; outputs in "
           f"{cfg.out}/", flush=True)  # fmt: skip
@@ -128,15 +128,18 @@ def demo(cfg: DemoConfig, command: Sequence[str] = ()) -> dict[str, Any]:
     return record
 
 
-def _check(ev: Any) -> None:
-    """Fail on a bad env id or policy spec before anything runs."""
+def _check(cfg: DemoConfig, ev: Any) -> None:
+    """Fail on a bad env id, policy spec or scenario before anything runs or is written."""
     import gymnasium as gym
 
     import er_env  # noqa: F401
     from agents.evaluate import plan_entries
+    from er_core.sim.config import load_scenario
 
     gym.spec(ev.env_id)
     plan_entries(ev.policies, normalise=False)
+    if cfg.detect_windows > 0:
+        load_scenario(cfg.scenario)
 
 
 def _seeds(ev: Any) -> list[int]:
