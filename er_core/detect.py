@@ -284,10 +284,11 @@ class TrackSummary:
         return self.on_drones / self.drones_tracked if self.drones_tracked else float("nan")
 
     def text(self) -> str:
+        per = f"{self.tracks_per_drone:.1f}" if self.drones_tracked else "-"
         return (
             f"tracks: {self.drones} drones visible in the truth; {self.confirmed} confirmed "
             f"tracks: {self.on_drones} on {self.drones_tracked} of the drones "
-            f"({self.tracks_per_drone:.1f} tracks per tracked drone), {self.false} on no drone"
+            f"({per} tracks per tracked drone), {self.false} on no drone"
         )
 
 

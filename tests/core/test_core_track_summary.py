@@ -56,3 +56,10 @@ def test_the_legend_explains_every_column_of_the_table():
     words = TABLE_LEGEND.translate(str.maketrans(":,()", "    ")).split()
     for col in TABLE_COLUMNS:
         assert col in words, col
+
+
+def test_a_drone_free_summary_says_dash_not_nan_per_tracked_drone():
+    from er_core.detect import TrackSummary
+
+    text = TrackSummary(drones=0, confirmed=0, on_drones=0, drones_tracked=0, false=0).text()
+    assert "(- tracks per tracked drone)" in text and "nan" not in text
