@@ -284,10 +284,11 @@ class TrackSummary:
         return self.on_drones / self.drones_tracked if self.drones_tracked else float("nan")
 
     def text(self) -> str:
+        per = f"{self.tracks_per_drone:.1f}" if self.drones_tracked else "-"
         return (
             f"tracks: {self.drones} drones visible in the truth; {self.confirmed} confirmed "
             f"tracks: {self.on_drones} on {self.drones_tracked} of the drones "
-            f"({self.tracks_per_drone:.1f} tracks per tracked drone), {self.false} on no drone"
+            f"({per} tracks per tracked drone), {self.false} on no drone"
         )
 
 
@@ -318,9 +319,10 @@ def paper_table(
     *,
     with_paper: bool = True,
     confirmed: DetectionReport | None = None,
+    by_range: bool = True,
 ) -> str:
     """Markdown table in the paper's columns: overall (+ the paper's row, + the detections
-    on confirmed tracks when given) and per range bin."""
+    on confirmed tracks when given) and, with ``by_range``, per range bin and stratum."""
     cols = TABLE_COLUMNS
     lines = ["| | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 1)]
 
@@ -335,6 +337,8 @@ def paper_table(
         row("EventRadar (ours, confirmed tracks)", confirmed.overall)
     if with_paper:
         row("EventRadar (paper, field data)", PAPER_ROW)
+    if not by_range:
+        return "\n".join(lines)
     for name, m in report.by_range.items():
         row(f"ours, {name}", m)
     for key, groups in report.by_stratum.items():
