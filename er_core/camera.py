@@ -38,7 +38,8 @@ EVK4_WIDTH = 1280
 EVK4_HEIGHT = 720
 EVK4_PIXEL_UM = 4.86
 DEFAULT_FOCAL_MM = 30.0
-"""Long lens of the default camera: IFOV = 4.86 um / 30 mm = 0.162 mrad, HFOV 11.8 x VFOV 6.7 deg.
+"""Lens of ``CameraModel.default()``: IFOV = 4.86 um / 30 mm = 0.162 mrad, HFOV 11.8 x VFOV
+6.7 deg: the env v0 ids' camera and the hand-built test scenes'.
 
 How the lens is chosen: the longest focal length whose raster over the env's field of
 regard revisits every tile before the fastest intruder crosses the watch band (1.5 -> 0.5
@@ -47,8 +48,10 @@ several pixels at 700-1500 m (the paper's baselines return partial propeller reg
 inside full-body boxes there), and propeller events grow as f^2. ``bench/lens_table.py``
 measures all of this per lens (table and reading in ``docs/lens.md``). By that principle
 the choice is 50 mm (M30T 6-13 px, Mavic 3 2.6-5.6 px, revisit 37 s; at 30 mm the Mavic
-class spans 1.6-3.4 px). The default stays 30 mm until the env ids move to v1: the env's
-tile grid (``Discrete(24)``) and every published number follow the lens."""
+class spans 1.6-3.4 px): the simulator's scenarios use it (``camera.focal_mm`` in
+``er_core/configs/scenarios/default.yaml``), while the env's v0 site pins 30 mm, since the
+env's tile grid (``Discrete(24)``) and every published v0 number follow the lens; the env
+ids take 50 mm with their v1."""
 
 # Stopping criteria for iterative undistortion: converge to 1e-12 in normalised coordinates
 # (about 6e-9 px at f = 6000 px) or stop after 100 iterations.
