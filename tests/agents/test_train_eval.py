@@ -570,7 +570,8 @@ def test_demo_shows_its_three_parts_and_says_what_its_seeds_allow(tmp_path):
 def test_a_bad_demo_input_fails_before_anything_is_written(tmp_path, capsys):
     out = tmp_path / "demo"
     assert _cli("demo", ["--scenario", "no_such_scenario", "--out", str(out)]) == 2
-    assert "no such scenario (known: default," in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no such scenario (known: " in err and " default, " in err
     assert _cli("demo", ["--policies", "raster,nope", "--out", str(out)]) == 2
     assert "unknown policy 'nope'" in capsys.readouterr().err
     assert not out.exists()
