@@ -170,7 +170,8 @@ def legend_strip(width: int) -> np.ndarray:
     (a filled swatch, an outline, a line or a circle in its colour) and label."""
     places = _legend_layout(width)
     rows = 1 + max(r for _, r in places)
-    img = np.zeros((rows * LEGEND_ROW_PX + 4, width, 3), np.uint8)
+    h = rows * LEGEND_ROW_PX + 4
+    img = np.zeros((h + h % 2, width, 3), np.uint8)  # even: video frames have even sides
     img[:, :] = (24, 24, 24)
     for (kind, rgb, label), (x, row) in zip(LEGEND, places, strict=True):
         yc = 2 + row * LEGEND_ROW_PX + LEGEND_ROW_PX // 2

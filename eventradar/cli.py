@@ -58,8 +58,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run_command(name: str, fn: Callable[[list[str]], int], argv: list[str]) -> int:
     """``fn(argv)``; a Ctrl-C ends it with one line on stderr (what was kept, when the
     command follows :mod:`er_core.outputs`) and exit code 130, not a traceback."""
+    import signal
+
     from er_core.outputs import Interrupted
 
+    # a process started in the background by a non-interactive shell inherits SIGINT
+    # ignored, and Python then never raises KeyboardInterrupt: Ctrl-C (or a SIGINT sent to
+    # the job) must still stop the command the same way
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return fn(argv)
     except Interrupted as exc:

@@ -550,25 +550,50 @@ def _is_source(s_state, slots, n_bins, min_obs, still_thr):  # pragma: no cover
     )
 
 
+@numba.njit(cache=True, inline="always")
+def _across_edge(d, rf, r, sc, sc_lo, sc_hi, nc, nc_lo, nc_hi, f_rows, margin, wrap_f):
+    """(row, column) of the fine cell across the nearer edge of row ``r`` (row float
+    ``rf``, azimuth ``d`` from the grid's start) within ``margin``, or (-1, -1); ``sc*``,
+    ``nc*``: the column scale and count of rows r, r - 1 and r + 1."""  # pragma: no cover
+    one = np.float32(1.0)
+    half = np.float32(0.5)
+    cf = d * sc
+    col = np.int64(cf)
+    fr = rf - np.float32(r)
+    fc = cf - np.float32(col)
+    d_row = min(fr, one - fr)
+    d_col = min(fc, one - fc)
+    if d_row >= margin and d_col >= margin:
+        return np.int64(-1), np.int64(-1)
+    if d_row <= d_col:  # across the nearer row boundary
+        r2 = r - 1 if fr < half else r + 1
+        if r2 < 0 or r2 >= f_rows:
+            return np.int64(-1), np.int64(-1)
+        s2, n2 = (sc_lo, nc_lo) if fr < half else (sc_hi, nc_hi)
+        return r2, min(np.int64(d * s2), n2 - 1)
+    c2 = col - 1 if fc < half else col + 1  # across the nearer column boundary
+    if c2 < 0 or c2 >= nc:
+        if not wrap_f:
+            return np.int64(-1), np.int64(-1)
+        c2 = c2 % nc
+    return r, c2
+
+
+@numba.njit(cache=True, inline="always")
+def _share(s, slots, n_bins):  # pragma: no cover
+    """(fired share, observed slots) of a packed observed ring."""
+    n_obs = min(slots, n_bins)
+    return np.float32(_ring_count(s, slots, n_bins)) / np.float32(max(n_obs, 1)), n_obs
+
+
 @numba.njit(cache=True, nogil=True)
 def _explain_observed_jit(cells, coarse, az, el, g, bounds, state, still, n_moving, n_still,
                           protect, moving_bins, hot, b_first, n_bins, thr, min_obs, still_thr,
                           p, known, explained):  # pragma: no cover  # fmt: skip
-    f_az0, f_el0, f_inv_cell, f_rows, f_scale, f_off, f_ncol = (
-        g[0],
-        g[1],
-        g[2],
-        g[3],
-        g[5],
-        g[6],
-        g[7],
-    )
-    f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8], g[9], g[10], g[11], g[12]
-    c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel = g[13], g[14], g[15], g[16], g[17], g[18]
-    wrap_f, wrap_c, margin = g[19], g[20], g[21]
+    f_az0, f_el0, f_inv_cell, f_rows, f_scale, f_off, f_ncol = g[:3] + g[3:4] + g[5:8]
+    f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8:13]
+    c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f, wrap_c, margin = g[13:22]
     two_pi = np.float32(2 * np.pi)
-    half = np.float32(0.5)
-    one = np.float32(1.0)
     for k in range(bounds.shape[0] - 1):
         b = b_first + k
         mov = moving_bins[k]
@@ -580,8 +605,7 @@ def _explain_observed_jit(cells, coarse, az, el, g, bounds, state, still, n_movi
             explained[i] = False
             if c < 0 or q < 0:
                 continue
-            n_obs = min(n_moving[q], n_bins)
-            pi = np.float32(_ring_count(state[c], n_moving[q], n_bins)) / np.float32(max(n_obs, 1))
+            pi, n_obs = _share(state[c], n_moving[q], n_bins)
             kn = n_obs >= min_obs
             c2 = np.int64(-1)
             q2 = np.int64(-1)
@@ -591,35 +615,20 @@ def _explain_observed_jit(cells, coarse, az, el, g, bounds, state, still, n_movi
                     d = d - two_pi * np.floor(d / two_pi)
                 rf = (el[i] - f_el0) * f_inv_cell
                 r = np.int64(rf)
-                cf = d * f_scale[r]
-                col = np.int64(cf)
-                fr = rf - np.float32(r)
-                fc = cf - np.float32(col)
-                d_row = min(fr, one - fr)
-                d_col = min(fc, one - fc)
-                if d_row < margin or d_col < margin:
-                    r2 = r
-                    if d_row <= d_col:  # across the nearer row boundary
-                        r2 = r - 1 if fr < half else r + 1
-                        if 0 <= r2 < f_rows:
-                            c2 = min(np.int64(d * f_scale[r2]), f_ncol[r2] - 1)
-                    else:  # across the nearer column boundary
-                        c2 = col - 1 if fc < half else col + 1
-                        if c2 < 0 or c2 >= f_ncol[r]:
-                            c2 = c2 % f_ncol[r] if wrap_f else np.int64(-1)
-                    if c2 >= 0:
-                        if wrap_c:
-                            q2 = _coarse_of(f_az0 + (np.float32(c2) + half) * f_inv_scale[r2],
-                                            f_row_el[r2], c_az0, c_el1, c_inv_daz, c_inv_del,
-                                            c_naz, c_nel, wrap_c)  # fmt: skip
-                        else:
-                            q2 = _centre_coarse(f_row_coarse[r2], c2, f_col_k[r2], c_off, c_naz)
-                        c2 = f_off[r2] + c2
+                lo, hi = max(r - 1, 0), min(r + 1, f_rows - 1)
+                r2, col2 = _across_edge(d, rf, r, f_scale[r], f_scale[lo], f_scale[hi],
+                                        f_ncol[r], f_ncol[lo], f_ncol[hi], f_rows, margin,
+                                        wrap_f)  # fmt: skip
+                if col2 >= 0:
+                    c2 = f_off[r2] + col2
+                    if wrap_c:
+                        a2 = f_az0 + (np.float32(col2) + np.float32(0.5)) * f_inv_scale[r2]
+                        q2 = _coarse_of(a2, f_row_el[r2], c_az0, c_el1, c_inv_daz, c_inv_del,
+                                        c_naz, c_nel, wrap_c)  # fmt: skip
+                    else:
+                        q2 = _centre_coarse(f_row_coarse[r2], col2, f_col_k[r2], c_off, c_naz)
                 if c2 >= 0 and q2 >= 0:
-                    n2 = min(n_moving[q2], n_bins)
-                    p2 = np.float32(_ring_count(state[c2], n_moving[q2], n_bins)) / np.float32(
-                        max(n2, 1)
-                    )
+                    p2, n2 = _share(state[c2], n_moving[q2], n_bins)
                     if n2 >= min_obs and (not kn or p2 > pi):
                         pi = p2
                     kn = kn or n2 >= min_obs

@@ -25,7 +25,8 @@ def verifier():
 def stare_at_one_drone(range_m: float):
     cfg = load_scenario("static_windows")
     target = dataclasses.replace(cfg.targets[0], az_deg=0.5, range_m=range_m)
-    scan = dataclasses.replace(cfg.scan, pattern="stare", az_range_deg=(0.0, 1.0))
+    el_deg = math.degrees(math.asin(target.alt_m / range_m))  # the camera stares at it
+    scan = dataclasses.replace(cfg.scan, pattern="stare", az_range_deg=(0.0, 1.0), el_deg=(el_deg,))
     return dataclasses.replace(cfg, targets=(target,), scan=scan)
 
 
