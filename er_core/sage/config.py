@@ -48,8 +48,10 @@ class PersistenceConfig(Defaults):
     background_ratio: float  # persistence at or above which a swept cell is background
     min_observed_bins: int  # observed-while-moving bins before a cell's ratio is trusted
     moving_rate_deg_s: float  # camera rate above which static edges emit events [deg/s]
-    still_rate_deg_s: float  # ring "observed": camera rate below which a bin is still [deg/s]
-    still_settle_us: int  # ... once it has been below that rate this long (settling) [us]
+    # ring "observed": a bin is still when the camera stayed within the cone of
+    # still_rate_deg_s x still_settle_us over the last still_settle_us (settling fires edges)
+    still_rate_deg_s: float  # [deg/s]
+    still_settle_us: int  # [us]
     still_ratio: float  # ring "observed": a cell firing in this share of its still bins is
     # a source of its own (never background)
     count_tau_s: float  # decay time of the per-cell event count [s]

@@ -128,7 +128,7 @@ class Anchored:
     rate: float  # largest bin-averaged angular rate in the window [rad/s]
     sub_us: int
     moving_bins: np.ndarray  # (nb,) bool: the camera turns faster than the moving rate
-    still_bins: np.ndarray  # (nb,) bool: ... slower than the still rate
+    still_bins: np.ndarray  # (nb,) bool: the camera has settled (ring "observed"; else False)
     shift_rad: float  # largest attitude change from the window's start [rad]
 
 
