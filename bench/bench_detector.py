@@ -53,19 +53,23 @@ def main() -> None:
         kind = "scan" if st.rate_rad_s >= math.radians(1.0) else "dwell"
         rows[kind].append(
             (w.events.size, st.anchor_s + st.explain_s + st.update_s, st.proposal_s,
-             radar.timing["verify_s"], total, len(radar.last_candidates), len(dets))
+             radar.timing["verify_s"], total, len(radar.last_candidates), len(dets),
+             st.anchor_s, st.explain_s, st.update_s)
         )  # fmt: skip
     print(f"EventRadar detector, {args.scenario}, 1280x720, scorer {args.scorer}, one core")
     print()
-    print("| window | n | events (median) | SAGE memory [ms] | proposal [ms] "
-          "| CHG-LISTA + pooling [ms] | total [ms] | p90 total [ms] | candidates |")  # fmt: skip
+    print("| window | n | events (median) | SAGE memory [ms] (anchor / explain / write) "
+          "| proposal [ms] | CHG-LISTA + pooling [ms] | total [ms] | p90 total [ms] "
+          "| candidates |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")
     for kind, r in rows.items():
         if not r:
             continue
         a = np.array(r, float)
         med = np.median(a, axis=0)
-        print(f"| {kind} | {len(r)} | {med[0]:.0f} | {med[1] * 1e3:.2f} | {med[2] * 1e3:.2f} | "
+        split = " / ".join(f"{v * 1e3:.1f}" for v in med[7:10])
+        print(f"| {kind} | {len(r)} | {med[0]:.0f} | {med[1] * 1e3:.2f} ({split}) | "
+              f"{med[2] * 1e3:.2f} | "
               f"{med[3] * 1e3:.2f} | {med[4] * 1e3:.2f} | {np.percentile(a[:, 4], 90) * 1e3:.2f}"
               f" | {med[5]:.0f} |")  # fmt: skip
 
