@@ -31,7 +31,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,7 +69,8 @@ class PipelineConfig(Defaults):
     frequency_gate_hz: tuple[float, float] | None  # ablation only: drop off-band
     proposal: Literal["adaptive", "frame", "tile"]  # ablation: proposal stage
     # reject a detection whose fundamental lies within this many frequency bins (1 /
-    # window) of the static scene's pixel-crossing rate at its bearing (x 1/3 .. 3); 0: off
+    # window) of the static scene's pixel-crossing rate at its bearing (x 1/3, 1/2, 1..8,
+    # CROSSING_RATIOS); 0: off
     crossing_veto_bins: float
     tracker: TrackerConfig
     # harmonic evidence pooled across windows per bearing (er_core.evidence); windows: 1 = off
@@ -221,7 +221,7 @@ class EventRadar:
         freqs = np.where(np.isfinite(pooled_freq), pooled_freq, res.freq_hz)
         veto = np.zeros(len(cands), bool)
         if self.cfg.crossing_veto_bins > 0:
-            rates = pixel_crossing_rates_hz(self.camera, poses, cands, w0, w1)
+            rates = pixel_crossing_rates_hz(self.camera, poses, cands, w0, w1, halves=True)
             veto = crossing_vetoed(freqs, rates, self.cfg.crossing_veto_bins * 1e6 / (w1 - w0))
         dets = []
         for k, c in enumerate(cands):
@@ -286,37 +286,57 @@ class EventRadar:
             yield t0, self.process(ev, poses, t0_us=t0, t1_us=t0 + w)
 
 
-CROSSING_RATIOS = (1 / 3, 1 / 2, 1.0, 2.0, 3.0)
-"""Multiples of a pixel-crossing rate :func:`crossing_vetoed` rejects (the comb's fundamental
-may land on the line, its second or third harmonic, or below it)."""
+CROSSING_RATIOS = (1 / 3, 1 / 2, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
+"""Multiples of a pixel-crossing rate :func:`crossing_vetoed` rejects. A static edge swept
+at v px/s fires a pulse train of period 1/v, whose lines are every k v: the comb read-out's
+fundamental may land on any of them (a comb at 4 v matches the train's 4 v, 8 v and 12 v;
+measured at 1 deg/s through 50 mm: f / v = 4.01, `bench/slow_pan.py`), or an octave or
+third below v. Up to 8 v: a fundamental of a pan that slow sits below the drones' blade
+pass (8 x the ~9 Hz that encoder noise reads in a dwell is 72 Hz)."""
 
 
 def pixel_crossing_rates_hz(
-    camera: CameraModel, poses: PoseTrack, cands: list[Candidate], t0_us: int, t1_us: int
+    camera: CameraModel,
+    poses: PoseTrack,
+    cands: list[Candidate],
+    t0_us: int,
+    t1_us: int,
+    *,
+    halves: bool = False,
 ) -> np.ndarray:
     """(n, 2) column and row crossing rates ``|v_x|, |v_y|`` [px/s = Hz] of a static scene
-    point at each candidate's bearing, from the poses: its image speed per axis averaged
-    over the window's quarters (a static edge sweeping at v px/s fires its columns 1/v
-    apart, er_core.sim.edges). NaN where the bearing is off the sensor all window."""
-    t = np.clip(np.linspace(t0_us, t1_us - 1, 5).astype(np.int64), poses.t0_us, poses.t1_us)
+    point at each candidate's bearing, from the poses: the least-squares slope of its image
+    track over 21 instants of the window (a static edge sweeping at v px/s fires its
+    columns 1/v apart, er_core.sim.edges; a fit, not a difference, because encoder noise
+    read as speed is multiplied by k at the k-th multiple the veto tests). With ``halves``,
+    (n, 2, 3): the whole window's slope and each half's, since a fundamental pooled over
+    earlier windows (a pan that turns round) carries their rate, not this window's mean.
+    NaN where the bearing is off the sensor at any of the instants."""
+    t = np.clip(np.linspace(t0_us, t1_us - 1, 21).astype(np.int64), poses.t0_us, poses.t1_us)
+    shape = (len(cands), 2, 3) if halves else (len(cands), 2)
     if t[-1] <= t[0] or not cands:
-        return np.full((len(cands), 2), np.nan)
+        return np.full(shape, np.nan)
     az = np.array([c.az_rad for c in cands])
     rays_W = ray_of_bearing(az, np.array([c.el_rad for c in cands]))  # (n, 3)
     px = np.stack([np.stack(camera.ray_to_pixel(rays_W @ R)[:2], 1) for R in poses.at(t)])
-    speed = np.abs(np.diff(px, axis=0)) / (np.diff(t) * 1e-6)[:, None, None]  # (4, n, 2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: off the sensor
-        return np.nanmean(speed, axis=0)
+    ts = (t - t[0]) * 1e-6
+    parts = [slice(0, 21), slice(0, 11), slice(10, 21)] if halves else [slice(0, 21)]
+    out = []
+    for sl in parts:
+        tc = ts[sl] - ts[sl].mean()
+        slope = np.einsum("k,knd->nd", tc, px[sl] - px[sl].mean(axis=0)) / (tc @ tc)
+        out.append(np.abs(slope))
+    return np.stack(out, -1) if halves else out[0]
 
 
 def crossing_vetoed(freq_hz: np.ndarray, rates_hz: np.ndarray, tol_hz: float) -> np.ndarray:
     """(n,) bool: the fundamental ``freq_hz`` (n,) lies within ``tol_hz`` of a multiple
-    (:data:`CROSSING_RATIOS`) of either crossing rate ``rates_hz`` (n, 2)."""
-    lines = rates_hz[:, :, None] * np.array(CROSSING_RATIOS)  # (n, 2, 5)
+    (:data:`CROSSING_RATIOS`) of any of its crossing rates ``rates_hz`` (n, ...)."""
+    n = len(freq_hz)
+    lines = rates_hz.reshape(n, -1, 1) * np.array(CROSSING_RATIOS)  # (n, m, ratios)
     with np.errstate(invalid="ignore"):
-        near = np.abs(freq_hz[:, None, None] - lines) <= tol_hz
-    return near.reshape(len(freq_hz), -1).any(axis=1)
+        near = np.abs(np.asarray(freq_hz).reshape(n, 1, 1) - lines) <= tol_hz
+    return near.reshape(n, -1).any(axis=1)
 
 
 def progress_iter(

@@ -162,7 +162,8 @@ def test_site_threshold_meets_the_false_detection_budget_exactly():
 def test_crossing_rates_of_a_yaw_pan_are_omega_over_the_ifov_and_veto_their_multiples():
     """A 2 deg/s yaw pan moves a static point at the image centre (level horizon) by
     omega * f_px px/s in x and not in y: the rate at which a static edge crosses columns.
-    A fundamental within the tolerance of 1/3 .. 3 x that rate is vetoed, others are not."""
+    A fundamental within the tolerance of v/3, v/2 or k v (k = 1..8) is vetoed, others are
+    not."""
     import numpy as np
 
     from er_core.camera import CameraModel
@@ -177,6 +178,8 @@ def test_crossing_rates_of_a_yaw_pan_are_omega_over_the_ifov_and_veto_their_mult
                      np.zeros(1, np.int64))  # fmt: skip
     v = pixel_crossing_rates_hz(cam, poses, [cand], 0, 100_000)[0]
     assert v[0] == pytest.approx(math.radians(2.0) / cam.ifov_rad, rel=1e-3) and v[1] < 0.5
-    rates = np.array([v, v, v, v, v, [0.0, 0.0]])
-    f = np.array([v[0] - 9.0, 2 * v[0] + 9.0, v[0] / 3, v[0] * 1.5, np.nan, 200.0])
-    assert crossing_vetoed(f, rates, 10.0).tolist() == [True, True, True, False, False, False]
+    rates = np.array([v, v, v, v, v, [0.0, 0.0], v, v])
+    f = np.array([v[0] - 9.0, 2 * v[0] + 9.0, v[0] / 3, v[0] * 1.5, np.nan, 200.0,
+                  4 * v[0] - 5.0, 8.5 * v[0]])  # fmt: skip
+    assert crossing_vetoed(f, rates, 10.0).tolist() == [True, True, True, False, False, False,
+                                                       True, False]  # fmt: skip
