@@ -178,6 +178,8 @@ def test_crossing_rates_of_a_yaw_pan_are_omega_over_the_ifov_and_veto_their_mult
                      np.zeros(1, np.int64))  # fmt: skip
     v = pixel_crossing_rates_hz(cam, poses, [cand], 0, 100_000)[0]
     assert v[0] == pytest.approx(math.radians(2.0) / cam.ifov_rad, rel=1e-3) and v[1] < 0.5
+    halves = pixel_crossing_rates_hz(cam, poses, [cand], 0, 100_000, halves=True)[0]
+    assert halves.shape == (2, 3) and np.allclose(halves[0], v[0], rtol=1e-3)
     rates = np.array([v, v, v, v, v, [0.0, 0.0], v, v])
     f = np.array([v[0] - 9.0, 2 * v[0] + 9.0, v[0] / 3, v[0] * 1.5, np.nan, 200.0,
                   4 * v[0] - 5.0, 8.5 * v[0]])  # fmt: skip
