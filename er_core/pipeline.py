@@ -311,7 +311,7 @@ def pixel_crossing_rates_hz(
     read as speed is multiplied by k at the k-th multiple the veto tests). With ``halves``,
     (n, 2, 3): the whole window's slope and each half's, since a fundamental pooled over
     earlier windows (a pan that turns round) carries their rate, not this window's mean.
-    NaN where the bearing is off the sensor at any of the instants."""
+    Each fit uses the instants at which the point is on the sensor (NaN with fewer than 3)."""
     t = np.clip(np.linspace(t0_us, t1_us - 1, 21).astype(np.int64), poses.t0_us, poses.t1_us)
     shape = (len(cands), 2, 3) if halves else (len(cands), 2)
     if t[-1] <= t[0] or not cands:
@@ -319,13 +319,18 @@ def pixel_crossing_rates_hz(
     az = np.array([c.az_rad for c in cands])
     rays_W = ray_of_bearing(az, np.array([c.el_rad for c in cands]))  # (n, 3)
     px = np.stack([np.stack(camera.ray_to_pixel(rays_W @ R)[:2], 1) for R in poses.at(t)])
-    ts = (t - t[0]) * 1e-6
+    ts = ((t - t[0]) * 1e-6)[:, None, None]
     parts = [slice(0, 21), slice(0, 11), slice(10, 21)] if halves else [slice(0, 21)]
     out = []
-    for sl in parts:
-        tc = ts[sl] - ts[sl].mean()
-        slope = np.einsum("k,knd->nd", tc, px[sl] - px[sl].mean(axis=0)) / (tc @ tc)
-        out.append(np.abs(slope))
+    for sl in parts:  # least squares over the instants on the sensor (>= 3)
+        p, tt = px[sl], np.broadcast_to(ts[sl], px[sl].shape)
+        on = np.isfinite(p)
+        n_on = on.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tc = np.where(on, tt - np.where(on, tt, 0).sum(axis=0) / n_on, 0.0)
+            pc = np.where(on, p - np.where(on, p, 0).sum(axis=0) / n_on, 0.0)
+            slope = (tc * pc).sum(axis=0) / (tc * tc).sum(axis=0)
+        out.append(np.where(n_on >= 3, np.abs(slope), np.nan))
     return np.stack(out, -1) if halves else out[0]
 
 
