@@ -311,7 +311,8 @@ def pixel_crossing_rates_hz(
     read as speed is multiplied by k at the k-th multiple the veto tests). With ``halves``,
     (n, 2, 3): the whole window's slope and each half's, since a fundamental pooled over
     earlier windows (a pan that turns round) carries their rate, not this window's mean.
-    Each fit uses the instants at which the point is on the sensor (NaN with fewer than 3)."""
+    Each fit uses the instants at which the projection is defined (``ray_to_pixel``: not NaN),
+    NaN with fewer than 3."""
     t = np.clip(np.linspace(t0_us, t1_us - 1, 21).astype(np.int64), poses.t0_us, poses.t1_us)
     shape = (len(cands), 2, 3) if halves else (len(cands), 2)
     if t[-1] <= t[0] or not cands:

@@ -181,13 +181,11 @@ def test_crossing_rates_of_a_yaw_pan_are_omega_over_the_ifov_and_veto_their_mult
     assert v[0] == pytest.approx(math.radians(2.0) / cam.ifov_rad, rel=1e-3) and v[1] < 0.5
     halves = pixel_crossing_rates_hz(cam, poses, [cand], 0, 100_000, halves=True)[0]
     assert halves.shape == (2, 3) and np.allclose(halves[0], v[0], rtol=1e-3)
-    # a point that leaves the image during the window: fitted on its instants in view, at
-    # the pinhole's rate there (x = f tan(theta): f omega / cos^2(theta))
+    # at the image edge, the pinhole's rate there (x = f tan(theta): f omega / cos^2(theta))
     theta = -0.5 * cam.hfov_rad + math.radians(0.05)
     edge = dataclasses.replace(cand, az_rad=theta)
     ve = pixel_crossing_rates_hz(cam, poses, [edge], 0, 100_000, halves=True)[0]
     assert ve[0, 0] == pytest.approx(v[0] / math.cos(theta) ** 2, rel=2e-3)
-    assert np.isnan(ve[0, 2])  # out of view all the second half
     rates = np.array([v, v, v, v, v, [0.0, 0.0], v, v])
     f = np.array([v[0] - 9.0, 2 * v[0] + 9.0, v[0] / 3, v[0] * 1.5, np.nan, 200.0,
                   4 * v[0] - 5.0, 8.5 * v[0]])  # fmt: skip
