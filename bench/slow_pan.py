@@ -45,14 +45,22 @@ def drone_free(name: str, timing: str, scan=None):
     return dataclasses.replace(cfg, scan=scan) if scan is not None else cfg
 
 
-def measure(windows: list, camera, veto_bins: float, rate_deg_s: float | None) -> dict:
-    """Run the default detector (``crossing_veto_bins`` set) over the windows."""
+def measure(windows, camera, veto_bins: float, rate_deg_s: float | None) -> dict:
+    """Run the default detector (``crossing_veto_bins`` set) over the windows (an iterable:
+    they are streamed, so a long run needs no more memory than a short one)."""
     pipe = dataclasses.replace(PipelineConfig.default(), crossing_veto_bins=veto_bins)
     radar = EventRadar(camera, pipe)
-    run = detect_windows(radar, windows)
-    n = len(windows)
+    spans: list[int] = []
+
+    def counted():
+        for w in windows:
+            spans.append(w.t1_us - w.t0_us)
+            yield w
+
+    run = detect_windows(radar, counted())
+    n = len(spans)
     acc = [d for ds in run.detections for d in ds if d.accepted]
-    minutes = sum(w.t1_us - w.t0_us for w in windows) / 60e6
+    minutes = sum(spans) / 60e6
     false = sum(t.confirmed for t in run.tracks)
     ratio = float("nan")
     if rate_deg_s is not None and acc:
@@ -90,10 +98,11 @@ def main(argv: list[str] | None = None) -> int:
                 base = load_scenario(name).scan
                 scan = dataclasses.replace(base, pattern="sweep", az_range_deg=az, rate_deg_s=rate)
             cfg = drone_free(name, timing, scan)
-            world = SyntheticWorld(cfg, seed=args.seed)
-            windows = list(world_windows(world, round(args.seconds * 1e6 / cfg.window_us)))
+            n_windows = round(args.seconds * 1e6 / cfg.window_us)
             for veto in (float(v) for v in args.veto.split(",")):
-                m = measure(windows, world.camera, veto, rate)
+                # the same seeded windows for every veto value, simulated again each time
+                world = SyntheticWorld(cfg, seed=args.seed)
+                m = measure(world_windows(world, n_windows), world.camera, veto, rate)
                 what = f"{name} pan {rate} deg/s" if rate is not None else f"{name} own scan"
                 cols = f"{m['min']:5.2f} {m['acc/win']:8.3f} {m['false']:6d} {m['false/min']:9.2f}"
                 print(f"{what:<30} {timing:<9} {veto:4.1f} {cols} {m['f/v']:6.2f}", flush=True)
