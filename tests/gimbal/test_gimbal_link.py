@@ -4,7 +4,9 @@ tracking, time sync against the injected clock, each fault with its expected out
 unplug -> reconnect, host limits, park and relax on close and on SIGINT.
 
 One emulator per protocol serves the whole module (its start-up costs seconds); each test
-makes its own link. Waits are bounded; nothing asserts how fast anything is.
+makes its own link. Waits are bounded; nothing asserts how fast anything is. The device
+watchdog runs at 5 s here, not the protocol's 500 ms default: a loaded CI host once left the
+link silent for longer than 500 ms, and the trip is a test of its own (shortened on purpose).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 import pytest
 from gimbal_emulator_proc import EmulatorProc
 
-from er_core.gimbal import JointLimits, LinkSettings, LinkUnhealthy, TargetError, open_link
+from er_core.gimbal import JointLimits, LinkSettings, LinkUnhealthy, TargetError, gbl1, open_link
 from er_core.gimbal.clock import TriggerSync
 
 HAVE_MAVLINK = importlib.util.find_spec("pymavlink") is not None
@@ -33,6 +35,7 @@ PROTOCOLS = [
     ),
 ]
 DRIFT_PPM, OFFSET_S = 40.0, 1234.5678
+WATCHDOG_MS = 5000.0
 RASTER_DEG = [(-20.0, 0.0), (0.0, 0.0), (20.0, 0.0), (20.0, 15.0), (0.0, 15.0), (-20.0, 15.0)]
 TOL_DEG = 0.1
 
@@ -49,6 +52,8 @@ def emulators(tmp_path_factory):
         "10",
         "--seed",
         "3",
+        "--watchdog-ms",
+        str(WATCHDOG_MS),
     ]
     emus = {p: EmulatorProc(tmp, p, *args) for p in ["gbl1"] + ["mavlink"] * HAVE_MAVLINK}
     yield emus
@@ -229,6 +234,33 @@ def test_feedback_stall_stops_motion_and_resumes_only_on_command(emu):
         link.command_angles(math.radians(4.0), 0.0)
         assert link.wait_at(math.radians(4.0), 0.0, math.radians(0.05), 5.0)
     finally:
+        link.close(shutdown=None)
+
+
+def test_device_watchdog_holds_and_the_host_rearms_with_a_stop(emulators):
+    """GBL1: with the device's watchdog (SET_CONFIG key 4) shorter than the host's message
+    period, the device holds and sets flag 6; the link reports watchdog_tripped, drops the
+    setpoint and re-arms with a stop, never the old target; motion resumes on command."""
+    emu = emulators["gbl1"]
+    faults = []
+    slow = LinkSettings(control_hz=4.0, heartbeat_hz=4.0)  # a message every 250 ms
+    link = connect(emu, settings=slow, on_fault=faults.append)
+    try:
+        link.command_angles(math.radians(-6.0), 0.0)
+        assert link.wait_at(math.radians(-6.0), 0.0, math.radians(0.05), 5.0)
+        link.set_config(gbl1.CFG_WATCHDOG_MS, 100.0)
+        wait_for(lambda: "watchdog_tripped" in faults, 3.0, "no watchdog_tripped")
+        assert faults[0] == "watchdog_tripped" and link.stats().last_fault == "watchdog_tripped"
+        link.set_config(gbl1.CFG_WATCHDOG_MS, WATCHDOG_MS)
+        wait_for(lambda: link.config_acks.get(gbl1.CFG_WATCHDOG_MS) == gbl1.ACK_OK, 2.0, "no ack")
+        wait_for(lambda: link.health().healthy, 3.0, "not healthy again")
+        truth = emu.truth()
+        assert not truth["tripped"] and truth["history"][-1] == "rate"  # the re-arming stop
+        assert abs(truth["yaw"] - math.radians(-6.0)) < math.radians(TOL_DEG)  # held there
+        link.command_angles(math.radians(5.0), 0.0)
+        assert link.wait_at(math.radians(5.0), 0.0, math.radians(0.05), 5.0)
+    finally:
+        link.set_config(gbl1.CFG_WATCHDOG_MS, WATCHDOG_MS)
         link.close(shutdown=None)
 
 
