@@ -126,20 +126,26 @@ def _centre_coarse(rc, col, col_k, c_off, c_naz):  # pragma: no cover
 # function per event costs a reference count each time (~100 ns per event).
 
 
+# Each pass below that maps bearings to coarse cells runs its loop through one call per
+# value of the coarse grid's wrap flag (``g[20]``), passed as a constant: LLVM then
+# compiles a loop without the general mapping's branches for the common field, which runs
+# 2-3x faster than one loop testing the flag per event.
+
+
 @numba.njit(cache=True, nogil=True)
 def _observed_cells_jit(az, el, g, cells, coarse):  # pragma: no cover
-    f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_scale, f_off = (
-        g[0],
-        g[1],
-        g[2],
-        g[3],
-        g[4],
-        g[5],
-        g[6],
-    )
+    if g[20]:
+        _observed_cells_loop(az, el, g, True, cells, coarse)
+    else:
+        _observed_cells_loop(az, el, g, False, cells, coarse)
+
+
+@numba.njit(cache=True, nogil=True)
+def _observed_cells_loop(az, el, g, wrap_c, cells, coarse):  # pragma: no cover
+    f_az0, f_el0, f_inv_cell, f_rows, f_span_in, f_scale, f_off = g[:7]
     f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8], g[9], g[10], g[11], g[12]
     c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel = g[13], g[14], g[15], g[16], g[17], g[18]
-    wrap_f, wrap_c = g[19], g[20]
+    wrap_f = g[19]
     two_pi = np.float32(2 * np.pi)
     half = np.float32(0.5)
     for i in range(az.shape[0]):
@@ -587,12 +593,20 @@ def _share(s, slots, n_bins):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def _explain_observed_jit(cells, coarse, az, el, g, bounds, state, still, n_moving, n_still,
-                          protect, moving_bins, hot, b_first, n_bins, thr, min_obs, still_thr,
-                          p, known, explained):  # pragma: no cover  # fmt: skip
+def _explain_observed_jit(cells, coarse, az, el, g, *args):  # pragma: no cover
+    if g[20]:
+        _explain_observed_loop(cells, coarse, az, el, g, True, *args)
+    else:
+        _explain_observed_loop(cells, coarse, az, el, g, False, *args)
+
+
+@numba.njit(cache=True, nogil=True)
+def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, still, n_moving,
+                           n_still, protect, moving_bins, hot, b_first, n_bins, thr, min_obs,
+                           still_thr, p, known, explained):  # pragma: no cover  # fmt: skip
     f_az0, f_el0, f_inv_cell, f_rows, f_scale, f_off, f_ncol = g[:3] + g[3:4] + g[5:8]
     f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8:13]
-    c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f, wrap_c, margin = g[13:22]
+    c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f, margin = g[13:20] + g[21:22]
     two_pi = np.float32(2 * np.pi)
     for k in range(bounds.shape[0] - 1):
         b = b_first + k
