@@ -600,14 +600,25 @@ def _explain_observed_jit(cells, coarse, az, el, g, *args):  # pragma: no cover
         _explain_observed_loop(cells, coarse, az, el, g, False, *args)
 
 
+MEMO_SLOTS = 8192  # the explanation's cache of cell evidence (a power of two)
+
+
 @numba.njit(cache=True, nogil=True)
 def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, still, n_moving,
                            n_still, protect, moving_bins, hot, b_first, n_bins, thr, min_obs,
                            still_thr, p, known, explained):  # pragma: no cover  # fmt: skip
+    """The explanation's pass. A cell's evidence (share, trusted, source) depends only on
+    the memory before the window, and a scanning window's events fall in few cells (a
+    1.6 M-event sweep: 12,000), so it is evaluated once per cell into a direct-mapped cache
+    (keyed by cell) and read from there by the cell's other events and by its neighbours'."""
     f_az0, f_el0, f_inv_cell, f_rows, f_scale, f_off, f_ncol = g[:3] + g[3:4] + g[5:8]
     f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8:13]
     c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f, margin = g[13:20] + g[21:22]
     two_pi = np.float32(2 * np.pi)
+    slot_mask = MEMO_SLOTS - 1
+    memo_cell = np.full(MEMO_SLOTS, -1, np.int64)
+    memo_p = np.empty(MEMO_SLOTS, np.float32)
+    memo_flags = np.empty(MEMO_SLOTS, np.uint8)  # bit 0: trusted, bit 1: a source
     for k in range(bounds.shape[0] - 1):
         b = b_first + k
         mov = moving_bins[k]
@@ -619,11 +630,26 @@ def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, stil
             explained[i] = False
             if c < 0 or q < 0:
                 continue
-            pi, n_obs = _share(state[c], n_moving[q], n_bins)
-            kn = n_obs >= min_obs
-            c2 = np.int64(-1)
-            q2 = np.int64(-1)
-            if not (kn and pi >= thr) and margin > 0:  # the neighbour across a near edge
+            pi, kn, src = np.float32(0.0), False, False
+            ce, qe = c, q  # the cell read: the event's own, then the neighbour
+            for step in range(2):
+                slot = ce & slot_mask
+                if memo_cell[slot] != ce:
+                    pe, n_obs = _share(state[ce], n_moving[qe], n_bins)
+                    fe = np.uint8(1) if n_obs >= min_obs else np.uint8(0)
+                    if _is_source(still[ce], n_still[qe], n_bins, min_obs, still_thr):
+                        fe |= np.uint8(2)
+                    memo_cell[slot], memo_p[slot], memo_flags[slot] = ce, pe, fe
+                pe, kne, srce = memo_p[slot], memo_flags[slot] & 1 != 0, memo_flags[slot] & 2 != 0
+                if step == 1:  # the neighbour: its ratio where trusted and higher
+                    if kne and (not kn or pe > pi):
+                        pi = pe
+                    kn, src = kn or kne, src or srce
+                    break
+                pi, kn, src = pe, kne, srce
+                if (kn and pi >= thr) or margin <= 0:
+                    break
+                # the neighbour across a near edge
                 d = az[i] - f_az0
                 if wrap_f:
                     d = d - two_pi * np.floor(d / two_pi)
@@ -633,31 +659,21 @@ def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, stil
                 r2, col2 = _across_edge(d, rf, r, f_scale[r], f_scale[lo], f_scale[hi],
                                         f_ncol[r], f_ncol[lo], f_ncol[hi], f_rows, margin,
                                         wrap_f)  # fmt: skip
-                if col2 >= 0:
-                    c2 = f_off[r2] + col2
-                    if wrap_c:
-                        a2 = f_az0 + (np.float32(col2) + np.float32(0.5)) * f_inv_scale[r2]
-                        q2 = _coarse_of(a2, f_row_el[r2], c_az0, c_el1, c_inv_daz, c_inv_del,
-                                        c_naz, c_nel, wrap_c)  # fmt: skip
-                    else:
-                        q2 = _centre_coarse(f_row_coarse[r2], col2, f_col_k[r2], c_off, c_naz)
-                if c2 >= 0 and q2 >= 0:
-                    p2, n2 = _share(state[c2], n_moving[q2], n_bins)
-                    if n2 >= min_obs and (not kn or p2 > pi):
-                        pi = p2
-                    kn = kn or n2 >= min_obs
+                if col2 < 0:
+                    break
+                ce = f_off[r2] + col2
+                if wrap_c:
+                    a2 = f_az0 + (np.float32(col2) + np.float32(0.5)) * f_inv_scale[r2]
+                    qe = _coarse_of(a2, f_row_el[r2], c_az0, c_el1, c_inv_daz, c_inv_del,
+                                    c_naz, c_nel, wrap_c)  # fmt: skip
+                else:
+                    qe = _centre_coarse(f_row_coarse[r2], col2, f_col_k[r2], c_off, c_naz)
+                if qe < 0:
+                    break
             p[i] = pi
             known[i] = kn
-            if not (kn and pi >= thr and mov and not hot[i]):
-                continue
-            if np.int64(protect[c]) - OFFSET >= b:
-                continue
-            if _is_source(still[c], n_still[q], n_bins, min_obs, still_thr):
-                continue
-            if c2 >= 0 and q2 >= 0 and _is_source(still[c2], n_still[q2], n_bins, min_obs,
-                                                  still_thr):  # fmt: skip
-                continue
-            explained[i] = True
+            explained[i] = (kn and pi >= thr and mov and not hot[i] and not src
+                            and np.int64(protect[c]) - OFFSET < b)  # fmt: skip
 
 
 def explain_observed(

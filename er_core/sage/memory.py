@@ -153,9 +153,9 @@ class WindowStats:
         """Counts of an anchored window, and the (4,) wall times [s] of its stages."""
         return cls(
             n_events=int(w.t.size),
-            n_in_field=int((w.cells >= 0).sum()),
-            n_hot=int(hot.sum()),
-            n_explained=int(explained.sum()),
+            n_in_field=int(np.count_nonzero(w.cells >= 0)),
+            n_hot=int(np.count_nonzero(hot)),
+            n_explained=int(np.count_nonzero(explained)),
             n_proposal=int(prop.size),
             sub_us=w.sub_us,
             rate_rad_s=w.rate,
