@@ -260,7 +260,7 @@ class SceneMemory:
         clock.append(time.perf_counter())
         # ring "time": candidate and protected events stay out of the background; ring
         # "observed": they are recorded, and protection gates the explanation only
-        self._protect_candidates(w, in_cand)
+        self._protect_candidates(w, candidates)
         self._write(w, poses, hot)
         self.readout_sums.add(w.t1_us, w.coarse, explained, in_cand, hot)
         if w.shift_rad >= self.cfg.hot_pixels.min_motion_px * self.camera.ifov_rad:
@@ -418,13 +418,14 @@ class SceneMemory:
             )  # fmt: skip
         return candidates, in_cand
 
-    def _protect_candidates(self, w: Anchored, in_cand: np.ndarray) -> None:
+    def _protect_candidates(self, w: Anchored, candidates: list[Candidate]) -> None:
         """Protect the cells of this window's candidates for ``protect_hold_us``, once per
         cell (a cell protected before keeps its protection, or its release)."""
-        if not in_cand.any():
+        if not candidates:
             return
         hold = max(1, self.cfg.proposal.protect_hold_us // self.cfg.persistence.bin_us)
-        cc = w.cells[in_cand & (w.cells >= 0)]
+        cc = w.cells[np.concatenate([c.event_index for c in candidates])]
+        cc = cc[cc >= 0]
         fresh = cc[self._protect[cc] == 0]
         self._protect[fresh] = w.b_last + hold - NEVER
 
