@@ -606,11 +606,14 @@ MEMO_SLOTS = 8192  # the explanation's cache of cell evidence (a power of two)
 @numba.njit(cache=True, nogil=True)
 def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, still, n_moving,
                            n_still, protect, moving_bins, hot, b_first, n_bins, thr, min_obs,
-                           still_thr, p, known, explained):  # pragma: no cover  # fmt: skip
+                           still_thr, prior, p, known, explained):  # pragma: no cover  # fmt: skip
     """The explanation's pass. A cell's evidence (share, trusted, source) depends only on
     the memory before the window, and a scanning window's events fall in few cells (a
     1.6 M-event sweep: 12,000), so it is evaluated once per cell into a direct-mapped cache
-    (keyed by cell) and read from there by the cell's other events and by its neighbours'."""
+    (keyed by cell) and read from there by the cell's other events and by its neighbours'.
+    Without ``prior`` (p and known are then not written), an event's neighbour is found
+    only where it can explain the event: the event is otherwise explainable and some cell
+    around its own explains by itself (:func:`_neighbour_may_explain`, cached per cell)."""
     f_az0, f_el0, f_inv_cell, f_rows, f_scale, f_off, f_ncol = g[:3] + g[3:4] + g[5:8]
     f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8:13]
     c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f, margin = g[13:20] + g[21:22]
@@ -618,15 +621,17 @@ def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, stil
     slot_mask = MEMO_SLOTS - 1
     memo_cell = np.full(MEMO_SLOTS, -1, np.int64)
     memo_p = np.empty(MEMO_SLOTS, np.float32)
-    memo_flags = np.empty(MEMO_SLOTS, np.uint8)  # bit 0: trusted, bit 1: a source
+    # bit 0: trusted, bit 1: a source, bit 2: a neighbour may explain, bit 3: bit 2 is known
+    memo_flags = np.empty(MEMO_SLOTS, np.uint8)
     for k in range(bounds.shape[0] - 1):
         b = b_first + k
         mov = moving_bins[k]
         for i in range(bounds[k], bounds[k + 1]):
             c = cells[i]
             q = coarse[i]
-            p[i] = 0.0
-            known[i] = False
+            if prior:
+                p[i] = 0.0
+                known[i] = False
             explained[i] = False
             if c < 0 or q < 0:
                 continue
@@ -649,6 +654,19 @@ def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, stil
                 pi, kn, src = pe, kne, srce
                 if (kn and pi >= thr) or margin <= 0:
                     break
+                if not prior:  # the neighbour read only where it may explain the event
+                    if src or hot[i] or not mov or np.int64(protect[c]) - OFFSET >= b:
+                        break
+                    fl = memo_flags[slot]
+                    if fl & 8 == 0:
+                        if _neighbour_may_explain(az[i], el[i], g, wrap_c, state, still,
+                                                  n_moving, n_still, n_bins, thr, min_obs,
+                                                  still_thr):  # fmt: skip
+                            fl |= np.uint8(4)
+                        fl |= np.uint8(8)
+                        memo_flags[slot] = fl
+                    if fl & 4 == 0:
+                        break
                 # the neighbour across a near edge
                 d = az[i] - f_az0
                 if wrap_f:
@@ -670,29 +688,79 @@ def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, stil
                     qe = _centre_coarse(f_row_coarse[r2], col2, f_col_k[r2], c_off, c_naz)
                 if qe < 0:
                     break
-            p[i] = pi
-            known[i] = kn
+            if prior:
+                p[i] = pi
+                known[i] = kn
             explained[i] = (kn and pi >= thr and mov and not hot[i] and not src
                             and np.int64(protect[c]) - OFFSET < b)  # fmt: skip
 
 
+@numba.njit(cache=True, nogil=True)
+def _neighbour_may_explain(a, e, g, wrap_c, state, still, n_moving, n_still, n_bins, thr,
+                           min_obs, still_thr):  # pragma: no cover  # fmt: skip
+    """Whether a cell that :func:`_across_edge` may give for a bearing ``(a, e)`` (in the
+    fine grid) explains by itself: trusted, ratio >= ``thr``, not a source. The cells
+    tested are a superset: those beside the bearing's cell in its row, and in the rows
+    above and below those its azimuth span overlaps, one more on each side for rounding."""
+    f_az0, f_el0, f_inv_cell, f_rows, f_scale, f_off, f_ncol = g[:3] + g[3:4] + g[5:8]
+    f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8:13]
+    c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f = g[13:20]
+    d = a - f_az0
+    if wrap_f:
+        d = d - np.float32(2 * np.pi) * np.floor(d / np.float32(2 * np.pi))
+    r = np.int64((e - f_el0) * f_inv_cell)
+    col = np.int64(d * f_scale[r])
+    for r2 in range(max(r - 1, 0), min(r + 2, f_rows)):
+        n2 = f_ncol[r2]
+        if r2 == r:
+            lo, hi = col - 1, col + 1
+        else:
+            k = np.float64(f_scale[r2]) / np.float64(f_scale[r])
+            lo = max(np.int64(np.floor(col * k)) - 1, 0)
+            hi = min(np.int64(np.floor((col + 1) * k)) + 1, n2 - 1)
+        for c2 in range(lo, hi + 1):
+            if r2 == r and c2 == col:
+                continue
+            if c2 < 0 or c2 >= n2:
+                if not wrap_f:
+                    continue
+                c2 = c2 % n2
+            if wrap_c:
+                a2 = f_az0 + (np.float32(c2) + np.float32(0.5)) * f_inv_scale[r2]
+                q2 = _coarse_of(a2, f_row_el[r2], c_az0, c_el1, c_inv_daz, c_inv_del, c_naz,
+                                c_nel, wrap_c)  # fmt: skip
+            else:
+                q2 = _centre_coarse(f_row_coarse[r2], c2, f_col_k[r2], c_off, c_naz)
+            if q2 < 0:
+                continue
+            cell = f_off[r2] + c2
+            p2, n_obs = _share(state[cell], n_moving[q2], n_bins)
+            src2 = _is_source(still[cell], n_still[q2], n_bins, min_obs, still_thr)
+            if n_obs >= min_obs and p2 >= thr and not src2:
+                return True
+    return False
+
+
 def explain_observed(
     cells, coarse, az, el, g, bounds, state, still, n_moving, n_still, protect, moving_bins,
-    hot, b_first, n_bins, thr, min_obs, still_thr,
+    hot, b_first, n_bins, thr, min_obs, still_thr, *, prior=True,
 ):  # fmt: skip
     """Compiled :func:`explain_observed_numpy` (one pass over the events); the neighbour
     of an event is found from its bearing ``az, el`` and the grids' :func:`grid_args`
-    ``g``, only where its own cell does not explain it."""
+    ``g``, only where its own cell does not explain it. Without ``prior``, only
+    ``explained`` is computed (p and known are None), at a fraction of the cost: the
+    events of a subset (a candidate's) have the same prior run alone."""
     n = cells.size
-    p = np.empty(n, np.float32)
-    known = np.empty(n, np.bool_)
+    p = np.empty(n if prior else 0, np.float32)
+    known = np.empty(n if prior else 0, np.bool_)
     explained = np.empty(n, np.bool_)
     _explain_observed_jit(cells, coarse, np.ascontiguousarray(az, np.float32),
                           np.ascontiguousarray(el, np.float32), g, bounds.astype(np.int64),
                           state, still, n_moving, n_still, protect, moving_bins, hot,
                           int(b_first), int(n_bins), np.float32(thr), int(min_obs),
-                          np.float32(still_thr), p, known, explained)  # fmt: skip
-    return p, known, explained
+                          np.float32(still_thr), bool(prior), p, known,
+                          explained)  # fmt: skip
+    return (p, known, explained) if prior else (None, None, explained)
 
 
 def window_slots(n_seen: np.ndarray, win_bits: np.ndarray, k: np.ndarray) -> np.ndarray:

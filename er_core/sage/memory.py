@@ -253,10 +253,10 @@ class SceneMemory:
         w = self.anchor(events, poses, t0_us, t1_us)
         clock.append(time.perf_counter())
         hot = self.hot.is_hot(w.pix)
-        p_prior, known, explained = self._explain(w, hot)
+        explained = self._explain(w, hot, slice(None), prior=False)[2]
         prop = np.flatnonzero(~explained & ~hot)  # events left to the proposal
         clock.append(time.perf_counter())
-        candidates, in_cand = self._propose(w, poses, prop, p_prior, known)
+        candidates, in_cand = self._propose(w, poses, prop, hot)
         clock.append(time.perf_counter())
         # ring "time": candidate and protected events stay out of the background; ring
         # "observed": they are recorded, and protection gates the explanation only
@@ -376,23 +376,28 @@ class SceneMemory:
         tr0 = np.clip((np.einsum("ij,nij->n", R[0], R) - 1) / 2, -1.0, 1.0)
         return rate, float(np.arccos(tr0).max()), R
 
-    def _explain(self, w: Anchored, hot: np.ndarray):
-        """Prior persistence (n,) float32, its trust (n,) bool, and whether the memory (as of
-        the windows before this one) explains each event as background (n,) bool."""
+    def _explain(self, w: Anchored, hot: np.ndarray, sel: slice | np.ndarray, prior: bool):
+        """Prior persistence (m,) float32, its trust (m,) bool, and whether the memory (as of
+        the windows before this one) explains each event as background (m,) bool, for the
+        events ``sel`` (all: ``slice(None)``, or sorted indices: a candidate's). Each event's
+        values depend only on it and the memory, so a subset's are those of a whole pass;
+        without ``prior`` (ring "observed"), p and known are None and the pass costs less."""
         pc, cov = self.cfg.persistence, self.coverage
+        bounds = w.bounds if isinstance(sel, slice) else np.searchsorted(sel, w.bounds)
         if pc.ring == "observed":
             return explain_observed(
-                w.cells, w.coarse, w.az, w.el, self._grid_args, w.bounds, self._state, self._still,
-                cov.n_moving, cov.n_still, self._protect, w.moving_bins, hot, w.b_first, pc.n_bins,
-                pc.background_ratio, pc.min_observed_bins, pc.still_ratio,
+                w.cells[sel], w.coarse[sel], w.az[sel], w.el[sel], self._grid_args, bounds,
+                self._state, self._still, cov.n_moving, cov.n_still, self._protect,
+                w.moving_bins, hot[sel], w.b_first, pc.n_bins, pc.background_ratio,
+                pc.min_observed_bins, pc.still_ratio, prior=prior,
             )  # fmt: skip
         return explain_events(
-            w.cells, w.coarse, w.bounds, self._state, cov.observed, self._protect,
-            w.moving_bins, hot, w.b_first, pc.n_bins, pc.background_ratio,
+            w.cells[sel], w.coarse[sel], bounds, self._state, cov.observed, self._protect,
+            w.moving_bins, hot[sel], w.b_first, pc.n_bins, pc.background_ratio,
             pc.min_observed_bins,
         )  # fmt: skip
 
-    def _propose(self, w: Anchored, poses: PoseTrack, prop, p_prior, known):
+    def _propose(self, w: Anchored, poses: PoseTrack, prop: np.ndarray, hot: np.ndarray):
         """Candidates from the ``prop`` events on the motion-compensated image at the
         window's reference attitude, and the (n,) bool mask of their events."""
         cam, cfg = self.camera, self.cfg.proposal
@@ -406,13 +411,17 @@ class SceneMemory:
         for comp in components_on_canvas(canvas, cfg, self._scratch):
             idx = prop[comp.members]
             in_cand[idx] = True
-            ray = w.dirs_W[:, idx].astype(np.float64).sum(axis=1)
+            # np.take, not dirs_W[:, idx] (numpy's mixed slice / index gather is ~10x
+            # slower); in Fortran order, the layout (and so the summation order) that
+            # the indexing gave
+            ray = np.take(w.dirs_W, idx, axis=1).astype(np.float64, order="F").sum(axis=1)
             c_az, c_el = bearing_of(ray / np.linalg.norm(ray))
+            p_prior, known, _ = self._explain(w, hot, idx, prior=True)
             candidates.append(
                 Candidate(
                     bbox=comp.bbox, az_rad=float(c_az), el_rad=float(c_el), t_us=w.t_ref,
                     support=int(idx.size),
-                    persistence=float(np.mean(np.where(known[idx], p_prior[idx], 0.0))),
+                    persistence=float(np.mean(np.where(known, p_prior, 0.0))),
                     roi_t_us=w.t[idx].copy(), event_index=idx, extent_px=comp.extent_px,
                 )
             )  # fmt: skip

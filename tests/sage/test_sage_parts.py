@@ -393,6 +393,16 @@ def test_compiled_observed_explain_and_absorb_equal_numpy_references():
     want = explain_observed_numpy(cells, coarse, *neighbour_cells(g, pg, az, el, 0.3), *rest)
     for a, b in zip(got, want, strict=True):
         assert np.array_equal(a, b)
+    # without the prior only the explanation, the same (the neighbour read where it may help)
+    lean = explain_observed(cells, coarse, az, el, grid_args(g, pg, 0.3), *rest, prior=False)
+    assert lean[0] is None and lean[1] is None and np.array_equal(lean[2], got[2])
+    # a subset of the events (sorted indices, the bins' bounds within it) gets its values
+    sub = np.flatnonzero(rng.random(n) < 0.3)
+    part = explain_observed(cells[sub], coarse[sub], az[sub], el[sub], grid_args(g, pg, 0.3),
+                            np.searchsorted(sub, bounds), *rest[1:7], hot[sub],
+                            *rest[8:])  # fmt: skip
+    for a, b in zip(part, got, strict=True):
+        assert np.array_equal(a, b[sub])
     assert got[2].any() and not got[2].all()
     no_alt = explain_observed(cells, coarse, az, el, grid_args(g, pg, 0.0), *rest)
     assert (got[2] & ~no_alt[2]).any() and not (no_alt[2] & ~got[2]).any()  # it only adds
