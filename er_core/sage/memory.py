@@ -65,7 +65,7 @@ import numpy as np
 from er_core.camera import CameraModel
 from er_core.events import searchsorted_left, validate_events
 from er_core.pose import PoseTrack, bearing_of, ray_of_bearing, sub_window_us
-from er_core.sage.anchoring import bearings_of_directions, world_directions
+from er_core.sage.anchoring import anchor_events
 from er_core.sage.canvas import canvas_cells_projected
 from er_core.sage.cells import (
     NEVER,
@@ -319,10 +319,8 @@ class SceneMemory:
         rate = float(bin_rate.max())
         sub_us = sub_window_us(rate, self.cfg.max_rotation_err_px * cam.ifov_rad, t1_us - t0_us)
         t = events["t"]
-        pix = events["y"].astype(np.int32) * np.int32(cam.width) + events["x"]
         sub_edges, R_sub = poses.sub_window_rotations(t0_us, t1_us, sub_us)
-        dirs_W = world_directions(cam, events, sub_edges, R_sub)  # (3, n) float32
-        az, el = bearings_of_directions(dirs_W)
+        dirs_W, pix, az, el = anchor_events(cam, events, sub_edges, R_sub)
         observed = pc.ring == "observed"
         cells, coarse = bearing_cells(self.grid, self.coarse, az, el, of_cell=observed)
         edges = self._t_origin_us + pc.bin_us * np.arange(b_first, b_last + 2, dtype=np.int64)

@@ -8,7 +8,12 @@ from er_core.config import ConfigError, from_mapping, to_mapping
 from er_core.events import make_events
 from er_core.pose import PoseTrack
 from er_core.sage import SageConfig, SceneMemory
-from er_core.sage.anchoring import world_directions, world_directions_numpy
+from er_core.sage.anchoring import (
+    anchor_events,
+    bearings_of_directions,
+    world_directions,
+    world_directions_numpy,
+)
 from er_core.sage.cells import NEVER, OFFSET
 from er_core.sage.config import HotPixelConfig
 from er_core.sage.grid import PolarGrid, SphereGrid
@@ -70,9 +75,14 @@ def test_compiled_rotation_equals_numpy_reference(dist):
     )
     poses = PoseTrack.from_gimbal([0, 10_000], [0.0, 0.3], [0.0, 0.1])
     edges, R = poses.sub_window_rotations(0, 10_000, 250)
-    fast = world_directions(cam, ev, edges, R)
+    fast, pix, az, el = anchor_events(cam, ev, edges, R)
     ref = world_directions_numpy(cam.directions_at(ev["x"], ev["y"]), ev["t"], edges, R)
     assert np.allclose(fast, ref, atol=1e-6)
+    assert np.array_equal(world_directions(cam, ev, edges, R), fast)
+    # the fused pixel index and bearings: bit for bit numpy's
+    assert pix.dtype == np.int32 and np.array_equal(pix, ev["y"].astype(np.int32) * 1280 + ev["x"])
+    ref_az, ref_el = bearings_of_directions(fast)
+    assert np.array_equal(az, ref_az) and np.array_equal(el, ref_el)
 
 
 def test_hot_pixel_map_learns_isolated_spikes_only():
