@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from er_core.sage.canvas import canvas_cells
@@ -44,6 +45,43 @@ def _trimmed_span(v: np.ndarray, trim: float) -> tuple[int, int]:
     return int(part[k_lo]), int(part[k_hi]) + 1
 
 
+@numba.njit(cache=True, nogil=True)
+def _label_events_jit(inside, cell_label, n_lab):  # pragma: no cover
+    """Each event's component (0: none) and each component's support, in one pass:
+    ``ev_label[inside] = cell_label`` (the labels of the events on the canvas, in order)
+    and ``np.bincount(ev_label, minlength=n_lab)``."""
+    ev_label = np.empty(inside.shape[0], np.int64)
+    support = np.zeros(n_lab, np.int64)
+    j = 0
+    for i in range(inside.shape[0]):
+        lab = 0
+        if inside[i]:
+            lab = cell_label[j]
+            j += 1
+        ev_label[i] = lab
+        support[lab] += 1
+    return ev_label, support
+
+
+@numba.njit(cache=True, nogil=True)
+def _members_jit(ev_label, keep, support):  # pragma: no cover
+    """The events of the ``keep`` components grouped by label, ascending, time order kept
+    within each (``np.flatnonzero(keep[ev_label])`` stably sorted by label), and where
+    each label's run starts: a counting sort, one pass over the events."""
+    n_lab = keep.shape[0]
+    starts = np.zeros(n_lab + 1, np.int64)
+    for lab in range(n_lab):
+        starts[lab + 1] = starts[lab] + (support[lab] if keep[lab] else 0)
+    order = np.empty(starts[n_lab], np.int64)
+    fill = starts[:n_lab].copy()
+    for i in range(ev_label.shape[0]):
+        lab = ev_label[i]
+        if keep[lab]:
+            order[fill[lab]] = i
+            fill[lab] += 1
+    return order, starts
+
+
 def find_components(
     uv: np.ndarray,
     width: int,
@@ -71,7 +109,6 @@ def components_on_canvas(canvas, cfg: ProposalConfig, scratch: Scratch | None = 
     if canvas is None:
         return []
     ui, vi, inside, lin_in, (_, _, cw, ch) = canvas
-    n = ui.size
     c = cfg.cell_px
     b = max(1, -(-cfg.box_px // c))
     mu = float(lin_in.size) * b * b / float(cw * ch)
@@ -81,9 +118,7 @@ def components_on_canvas(canvas, cfg: ProposalConfig, scratch: Scratch | None = 
     if n_comp == 0:
         return []
     n_lab = n_comp + 1
-    ev_label = np.zeros(n, np.int64)
-    ev_label[inside] = cell_label
-    support = np.bincount(ev_label, minlength=n_lab)
+    ev_label, support = _label_events_jit(inside, cell_label, n_lab)
     # extent of each component's dilated seed region [px]
     rows, cols = np.divmod(seed_idx, cw)
     span = np.zeros((n_lab, 4), np.int64)
@@ -101,13 +136,10 @@ def components_on_canvas(canvas, cfg: ProposalConfig, scratch: Scratch | None = 
     labs = labs[np.argsort(-support[labs], kind="stable")][: 2 * cfg.max_candidates]
     keep = np.zeros(n_lab, bool)
     keep[labs] = True
-    idx = np.flatnonzero(keep[ev_label])
-    order = idx[np.argsort(ev_label[idx], kind="stable")]  # grouped by label, time order kept
-    lab_sorted = ev_label[order]
-    starts = np.searchsorted(lab_sorted, labs)
+    order, starts = _members_jit(ev_label, keep, support)
     out: list[Component] = []
-    for lab, s0 in zip(labs, starts, strict=True):
-        members = order[s0 : s0 + support[lab]]
+    for lab in labs:
+        members = order[starts[lab] : starts[lab] + support[lab]]
         x0, x1 = _trimmed_span(ui[members], cfg.bbox_trim)
         y0, y1 = _trimmed_span(vi[members], cfg.bbox_trim)
         extent = max(x1 - x0, y1 - y0)

@@ -517,3 +517,26 @@ def test_a_lone_event_in_a_still_bin_does_not_fire_the_still_ring():
 
     assert still_ring_after(1) == 0
     assert still_ring_after(2) != 0 and still_ring_after(3) == still_ring_after(2)
+
+
+def test_compiled_component_grouping_equals_numpy():
+    """The proposal's labelling and counting sort: ev_label[inside] = cell_label, its
+    bincount, and the kept components' events stably sorted by label."""
+    from er_core.sage.proposal import _label_events_jit, _members_jit
+
+    rng = np.random.default_rng(21)
+    inside = rng.random(3000) < 0.7
+    cell_label = rng.integers(0, 9, int(inside.sum()))
+    ev_label, support = _label_events_jit(inside, cell_label, 9)
+    want = np.zeros(inside.size, np.int64)
+    want[inside] = cell_label
+    assert np.array_equal(ev_label, want)
+    assert np.array_equal(support, np.bincount(want, minlength=9))
+    keep = np.zeros(9, bool)
+    keep[[2, 5, 6]] = True
+    order, starts = _members_jit(ev_label, keep, support)
+    idx = np.flatnonzero(keep[ev_label])
+    assert np.array_equal(order, idx[np.argsort(ev_label[idx], kind="stable")])
+    for lab in (2, 5, 6):
+        assert np.array_equal(order[starts[lab] : starts[lab] + support[lab]],
+                              np.flatnonzero(ev_label == lab))  # fmt: skip
