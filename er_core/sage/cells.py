@@ -91,6 +91,12 @@ def _coarse_of(a, e, c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_c): 
     return np.int64(-1)
 
 
+def cell_dtype(grid: SphereGrid | PolarGrid) -> type:
+    """The dtype of a window's per-event cell indices: int32 where the grid allows (half
+    the bytes that every later pass over the events streams), else int64."""
+    return np.int32 if grid.size < 2**31 else np.int64
+
+
 def grid_args(grid: SphereGrid, polar: PolarGrid, margin: float = 0.0) -> tuple:
     """The fine and coarse grids' constants as the compiled passes of the ``observed`` ring
     take them (one tuple), with the neighbour margin (a fraction of a fine cell)."""
@@ -180,7 +186,7 @@ def observed_cells(
     pass."""
     az = np.ascontiguousarray(az, np.float32)
     el = np.ascontiguousarray(el, np.float32)
-    cells, coarse = np.empty(az.size, np.int64), np.empty(az.size, np.int64)
+    cells, coarse = np.empty(az.size, cell_dtype(grid)), np.empty(az.size, cell_dtype(polar))
     _observed_cells_jit(az, el, grid_args(grid, polar), cells, coarse)
     return cells, coarse
 
@@ -274,8 +280,8 @@ def bearing_cells(
         return observed_cells(grid, polar, az, el)
     az = np.ascontiguousarray(az, np.float32)
     el = np.ascontiguousarray(el, np.float32)
-    cells = np.empty(az.size, np.int64)
-    coarse = np.empty(az.size, np.int64)
+    cells = np.empty(az.size, cell_dtype(grid))
+    coarse = np.empty(az.size, cell_dtype(polar))
     wrap_f = grid.az0 < -math.pi or grid.az0 + grid.span_az > math.pi
     wrap_c = polar.az0 < -math.pi or polar.az0 + polar.span_az > math.pi
     _bearing_cells_jit(

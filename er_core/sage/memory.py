@@ -115,8 +115,8 @@ class Anchored:
     t: np.ndarray  # (n,) int64 [us]
     pix: np.ndarray  # (n,) int64 flat pixel index y*W + x
     dirs_W: np.ndarray  # (3, n) float32 world directions (not normalised)
-    cells: np.ndarray  # (n,) int64 fine cell, -1 outside the field
-    coarse: np.ndarray  # (n,) int64 coarse (coverage / readout) cell, -1 outside
+    cells: np.ndarray  # (n,) int32 fine cell, -1 outside the field (int64: grids >= 2**31)
+    coarse: np.ndarray  # (n,) int32 coarse (coverage / readout) cell, -1 outside
     az: np.ndarray  # (n,) float32 bearing [rad]
     el: np.ndarray  # (n,) float32
     bounds: np.ndarray  # (nb + 1,) event index bounds of the window's bins
