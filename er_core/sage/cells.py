@@ -609,17 +609,18 @@ def _explain_observed_jit(cells, coarse, az, el, g, *args):  # pragma: no cover
 MEMO_SLOTS = 8192  # the explanation's cache of cell evidence (a power of two)
 
 
+# The explanation's pass. A cell's evidence (share, trusted, source) depends only on the
+# memory before the window, and a scanning window's events fall in few cells (a 1.6 M-event
+# sweep: 12,000), so it is evaluated once per cell into a direct-mapped cache (keyed by
+# cell) and read from there by the cell's other events and by its neighbours'. Without
+# ``prior`` (p and known are then not written), an event's neighbour is found only where it
+# can explain the event: the event is otherwise explainable and some cell around its own
+# explains by itself (:func:`_neighbour_may_explain`, cached per cell).
 @numba.njit(cache=True, nogil=True)
 def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, still, n_moving,
                            n_still, protect, moving_bins, hot, b_first, n_bins, thr, min_obs,
                            still_thr, prior, p, known, explained):  # pragma: no cover  # fmt: skip
-    """The explanation's pass. A cell's evidence (share, trusted, source) depends only on
-    the memory before the window, and a scanning window's events fall in few cells (a
-    1.6 M-event sweep: 12,000), so it is evaluated once per cell into a direct-mapped cache
-    (keyed by cell) and read from there by the cell's other events and by its neighbours'.
-    Without ``prior`` (p and known are then not written), an event's neighbour is found
-    only where it can explain the event: the event is otherwise explainable and some cell
-    around its own explains by itself (:func:`_neighbour_may_explain`, cached per cell)."""
+    """:func:`explain_observed`'s pass (see the note above)."""
     f_az0, f_el0, f_inv_cell, f_rows, f_scale, f_off, f_ncol = g[:3] + g[3:4] + g[5:8]
     f_inv_scale, f_row_el, f_row_coarse, f_col_k, c_off = g[8:13]
     c_az0, c_el1, c_inv_daz, c_inv_del, c_naz, c_nel, wrap_f, margin = g[13:20] + g[21:22]
@@ -636,8 +637,7 @@ def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, stil
             c = cells[i]
             q = coarse[i]
             if prior:
-                p[i] = 0.0
-                known[i] = False
+                p[i], known[i] = 0.0, False
             explained[i] = False
             if c < 0 or q < 0:
                 continue
@@ -673,8 +673,7 @@ def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, stil
                         memo_flags[slot] = fl
                     if fl & 4 == 0:
                         break
-                # the neighbour across a near edge
-                d = az[i] - f_az0
+                d = az[i] - f_az0  # the neighbour across a near edge
                 if wrap_f:
                     d = d - two_pi * np.floor(d / two_pi)
                 rf = (el[i] - f_el0) * f_inv_cell
@@ -695,8 +694,7 @@ def _explain_observed_loop(cells, coarse, az, el, g, wrap_c, bounds, state, stil
                 if qe < 0:
                     break
             if prior:
-                p[i] = pi
-                known[i] = kn
+                p[i], known[i] = pi, kn
             explained[i] = (kn and pi >= thr and mov and not hot[i] and not src
                             and np.int64(protect[c]) - OFFSET < b)  # fmt: skip
 
