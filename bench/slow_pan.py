@@ -2,8 +2,8 @@
 
 A constant image rate omega sweeps every static edge across the pixel columns at
 v = omega / IFOV px/s, and with ``edge_timing: crossing`` (``er_core.sim.edges``) each
-column fires at that rate: 40-800 Hz, the verifier's band, for 0.37-7.4 deg/s through the
-default 30 mm lens. This script pans the gimbal over a scenario's site with its drones
+column fires at that rate: 40-800 Hz, the verifier's band, for 0.22-4.5 deg/s through the
+default 50 mm lens (0.37-7.4 deg/s at 30 mm). This script pans the gimbal over a scenario's site with its drones
 removed (so every confirmed track is false) at each ``--rates`` value (the ``sweep``
 pattern, back and forth over ``--az``), and runs the scenario's own scan (the raster of
 ``static_windows``: slews, then the settling response and dwells) as the settling case;
@@ -14,7 +14,7 @@ line).
 
     OMP_NUM_THREADS=1 python bench/slow_pan.py [--rates 0.5,1,2,4,8] [--seconds 20]
         [--scenarios default,static_windows] [--seed 0] [--timings crossing,uniform]
-        [--veto 0,1]
+        [--veto 0,1] [--polarity-veto 0.8]
 """
 
 from __future__ import annotations
@@ -45,10 +45,15 @@ def drone_free(name: str, timing: str, scan=None):
     return dataclasses.replace(cfg, scan=scan) if scan is not None else cfg
 
 
-def measure(windows, camera, veto_bins: float, rate_deg_s: float | None) -> dict:
-    """Run the default detector (``crossing_veto_bins`` set) over the windows (an iterable:
-    they are streamed, so a long run needs no more memory than a short one)."""
-    pipe = dataclasses.replace(PipelineConfig.default(), crossing_veto_bins=veto_bins)
+def measure(
+    windows, camera, veto_bins: float, rate_deg_s: float | None, polarity_veto: float = 1.0
+) -> dict:
+    """Run the default detector (``crossing_veto_bins`` and ``polarity_veto`` set) over the
+    windows (an iterable: they are streamed, so a long run needs no more memory than a
+    short one)."""
+    pipe = dataclasses.replace(
+        PipelineConfig.default(), crossing_veto_bins=veto_bins, polarity_veto=polarity_veto
+    )
     radar = EventRadar(camera, pipe)
     spans: list[int] = []
 
@@ -83,6 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--timings", default="crossing,uniform", help="edge_timing values")
     ap.add_argument("--veto", default="0,1", help="crossing_veto_bins values (0: off)")
+    ap.add_argument(
+        "--polarity-veto",
+        type=float,
+        default=PipelineConfig.default().polarity_veto,
+        help="polarity_veto (1: off; default: the detector's)",
+    )
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     names = args.scenarios.split(",")
@@ -102,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
             for veto in (float(v) for v in args.veto.split(",")):
                 # the same seeded windows for every veto value, simulated again each time
                 world = SyntheticWorld(cfg, seed=args.seed)
-                m = measure(world_windows(world, n_windows), world.camera, veto, rate)
+                windows = world_windows(world, n_windows)
+                m = measure(windows, world.camera, veto, rate, args.polarity_veto)
                 what = f"{name} pan {rate} deg/s" if rate is not None else f"{name} own scan"
                 cols = f"{m['min']:5.2f} {m['acc/win']:8.3f} {m['false']:6d} {m['false/min']:9.2f}"
                 print(f"{what:<30} {timing:<9} {veto:4.1f} {cols} {m['f/v']:6.2f}", flush=True)

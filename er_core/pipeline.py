@@ -72,6 +72,12 @@ class PipelineConfig(Defaults):
     # window) of the static scene's pixel-crossing rate at its bearing (x 1/3, 1/2, 1..8,
     # CROSSING_RATIOS); 0: off
     crossing_veto_bins: float
+    # reject a detection whose ROI events are more one-sided than this, |ON - OFF| /
+    # (ON + OFF): a periodic brightness (rotor, lamp, beacon) returns to its level every
+    # period, so it fires both polarities about equally; a single edge swept across the
+    # pixels (the crossing trains of drifting clouds, which the veto above cannot place)
+    # fires one. 1: off
+    polarity_veto: float
     tracker: TrackerConfig
     # harmonic evidence pooled across windows per bearing (er_core.evidence); windows: 1 = off
     integration: IntegrationConfig
@@ -223,6 +229,8 @@ class EventRadar:
         if self.cfg.crossing_veto_bins > 0:
             rates = pixel_crossing_rates_hz(self.camera, poses, cands, w0, w1, halves=True)
             veto = crossing_vetoed(freqs, rates, self.cfg.crossing_veto_bins * 1e6 / (w1 - w0))
+        if self.cfg.polarity_veto < 1:
+            veto |= polarity_imbalance(events, cands) > self.cfg.polarity_veto
         dets = []
         for k, c in enumerate(cands):
             f = float(freqs[k])
@@ -284,6 +292,17 @@ class EventRadar:
             windows = progress_iter(windows, max(1, -(-(poses.t1_us - t_start) // w)))
         for t0, ev in windows:
             yield t0, self.process(ev, poses, t0_us=t0, t1_us=t0 + w)
+
+
+def polarity_imbalance(events: np.ndarray, cands: list[Candidate]) -> np.ndarray:
+    """(n,) |ON - OFF| / (ON + OFF) of each candidate's ROI events (0: balanced, 1: one
+    polarity only; 1 for a candidate without events)."""
+    out = np.ones(len(cands))
+    for k, c in enumerate(cands):
+        if c.event_index.size:
+            on = np.count_nonzero(events["p"][c.event_index])
+            out[k] = abs(2 * on - c.event_index.size) / c.event_index.size
+    return out
 
 
 CROSSING_RATIOS = (1 / 3, 1 / 2, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)

@@ -45,6 +45,7 @@ detector:
     pipeline.integration.windows: 1
     # v0's scenes have uniform edge timing (no pixel-crossing lines): no veto, as measured
     pipeline.crossing_veto_bins: 0.0
+    pipeline.polarity_veto: 1.0
     # v0's memory: the ring of fired bits advances per time bin (the detector's default
     # now advances it per observed bin, which absorbs compact static clutter)
     sage.persistence.ring: time

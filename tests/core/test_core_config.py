@@ -95,6 +95,7 @@ def test_an_env_file_overrides_one_detector_key(tmp_path):
     assert cfg.detector.overrides == {"pipeline.threshold": 2.0,
                                       "pipeline.integration.windows": 1,
                                       "pipeline.crossing_veto_bins": 0.0,
+                                      "pipeline.polarity_veto": 1.0,
                                       "sage.persistence.ring": "time"}  # fmt: skip
 
 

@@ -153,3 +153,40 @@ def test_calibrate_cli_writes_a_site_threshold_that_detect_reads(tmp_path):
     res = subprocess.run([*exe, "calibrate", str(rec2), "--out", str(out), "--overwrite",
                           "--no-progress"], capture_output=True, text=True)  # fmt: skip
     assert res.returncode == 2 and "calibrate on a drone-free recording" in res.stderr
+
+
+def test_polarity_veto_rejects_one_sided_trains_and_keeps_the_drone(verifier):
+    """SAGE and CHG-LISTA read event times only, so the same windows with every event made
+    ON give the same candidates and confidences; the polarity veto rejects all of them (a
+    one-sided train is an edge swept across the pixels, not a periodic brightness) and
+    accepts the drone's own, balanced events."""
+    from er_core.pipeline import polarity_imbalance
+    from er_core.sage import Candidate
+
+    cfg = stare_at_one_drone(700.0)
+    world = SyntheticWorld(cfg, seed=1)
+    world.reset(seed=1)
+    windows = list(world_windows(world, 12))
+    one_sided = []
+    for w in windows:
+        ev = w.events.copy()
+        ev["p"] = 1
+        one_sided.append(dataclasses.replace(w, events=ev))
+    runs = {
+        name: detect_windows(EventRadar(world.camera, verifier=verifier), ws)
+        for name, ws in (("balanced", windows), ("one-sided", one_sided))
+    }
+    key = {n: [[(d.bbox, d.confidence) for d in ds] for ds in r.detections] for n, r in runs.items()}
+    assert key["balanced"] == key["one-sided"]
+    accepted = {n: sum(d.accepted for ds in r.detections for d in ds) for n, r in runs.items()}
+    assert accepted["balanced"] >= 3 and accepted["one-sided"] == 0
+    assert [t.confirmed for t in runs["balanced"].tracks].count(True) == 1
+    # the statistic itself, exactly: 3 ON of 4 events, all ON, none
+    ev = windows[0].events[:4].copy()
+    ev["p"] = [1, 1, 0, 1]
+    cands = [
+        Candidate((0, 0, 1, 1), 0.0, 0.0, 0, len(i), 0.0, np.zeros(len(i), np.int64),
+                  np.array(i, np.int64))  # fmt: skip
+        for i in ([0, 1, 2, 3], [0, 1, 3], [2], [])
+    ]
+    assert polarity_imbalance(ev, cands).tolist() == [0.5, 1.0, 1.0, 1.0]
