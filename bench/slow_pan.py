@@ -1,16 +1,15 @@
 """False tracks of the detector on slow pans and gimbal settling over a drone-free site.
 
-A constant image rate omega sweeps every static edge across the pixel columns at
-v = omega / IFOV px/s, and with ``edge_timing: crossing`` (``er_core.sim.edges``) each
-column fires at that rate: 40-800 Hz, the verifier's band, for 0.22-4.5 deg/s through the
-default 50 mm lens (0.37-7.4 deg/s at 30 mm). This script pans the gimbal over a scenario's site with its drones
-removed (so every confirmed track is false) at each ``--rates`` value (the ``sweep``
+A constant image rate omega sweeps every static edge across the pixel columns at v = omega
+/ IFOV px/s, and with ``edge_timing: crossing`` (``er_core.sim.edges``) each column fires
+at that rate: 40-800 Hz, the verifier's band, for 0.22-4.5 deg/s through the default 50 mm
+lens (0.37-7.4 deg/s at 30 mm). This script pans the gimbal over a scenario's site with its
+drones removed (so every confirmed track is false) at each ``--rates`` value (the ``sweep``
 pattern, back and forth over ``--az``), and runs the scenario's own scan (the raster of
 ``static_windows``: slews, then the settling response and dwells) as the settling case;
-each under both edge timings. It prints per row: minutes simulated, accepted detections
-per window, confirmed (false) tracks, false tracks per minute, and the median of the
-accepted detections' fundamental over the image rate's v (1.0 or 2.0: a pixel-crossing
-line).
+each under both edge timings. It prints per row: minutes simulated, accepted detections per
+window, confirmed (false) tracks, false tracks per minute, and the median of the accepted
+detections' fundamental over the image rate's v (1.0 or 2.0: a pixel-crossing line).
 
     OMP_NUM_THREADS=1 python bench/slow_pan.py [--rates 0.5,1,2,4,8] [--seconds 20]
         [--scenarios default,static_windows] [--seed 0] [--timings crossing,uniform]

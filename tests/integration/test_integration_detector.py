@@ -176,7 +176,8 @@ def test_polarity_veto_rejects_one_sided_trains_and_keeps_the_drone(verifier):
         name: detect_windows(EventRadar(world.camera, verifier=verifier), ws)
         for name, ws in (("balanced", windows), ("one-sided", one_sided))
     }
-    key = {n: [[(d.bbox, d.confidence) for d in ds] for ds in r.detections] for n, r in runs.items()}
+    key = {n: [[(d.bbox, d.confidence) for d in ds] for ds in r.detections]
+           for n, r in runs.items()}  # fmt: skip
     assert key["balanced"] == key["one-sided"]
     accepted = {n: sum(d.accepted for ds in r.detections for d in ds) for n, r in runs.items()}
     assert accepted["balanced"] >= 3 and accepted["one-sided"] == 0
@@ -184,9 +185,6 @@ def test_polarity_veto_rejects_one_sided_trains_and_keeps_the_drone(verifier):
     # the statistic itself, exactly: 3 ON of 4 events, all ON, none
     ev = windows[0].events[:4].copy()
     ev["p"] = [1, 1, 0, 1]
-    cands = [
-        Candidate((0, 0, 1, 1), 0.0, 0.0, 0, len(i), 0.0, np.zeros(len(i), np.int64),
-                  np.array(i, np.int64))  # fmt: skip
-        for i in ([0, 1, 2, 3], [0, 1, 3], [2], [])
-    ]
+    idx = [np.array(i, np.int64) for i in ([0, 1, 2, 3], [0, 1, 3], [2], [])]
+    cands = [Candidate((0, 0, 1, 1), 0.0, 0.0, 0, i.size, 0.0, i, i) for i in idx]
     assert polarity_imbalance(ev, cands).tolist() == [0.5, 1.0, 1.0, 1.0]
