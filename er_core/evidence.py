@@ -28,6 +28,12 @@ one more chance for noise). A pooled fundamental locked to mains (the verifier's
 ``mains_hz``) gets ``mains_gain``. Where the pooled evidence wins, its peak is the
 reported frequency (the window's own fundamental is noise when its line has faded).
 
+A cell also keeps its windows' polarity counts when the caller passes them (ON events,
+events): ``pooled_imbalance`` after each update is sum |ON - OFF| / sum (ON + OFF) over the
+cell's windows, for the detector's polarity veto, which one window's few dozen events
+decide poorly. Each window's imbalance is taken before the sum: an edge swept back over a
+bearing flips its polarity, and a signed sum over the turn would look balanced.
+
 This is an addition to the paper's per-window protocol (its detector scores each window
 alone): ``windows: 1`` turns it off and gives the per-window confidences unchanged.
 """
@@ -155,12 +161,21 @@ def evidence_null(verifier, window_us: int, cfg: IntegrationConfig) -> EvidenceN
     return _NULLS[key]
 
 
+def polarity_imbalance(one_sided: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """|ON - OFF| / (ON + OFF) from the counts |ON - OFF| and ON + OFF (0: balanced, 1: one
+    polarity only, and where there are no events)."""
+    a, n = np.asarray(one_sided, np.float64), np.asarray(n, np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, a / n, 1.0)
+
+
 @dataclass
 class _Cell:
     az_rad: float
     el_rad: float
     t_us: int
     spectra: deque = field(default_factory=deque)
+    polarity: deque = field(default_factory=deque)  # (|ON - OFF|, events) per window
 
 
 class EvidenceMemory:
@@ -170,6 +185,9 @@ class EvidenceMemory:
         self.cfg = cfg
         self.null = evidence_null(verifier, window_us, cfg) if cfg.windows > 1 else None
         self.cells: list[_Cell] = []
+        # (c,) after each update: each candidate's polarity imbalance over its cell's windows
+        # (its own without pooling; 1 without ``polarity``)
+        self.pooled_imbalance = np.ones(0)
 
     def reset(self) -> None:
         self.cells = []
@@ -181,12 +199,17 @@ class EvidenceMemory:
         el_rad: np.ndarray,
         spectra: np.ndarray,
         confidence: np.ndarray,
+        polarity: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Pooled confidences (c,) of one window's candidates (bearings, spectra (c, F),
         their own confidences), and the pooled peak frequency [Hz] where the pooled
-        evidence beat the window's own (NaN elsewhere); the cells take the spectra."""
+        evidence beat the window's own (NaN elsewhere); the cells take the spectra and the
+        optional ``polarity`` (c, 2) counts (see ``pooled_polarity``)."""
         out = np.asarray(confidence, np.float64).copy()
         freq = np.full(out.size, np.nan)
+        own = np.zeros((out.size, 2), np.int64) if polarity is None else np.asarray(polarity)
+        one_sided = np.stack([np.abs(2 * own[:, 0] - own[:, 1]), own[:, 1]], 1)
+        self.pooled_imbalance = polarity_imbalance(*one_sided.T)
         if self.null is None or out.size == 0:
             return out, freq
         cfg = self.cfg
@@ -209,11 +232,17 @@ class EvidenceMemory:
                     cell = self.cells[k]
                     used.add(k)
             if cell is None:
-                cell = _Cell(float(az_rad[i]), float(el_rad[i]), t_us, deque(maxlen=cfg.windows))
+                n = cfg.windows
+                cell = _Cell(
+                    float(az_rad[i]), float(el_rad[i]), t_us, deque(maxlen=n), deque(maxlen=n)
+                )
                 self.cells.append(cell)
                 used.add(len(self.cells) - 1)
             cell.az_rad, cell.el_rad, cell.t_us = float(az_rad[i]), float(el_rad[i]), t_us
             cell.spectra.append(np.asarray(spectra[i], np.float64))
+            if polarity is not None:
+                cell.polarity.append(one_sided[i])
+                self.pooled_imbalance[i] = polarity_imbalance(*np.sum(cell.polarity, axis=0))
             c, f = self._pooled(np.array(cell.spectra))
             if c > out[i]:
                 out[i], freq[i] = c, f

@@ -24,6 +24,14 @@ speed wanders ~1 %), while the peak a clutter ROI happens to show falls anywhere
 40-800 Hz band: requiring M agreeing fundamentals is a far stronger test than M hits, and
 lets the per-window threshold drop (see ``docs/env.md`` for the measured trade-off).
 A frequency gate at proposal time exists only for the ablation (``frequency_gate_hz``).
+
+Two vetoes keep the background's own periodic trains from being accepted. A static edge
+swept across the sensor fires each pixel column in turn, a train at the image rate v that
+the poses give at the candidate's bearing: ``crossing_veto_bins`` rejects fundamentals on
+its lines. A drifting cloud's edge crosses at v plus its drift, which no pose gives, but an
+edge swept past a pixel changes its brightness one way, so it fires one polarity, while a
+periodic brightness (rotor, lamp, beacon) returns to its level every period and fires both:
+``polarity_veto`` rejects ROIs whose events are that one-sided. Neither reads the verifier.
 """
 
 from __future__ import annotations
@@ -73,10 +81,10 @@ class PipelineConfig(Defaults):
     # CROSSING_RATIOS); 0: off
     crossing_veto_bins: float
     # reject a detection whose ROI events are more one-sided than this, |ON - OFF| /
-    # (ON + OFF): a periodic brightness (rotor, lamp, beacon) returns to its level every
-    # period, so it fires both polarities about equally; a single edge swept across the
-    # pixels (the crossing trains of drifting clouds, which the veto above cannot place)
-    # fires one. 1: off
+    # (ON + OFF) over its bearing's pooled windows (er_core.evidence): a periodic
+    # brightness (rotor, lamp, beacon) returns to its level every period, so it fires both
+    # polarities about equally; a single edge swept across the pixels (the crossing trains
+    # of drifting clouds, which the veto above cannot place) fires one. 1: off
     polarity_veto: float
     tracker: TrackerConfig
     # harmonic evidence pooled across windows per bearing (er_core.evidence); windows: 1 = off
@@ -222,6 +230,7 @@ class EventRadar:
             np.array([c.el_rad for c in cands]),
             res.spectrum,
             res.confidence,
+            polarity_counts(events, cands) if self.cfg.polarity_veto < 1 else None,
         )
         self.timing = {"sage_s": t_sage - t_start, "verify_s": time.perf_counter() - t_sage}
         freqs = np.where(np.isfinite(pooled_freq), pooled_freq, res.freq_hz)
@@ -230,7 +239,7 @@ class EventRadar:
             rates = pixel_crossing_rates_hz(self.camera, poses, cands, w0, w1, halves=True)
             veto = crossing_vetoed(freqs, rates, self.cfg.crossing_veto_bins * 1e6 / (w1 - w0))
         if self.cfg.polarity_veto < 1:
-            veto |= polarity_imbalance(events, cands) > self.cfg.polarity_veto
+            veto |= self.evidence.pooled_imbalance > self.cfg.polarity_veto
         dets = []
         for k, c in enumerate(cands):
             f = float(freqs[k])
@@ -294,14 +303,11 @@ class EventRadar:
             yield t0, self.process(ev, poses, t0_us=t0, t1_us=t0 + w)
 
 
-def polarity_imbalance(events: np.ndarray, cands: list[Candidate]) -> np.ndarray:
-    """(n,) |ON - OFF| / (ON + OFF) of each candidate's ROI events (0: balanced, 1: one
-    polarity only; 1 for a candidate without events)."""
-    out = np.ones(len(cands))
+def polarity_counts(events: np.ndarray, cands: list[Candidate]) -> np.ndarray:
+    """(n, 2) int64: ON events and events of each candidate's ROI."""
+    out = np.zeros((len(cands), 2), np.int64)
     for k, c in enumerate(cands):
-        if c.event_index.size:
-            on = np.count_nonzero(events["p"][c.event_index])
-            out[k] = abs(2 * on - c.event_index.size) / c.event_index.size
+        out[k] = np.count_nonzero(events["p"][c.event_index]), c.event_index.size
     return out
 
 

@@ -10,7 +10,8 @@ import pytest
 from chg_real_data import REAL_DIR
 
 from er_core.events import EVENTS_DTYPE
-from er_core.pipeline import PipelineConfig, polarity_imbalance
+from er_core.evidence import polarity_imbalance
+from er_core.pipeline import PipelineConfig, polarity_counts
 from er_core.sage import Candidate
 
 BEACONS = ["504hz_30m", "504hz_100m", "3125hz_30m", "3125hz_100m"]
@@ -30,4 +31,6 @@ def test_real_beacons_pass_the_polarity_veto_in_every_window(name):
     rois = [Candidate((0, 0, 1, 1), 0.0, 0.0, 0, i.size, 0.0, i, i) for i in windows]
     rois = [c for c in rois if c.support >= 3]
     assert len(rois) >= 30
-    assert polarity_imbalance(events, rois).max() < 0.4 < PipelineConfig.default().polarity_veto
+    on, n = polarity_counts(events, rois).T
+    imbalance = polarity_imbalance(np.abs(2 * on - n), n)
+    assert imbalance.max() < 0.4 < PipelineConfig.default().polarity_veto

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from er_core.chg import HarmonicVerifier
-from er_core.evidence import EvidenceMemory, IntegrationConfig, evidence_null, suffix_lengths
+from er_core.evidence import (
+    EvidenceMemory,
+    IntegrationConfig,
+    evidence_null,
+    polarity_imbalance,
+    suffix_lengths,
+)
 
 WINDOW = 100_000
 
@@ -140,3 +146,24 @@ def test_integration_config_is_checked():
         IntegrationConfig.default().replace(windows=0)
     with pytest.raises(ValueError, match="gate_deg"):
         IntegrationConfig.default().replace(gate_deg=0.0)
+
+
+def test_polarity_imbalance_is_pooled_per_window_over_a_cells_windows(verifier):
+    """Two bearings, three windows: a candidate's pooled imbalance is sum |ON - OFF| / sum
+    events over its cell's last ``windows`` windows; a second support keeps its own. An
+    edge swept one way then back (all ON, then all OFF) stays one-sided."""
+    rng = np.random.default_rng(3)
+    mem = EvidenceMemory(verifier, IntegrationConfig.default().replace(windows=2), WINDOW)
+    az = np.radians([0.0, 3.0, 3.0])  # the third: a second support of the second bearing
+    own = np.array([[[10, 20], [30, 30], [1, 4]], [[7, 10], [0, 40], [2, 2]],
+                    [[3, 4], [5, 10], [3, 3]]])  # fmt: skip
+    expected = [[0.0, 1.0], [4 / 30, 1.0], [6 / 14, 40 / 50]]
+    for k in range(3):
+        spec, _ = window_of(verifier, [pulse_train(rng) for _ in range(3)])
+        conf = np.array([3.0, 2.0, 1.0])  # the weakest of one bearing is its second support
+        mem.update(k * WINDOW, az, np.zeros(3), spec, conf, own[k])
+        on, n = own[k][2]
+        assert mem.pooled_imbalance.tolist() == pytest.approx([*expected[k], abs(2 * on - n) / n])
+    mem.update(3 * WINDOW, az[:1], np.zeros(1), spec[:1], conf[:1])  # no counts passed
+    assert mem.pooled_imbalance.tolist() == [1.0]
+    assert polarity_imbalance(np.array([0, 3]), np.array([0, 4])).tolist() == [1.0, 0.75]
