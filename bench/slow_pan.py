@@ -13,7 +13,7 @@ detections' fundamental over the image rate's v (1.0 or 2.0: a pixel-crossing li
 
     OMP_NUM_THREADS=1 python bench/slow_pan.py [--rates 0.5,1,2,4,8] [--seconds 20]
         [--scenarios default,static_windows] [--seed 0] [--timings crossing,uniform]
-        [--veto 0,1] [--polarity-veto 0.8]
+        [--veto 0,1] [--polarity-veto 0.5]
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@ place, skipped when absent): the ANU LED beacons (504 Hz and 3125 Hz, 30 m and 1
 outdoors; their files hold the LED's pixels only, with polarity). Measured: per 100 ms
 window |ON - OFF| / (ON + OFF) is at most 0.36 in every window with 3 or more events
 (the 30 m files' ON fraction is 0.66 and 0.57 over the whole file), far below the
-veto's 0.8; only windows of 1-2 events at a file's end are one-sided."""
+veto's 0.5; only windows of 1-2 events at a file's end are one-sided."""
 
 import numpy as np
 import pytest
