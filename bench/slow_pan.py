@@ -76,7 +76,7 @@ def measure(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rates", default="0.5,1,2,4,8", help="pan rates [deg/s]")
+    ap.add_argument("--rates", default="0.5,1,2,4,8", help="pan rates [deg/s] ('': none)")
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated time per row [s]")
     ap.add_argument("--az", default="-15,15", help="pan span [deg]")
     ap.add_argument(
@@ -100,7 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     print("$ python bench/slow_pan.py " + " ".join(sys.argv[1:] if argv is None else argv))
     print(f"{'run':<30} {'timing':<9} {'veto':>4} {'min':>5} {'acc/win':>8} {'false':>6} "
           f"{'false/min':>9} {'f/v':>6}")  # fmt: skip
-    rows = [(names[0], float(r)) for r in args.rates.split(",")] + [(n, None) for n in names[1:]]
+    rates = [float(r) for r in args.rates.split(",") if r]
+    rows = [(names[0], r) for r in rates] + [(n, None) for n in names[1:]]
     for name, rate in rows:
         for timing in args.timings.split(","):
             scan = None
