@@ -167,6 +167,48 @@ def prepare_fast_np(counts: np.ndarray, basis: np.ndarray, eps: float) -> np.nda
     return ((resid - med) / scale[:, None]).astype(np.float32)
 
 
+def prepare_signed_np(
+    signed: np.ndarray, counts: np.ndarray, basis: np.ndarray, eps: float
+) -> np.ndarray:
+    """The signed (ON - OFF) series prepared like the counts, (B, N) -> (B, N) float32.
+
+    Its shot noise is the unsigned count's (var(ON - OFF) = var(ON + OFF)), so the Poisson
+    floor of the scale is taken from ``counts``.
+    """
+    s = np.ascontiguousarray(signed, dtype=np.float32)
+    resid = s - (s @ basis) @ basis.T
+    z, _ = robust_normalize(resid, np.asarray(counts, dtype=np.float32), eps)
+    return z.astype(np.float32)
+
+
+def bin_signed_events(
+    timestamps_us: Sequence[np.ndarray],
+    polarities: Sequence[np.ndarray],
+    t0_us: int | np.ndarray,
+    window_us: int,
+    n_bins: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(counts, signed) (B, N) float32: all events and ON minus OFF events per bin.
+
+    Args:
+        polarities: B arrays (uint8 / bool / int), one per ROI, aligned with
+            ``timestamps_us``; 1 (or True, or > 0) = ON.
+
+    Raises:
+        ValueError: a polarity array whose length differs from its timestamps'.
+    """
+    if len(polarities) != len(timestamps_us):
+        raise ValueError(f"{len(polarities)=} must equal {len(timestamps_us)=}")
+    on = []
+    for b, (t, p) in enumerate(zip(timestamps_us, polarities, strict=True)):
+        p = np.asarray(p)
+        if p.shape != np.shape(t):
+            raise ValueError(f"polarities[{b}] has shape {p.shape}, timestamps {np.shape(t)}")
+        on.append(np.asarray(t)[p > 0])
+    counts = bin_events(timestamps_us, t0_us, window_us, n_bins)
+    return counts, 2.0 * bin_events(on, t0_us, window_us, n_bins) - counts
+
+
 def _bin_distinct(
     arrays: list[np.ndarray], t0: np.ndarray, window_us: int, n_bins: int
 ) -> np.ndarray:

@@ -62,6 +62,8 @@ class SynthBatch:
     is_rotor: np.ndarray  # (B,) bool
     freqs_hz: np.ndarray  # (B, 4) rotor BPFs [Hz], NaN-padded (all NaN for negatives)
     kind: np.ndarray  # (B,) int index into KINDS
+    signed: np.ndarray | None = None  # (B, N) float32 ON - OFF counts (``polarity=True``)
+    polarities: list[np.ndarray] | None = None  # B uint8 arrays, 1 = ON (event path)
 
 
 def freq_correct(est_hz: np.ndarray, freqs_hz: np.ndarray) -> np.ndarray:
@@ -89,7 +91,7 @@ def _pulse_train(t_s, f_hz, chirp, phase0, width_cyc, jitter, keep, amp_blade, n
 
 
 def _rotor_rate(rng, t_s, f_bpf, level):
-    """One rotor: rate shape (Nf,) with ON and OFF edge pulses per blade pass."""
+    """One rotor: rate shapes (total, ON part) (Nf,), ON and OFF edge pulses per blade pass."""
     n_cyc = int(f_bpf * t_s[-1] * 1.1) + 4
     n_blades = int(rng.integers(1, 4))
     amp_blade = 1.0 + rng.uniform(-0.08, 0.08, n_blades)
@@ -112,7 +114,7 @@ def _rotor_rate(rng, t_s, f_bpf, level):
         amp_blade,
         n_blades,
     )
-    return on + off_amp * off
+    return on + off_amp * off, on
 
 
 def _normalize(shape: np.ndarray, n_events: float, dt_s: float) -> np.ndarray:
@@ -136,7 +138,7 @@ def _edge_burst(rng, t_s, n_events, dt_s):
 def _negative_rate(rng, kind, t_s, n_sig, dt_s):
     window_s = t_s[-1] + dt_s
     if kind == "noise":
-        return np.zeros_like(t_s)
+        return np.zeros_like(t_s), np.zeros_like(t_s)
     if kind == "kite":
         f = rng.uniform(5.0, 25.0)
         ph = rng.uniform(0, 2 * np.pi, 3)
@@ -149,7 +151,7 @@ def _negative_rate(rng, kind, t_s, n_sig, dt_s):
             )
             / 2.0
         )
-        return _normalize(np.clip(s, 0.0, None), n_sig, dt_s)
+        return _half(_normalize(np.clip(s, 0.0, None), n_sig, dt_s))
     if kind == "bird":
         f = rng.uniform(3.0, 14.0)
         n_cyc = int(f * window_s) + 4
@@ -164,13 +166,13 @@ def _negative_rate(rng, kind, t_s, n_sig, dt_s):
             np.ones(1),
             1,
         )
-        return _normalize(s, n_sig, dt_s)
+        return _half(_normalize(s, n_sig, dt_s))
     if kind == "edge":
-        return _edge_burst(rng, t_s, n_sig, dt_s)
+        return _half(_edge_burst(rng, t_s, n_sig, dt_s))
     if kind == "swell":
         f = rng.uniform(0.5, 5.0)
         s = 1.0 + rng.uniform(0.3, 0.9) * np.sin(2 * np.pi * f * t_s + rng.uniform(0, 2 * np.pi))
-        return _normalize(s, n_sig, dt_s)
+        return _half(_normalize(s, n_sig, dt_s))
     if kind == "mains":
         f = float(rng.choice([100.0, 120.0])) * (1.0 + rng.normal(0, 2e-4))
         n_cyc = int(f * window_s) + 4
@@ -189,14 +191,17 @@ def _negative_rate(rng, kind, t_s, n_sig, dt_s):
             ones[:1],
             1,
         )
-        return _normalize(on + rng.uniform(0.5, 1.0) * off, n_sig, dt_s)
+        total = on + rng.uniform(0.5, 1.0) * off
+        scale = n_sig / max(total.sum() * dt_s, 1e-12)
+        return total * scale, on * scale
     raise ValueError(f"unknown negative kind {kind!r} (valid: {', '.join(KINDS[1:])})")
 
 
-def _sample_rates(rng, n, t_s, dt_s, difficulty, negative_fraction, kinds):
+def _sample_rates(rng, n, t_s, dt_s, difficulty, negative_fraction, kinds, bpf_hz=None):
     level = DIFFICULTY[difficulty]
     (s_lo, s_hi), (b_lo, b_hi) = level.signal_events, level.background_events
     rates = np.empty((n, t_s.size))
+    on_rates = np.empty((n, t_s.size))
     is_rotor = rng.random(n) >= negative_fraction
     freqs = np.full((n, MAX_ROTORS), np.nan)
     kind = np.zeros(n, dtype=np.int64)
@@ -205,23 +210,48 @@ def _sample_rates(rng, n, t_s, dt_s, difficulty, negative_fraction, kinds):
         n_sig = np.exp(rng.uniform(np.log(s_lo), np.log(s_hi)))
         n_bg = rng.uniform(b_lo, b_hi)
         rate = _background(rng, t_s, n_bg, dt_s)
+        on_rate = 0.5 * rate
         if is_rotor[i]:
             n_rot = int(rng.choice([1, 2, 3, 4], p=level.rotor_probs))
             f_base = np.exp(rng.uniform(np.log(90.0), np.log(800.0)))
             f_rot = f_base * (1.0 + rng.uniform(-0.06, 0.06, n_rot))
+            if bpf_hz is not None:  # every rotor at this blade-pass frequency (drawn anyway)
+                f_rot = np.full(n_rot, float(bpf_hz))
             share = rng.dirichlet(np.full(n_rot, 2.0))
             for j in range(n_rot):
-                rate += _normalize(_rotor_rate(rng, t_s, f_rot[j], level), n_sig * share[j], dt_s)
+                total, on = _rotor_rate(rng, t_s, f_rot[j], level)
+                scale = n_sig * share[j] / max(total.sum() * dt_s, 1e-12)
+                rate += total * scale
+                on_rate += on * scale
             freqs[i, :n_rot] = f_rot
             if rng.random() < 0.15:
-                rate += _edge_burst(rng, t_s, n_sig * rng.uniform(0.5, 2.0), dt_s)
+                burst = _edge_burst(rng, t_s, n_sig * rng.uniform(0.5, 2.0), dt_s)
+                rate += burst
+                on_rate += 0.5 * burst
         else:
             name = neg_kinds[int(rng.integers(len(neg_kinds)))]
             kind[i] = KINDS.index(name)
             scale = 3.0 if name in ("edge", "swell", "kite") else 1.0
-            rate += _negative_rate(rng, name, t_s, n_sig * scale, dt_s)
+            total, on = _negative_rate(rng, name, t_s, n_sig * scale, dt_s)
+            rate += total
+            on_rate += on
         rates[i] = rate
-    return rates, is_rotor, freqs, kind
+        on_rates[i] = on_rate
+    return rates, on_rates, is_rotor, freqs, kind
+
+
+def _half(rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rate, its ON part) of a source with no polarity structure: half ON."""
+    return rate, 0.5 * rate
+
+
+def _signed(rng, counts, lam, lam_on) -> np.ndarray:
+    """ON - OFF (B, N) float32: each count ON with probability lam_on / lam (drawn after
+    the counts, so the count stream is the one without polarity)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p_on = np.clip(np.where(lam > 0, lam_on / lam, 0.5), 0.0, 1.0)
+    on = rng.binomial(counts.astype(np.int64), p_on)
+    return (2.0 * on - counts).astype(np.float32)
 
 
 def synth_counts(
@@ -234,19 +264,26 @@ def synth_counts(
     negative_fraction: float = 0.5,
     kinds: tuple[str, ...] = KINDS,
     substeps: int = 8,
+    polarity: bool = False,
+    bpf_hz: float | None = None,
 ) -> SynthBatch:
-    """Count series (n, N) drawn from the rate model (midpoint rule, ``substeps`` per bin)."""
+    """Count series (n, N) drawn from the rate model (midpoint rule, ``substeps`` per bin);
+    ``polarity``: also the signed ON - OFF series (drawn after, the counts unchanged);
+    ``bpf_hz``: every rotor of a positive at exactly this blade-pass frequency [Hz]."""
     if difficulty not in DIFFICULTY:
         raise ValueError(f"{difficulty=} is not one of {list(DIFFICULTY)}")
     window_s = window_us * 1e-6
     dt_s = window_s / (n_bins * substeps)
     t_s = (np.arange(n_bins * substeps) + 0.5) * dt_s
-    rates, is_rotor, freqs, kind = _sample_rates(
-        rng, n, t_s, dt_s, difficulty, negative_fraction, kinds
+    rates, on_rates, is_rotor, freqs, kind = _sample_rates(
+        rng, n, t_s, dt_s, difficulty, negative_fraction, kinds, bpf_hz
     )
     lam = rates.reshape(n, n_bins, substeps).sum(axis=2) * dt_s
     counts = rng.poisson(np.clip(lam, 0.0, None)).astype(np.float32)
-    return SynthBatch(counts, None, is_rotor, freqs, kind)
+    signed = None
+    if polarity:
+        signed = _signed(rng, counts, lam, on_rates.reshape(n, n_bins, substeps).sum(axis=2) * dt_s)
+    return SynthBatch(counts, None, is_rotor, freqs, kind, signed)
 
 
 def synth_events(
@@ -259,23 +296,32 @@ def synth_events(
     negative_fraction: float = 0.5,
     kinds: tuple[str, ...] = KINDS,
     sub_us: int = 10,
+    polarity: bool = False,
 ) -> SynthBatch:
-    """Event timestamps [us] in ``[t0, t0 + window)``: Poisson counts per ``sub_us`` bin."""
+    """Event timestamps [us] in ``[t0, t0 + window)``: Poisson counts per ``sub_us`` bin;
+    ``polarity``: also each event's polarity (drawn after, the timestamps unchanged)."""
     if difficulty not in DIFFICULTY:
         raise ValueError(f"{difficulty=} is not one of {list(DIFFICULTY)}")
     n_fine = window_us // sub_us
     dt_s = sub_us * 1e-6
     t_s = (np.arange(n_fine) + 0.5) * dt_s
-    rates, is_rotor, freqs, kind = _sample_rates(
+    rates, on_rates, is_rotor, freqs, kind = _sample_rates(
         rng, n, t_s, dt_s, difficulty, negative_fraction, kinds
     )
     counts = rng.poisson(np.clip(rates * dt_s, 0.0, None))
-    stamps = []
+    stamps, fine = [], []
     for i in range(n):
         idx = np.repeat(np.arange(n_fine, dtype=np.int64), counts[i])
         t = t0_us + idx * sub_us + rng.integers(0, sub_us, idx.size)
-        stamps.append(np.sort(t))
-    return SynthBatch(None, stamps, is_rotor, freqs, kind)
+        order = np.argsort(t, kind="stable")
+        stamps.append(t[order])
+        fine.append(idx[order])
+    pols = None
+    if polarity:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p_on = np.clip(np.where(rates > 0, on_rates / rates, 0.5), 0.0, 1.0)
+        pols = [(rng.random(ix.size) < p_on[i, ix]).astype(np.uint8) for i, ix in enumerate(fine)]
+    return SynthBatch(None, stamps, is_rotor, freqs, kind, polarities=pols)
 
 
 SPECIALS = ("tone", "octave")
@@ -291,13 +337,16 @@ def synth_special_counts(
     signal_events: tuple[float, float] = (300.0, 3000.0),
     background_events: tuple[float, float] = (0.0, 1500.0),
     substeps: int = 8,
+    polarity: bool = False,
 ) -> SynthBatch:
     """Labelled positives that pin the fundamental: pure tones and octave traps.
 
     ``tone``: a sinusoidally modulated rate (depth 0.3-1) at f in 45-790 Hz, whose
     sub-harmonic groups f/2, f/3 must not win. ``octave``: one rotor with its ON and OFF
     edge pulses nearly half a period apart (duty 0.42-0.5, OFF amplitude 0.8-1), so the
-    2 f0 line is stronger than f0, f0 in 45-395 Hz; the label stays f0.
+    2 f0 line is stronger than f0, f0 in 45-395 Hz; the label stays f0. ``polarity``:
+    also the signed series (a trap's ON pulses are ON events; a tone has no polarity
+    structure, half ON).
 
     Raises:
         ValueError: an unknown kind.
@@ -308,6 +357,7 @@ def synth_special_counts(
     dt_s = window_s / (n_bins * substeps)
     t_s = (np.arange(n_bins * substeps) + 0.5) * dt_s
     rates = np.empty((n, t_s.size))
+    on_rates = np.empty((n, t_s.size))
     freqs = np.full((n, MAX_ROTORS), np.nan)
     for i in range(n):
         n_sig = np.exp(rng.uniform(*np.log(signal_events)))
@@ -315,6 +365,7 @@ def synth_special_counts(
         if kind == "tone":
             f = rng.uniform(45.0, 790.0)
             shape = 1.0 + rng.uniform(0.3, 1.0) * np.cos(2 * np.pi * f * t_s + rng.uniform(0, 6.3))
+            on_shape = 0.5 * shape
         else:
             f = rng.uniform(45.0, 395.0)
             n_cyc = int(f * window_s * 1.1) + 4
@@ -327,8 +378,15 @@ def synth_special_counts(
                 t_s, f, 0.0, ph + rng.uniform(0.42, 0.5), width, jitter, keep, np.ones(1), 1
             )
             shape = on + rng.uniform(0.8, 1.0) * off
-        rates[i] = rate + _normalize(shape, n_sig, dt_s)
+            on_shape = on
+        scale = n_sig / max(shape.sum() * dt_s, 1e-12)
+        rates[i] = rate + shape * scale
+        on_rates[i] = 0.5 * rate + on_shape * scale
         freqs[i, 0] = f
     lam = rates.reshape(n, n_bins, substeps).sum(axis=2) * dt_s
     counts = rng.poisson(np.clip(lam, 0.0, None)).astype(np.float32)
-    return SynthBatch(counts, None, np.ones(n, dtype=bool), freqs, np.zeros(n, dtype=np.int64))
+    signed = None
+    if polarity:
+        signed = _signed(rng, counts, lam, on_rates.reshape(n, n_bins, substeps).sum(axis=2) * dt_s)
+    pos, kinds = np.ones(n, dtype=bool), np.zeros(n, dtype=np.int64)
+    return SynthBatch(counts, None, pos, freqs, kinds, signed)

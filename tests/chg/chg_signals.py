@@ -26,7 +26,7 @@ def tone_rate(f_hz: float, phase: float = 0.0, mean_hz: float = 20_000.0, depth:
     return mean_hz * (1.0 + depth * np.cos(2 * np.pi * f_hz * t + phase))
 
 
-def pulse_rate(
+def edge_rates(
     f_hz: float,
     *,
     duty: float = 0.45,
@@ -35,8 +35,9 @@ def pulse_rate(
     phase_cyc: float = 0.0,
     peak_hz: float = 60_000.0,
     floor_hz: float = 2_000.0,
-):
-    """Two edge pulses per period (ON at 0, OFF at ``duty``): 2f0 can exceed f0."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """(ON, OFF) event rates [events/s]: an ON edge pulse per period at 0, an OFF one at
+    ``duty`` (a lamp: duty 0.5, off_amp 1), the floor split evenly."""
     t = _t_sub_s()
     c = f_hz * t + phase_cyc
 
@@ -45,7 +46,14 @@ def pulse_rate(
         d = np.minimum(d, 1.0 - d)
         return np.exp(-0.5 * (d / width_cyc) ** 2)
 
-    return floor_hz + peak_hz * (train(0.0) + off_amp * train(duty))
+    return 0.5 * floor_hz + peak_hz * train(0.0), 0.5 * floor_hz + peak_hz * off_amp * train(duty)
+
+
+def pulse_rate(f_hz: float, **kwargs) -> np.ndarray:
+    """Two edge pulses per period (ON at 0, OFF at ``duty``), all events: 2f0 can exceed
+    f0 (keywords of :func:`edge_rates`)."""
+    on, off = edge_rates(f_hz, **kwargs)
+    return on + off
 
 
 def line_amplitude(counts: np.ndarray, f_hz: float) -> float:
