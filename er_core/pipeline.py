@@ -56,7 +56,14 @@ PROPOSERS = {"adaptive": SceneMemory, "frame": FrameProposer, "tile": TilePropos
 class Verifier(Protocol):
     threshold: float
 
-    def verify_events(self, timestamps_us: list[np.ndarray], t0_us: Any, window_us: int) -> Any: ...
+    def verify_events(
+        self,
+        timestamps_us: list[np.ndarray],
+        t0_us: Any,
+        window_us: int,
+        *,
+        polarities: list[np.ndarray] | None = None,
+    ) -> Any: ...
 
 
 @dataclass(frozen=True)
@@ -209,7 +216,11 @@ class EventRadar:
             return []
         w0 = int(events["t"][0]) if t0_us is None and events.size else int(t0_us or 0)
         w1 = int(events["t"][-1]) + 1 if t1_us is None and events.size else int(t1_us or w0 + 1)
-        res = self.verifier.verify_events([c.roi_t_us for c in cands], w0, w1 - w0)
+        # the ROI polarities: the signed channel of the verifier's fundamental read-out
+        polarities = [events["p"][c.event_index] for c in cands]
+        res = self.verifier.verify_events(
+            [c.roi_t_us for c in cands], w0, w1 - w0, polarities=polarities
+        )
         pooled, pooled_freq = self.evidence.update(
             t_ref if t_ref is not None else w0,
             np.array([c.az_rad for c in cands]),

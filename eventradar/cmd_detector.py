@@ -64,7 +64,9 @@ def detect_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="eventradar detect")
     parser.add_argument("recording", help="recording directory (events, poses.csv, labels.csv)")
     parser.add_argument("--config", help="YAML with pipeline: and sage: sections")
-    parser.add_argument("--scorer", default="chg", choices=("chg", "comb", "cs", "fft", "count"))
+    parser.add_argument(
+        "--scorer", default="chg", choices=("chg", "comb", "cs", "fft", "count", "hsum")
+    )
     parser.add_argument("--proposal", default="adaptive", choices=("adaptive", "frame", "tile"))
     parser.add_argument(
         "--threshold",

@@ -17,6 +17,7 @@ from tests_paths import REPO as ROOT
 ARTEFACTS = {  # shipped file -> the record beside it
     "er_core/chg/weights/chg_lista_v1.npz": "er_core/chg/weights/chg_lista_v1.json",
     "er_core/chg/weights/chg_lista_v2.npz": "er_core/chg/weights/chg_lista_v2.json",
+    "er_core/chg/weights/chg_lista_v3.npz": "er_core/chg/weights/chg_lista_v3.json",
     "agents/pretrained/ppo_scan.zip": "agents/pretrained/ppo_scan.yaml",
 }
 
@@ -53,21 +54,21 @@ def test_artefact_matches_its_recorded_digest_and_documented_command(artefact):
 
 
 def test_v1_recipe_is_the_config_the_shipped_v1_was_trained_with():
-    from er_core.chg.config import load_config
-    from er_core.config import to_mapping
+    from er_core.chg.config import load_config, saved_mapping
 
-    recipe = to_mapping(load_config(ROOT / "er_core/configs/chg/v1.yaml"))
+    recipe = saved_mapping(load_config(ROOT / "er_core/configs/chg/v1.yaml"))
     shipped = _record(ARTEFACTS["er_core/chg/weights/chg_lista_v1.npz"])["config"]
     assert recipe.pop("reference") == "dense"  # a record without it is v1's dense read-out
     assert recipe == shipped
 
 
-def test_v2_rebuilds_bit_for_bit_from_v1_with_its_recorded_command(tmp_path):
-    rec = _record(ARTEFACTS["er_core/chg/weights/chg_lista_v2.npz"])
+@pytest.mark.parametrize("version", ["v2", "v3"])
+def test_v2_v3_rebuild_bit_for_bit_from_v1_with_their_recorded_commands(tmp_path, version):
+    rec = _record(ARTEFACTS[f"er_core/chg/weights/chg_lista_{version}.npz"])
     assert rec["reproduce"]["status"] == "bit-for-bit"
     argv = shlex.split(rec["reproduce"]["command"])
     assert argv[:3] == ["python", "-m", "er_core.chg.train"]
-    out = tmp_path / "chg_lista_v2.npz"
+    out = tmp_path / f"chg_lista_{version}.npz"
     argv[argv.index("--out") + 1] = str(out)
     res = subprocess.run([sys.executable, *argv[1:]], cwd=ROOT, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr

@@ -19,6 +19,11 @@ Design notes:
     * ``comb``: classic group ISTA with the analytic dictionary, the initial step 1.9/L
       (< 2/L) and threshold, for the same K iterations: CHG-LISTA before training.
     * ``count``: confidence = number of ROI events; no frequency (NaN), zero spectrum.
+    * ``hsum``: the resolved-comb reference: the same Hann periodogram as ``fft`` (white
+      noise E = 1), harmonic sum ``S_j = sum_h w_h^2 P(h f_j)`` over H (w_h = 1/h, the
+      harmonics h >= 2 the largest of their +-1 DFT bins), peak of S; octave check: f / 2
+      is reported when its odd lines f / 2 and 3 f / 2 hold ``P >= 2 ln N`` together (the
+      MDL price of two lines' four parameters). Confidence: sqrt(S)'s local ratio as for fft.
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ class CountScorer:
     def __init__(self, cfg: ChgConfig) -> None:
         self.cfg = cfg
 
-    def __call__(self, counts: torch.Tensor):
+    def __call__(self, counts: torch.Tensor, signed: torch.Tensor | None = None):
         b = counts.shape[0]
         conf = counts.sum(dim=1)
         return (
@@ -77,7 +82,7 @@ class FftScorer:
             spec = torch.fft.rfft(z * self.window, n=self.n_fft, dim=1)
             return spec.abs()[:, self.idx]
 
-    def __call__(self, counts: torch.Tensor):
+    def __call__(self, counts: torch.Tensor, signed: torch.Tensor | None = None):
         with torch.inference_mode():
             r = self.spectrum(counts)
             ratio = r / (r @ self.ref_w + self.floor)
@@ -92,6 +97,47 @@ class FftScorer:
             freq = self.freqs_hz[j] + delta * self.step
             conf = ratio.gather(1, j[:, None]).squeeze(1)
             freq = torch.where(mid > 0, freq, float("nan"))
+        return r, freq, conf
+
+
+class ResolvedCombScorer(FftScorer):
+    """Harmonic sum over the dense resolved spectrum with an octave check (``hsum``)."""
+
+    def __init__(self, cfg: ChgConfig) -> None:
+        super().__init__(cfg)
+        n_half = self.n_fft // 2
+        h = np.asarray(cfg.harmonics, dtype=np.float64)
+        lines = cfg.freqs_hz[None, :] * h[:, None]  # (H, F)
+        k = np.rint(lines * self.n_fft / cfg.fs_hz).astype(np.int64)
+        self.bins = torch.tensor(np.clip(k, 1, n_half - 1))  # (H, F)
+        self.w_sq = torch.tensor((h**-cfg.harmonic_weight_power) ** 2, dtype=torch.float32)
+        self.octave_cost = 2.0 * float(np.log(cfg.n_bins))
+        self.f_min = float(cfg.freqs_hz[0])
+
+    def _power(self, counts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        z = prepare_torch(counts, self.basis, self.cfg.mad_eps)
+        p = torch.fft.rfft(z * self.window, n=self.n_fft, dim=1).abs().square()
+        # a harmonic of an off-grid f falls up to h / 2 grid steps off its bin: the larger
+        # of the bin and its neighbours (the fundamental itself is read at its bin)
+        return p, torch.maximum(p, torch.maximum(p.roll(1, dims=1), p.roll(-1, dims=1)))
+
+    def __call__(self, counts: torch.Tensor, signed: torch.Tensor | None = None):
+        with torch.inference_mode():
+            p, p_wide = self._power(counts)
+            b = p.shape[0]
+            hs = p[:, self.bins[0]] * self.w_sq[0]
+            hs = hs + (p_wide[:, self.bins[1:]] * self.w_sq[1:, None]).sum(dim=1)  # (B, F)
+            r = hs.sqrt()
+            ratio = r / (r @ self.ref_w + self.floor)
+            j = hs.argmax(dim=1)
+            freq = self.freqs_hz[j]
+            half = freq / 2
+            k = torch.round(torch.stack([half, 1.5 * freq], 1) * self.n_fft / self.cfg.fs_hz)
+            odd = p.gather(1, k.long().clamp(0, p.shape[1] - 1)).sum(dim=1)
+            flip = (odd >= self.octave_cost) & (half >= self.f_min - 1e-6)
+            freq = torch.where(flip, half, freq)
+            conf = ratio[torch.arange(b), j]
+            freq = torch.where(hs.amax(dim=1) > 0, freq, float("nan"))
         return r, freq, conf
 
 
@@ -114,12 +160,21 @@ class OmpScorer:
         self.a_groups = self.a.T.reshape(cfg.n_freqs, self.group, -1)  # (F, G, M)
         self.w_sq = model.readout.weights_sq.repeat_interleave(2)  # (G,)
 
-    def spectra(self, counts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(greedy-gain spectrum (B, F), dense reference d (B, F), as CHG's)."""
+    def spectra(self, counts: torch.Tensor, signed: torch.Tensor | None = None):
+        """(greedy-gain spectrum (B, F), dense reference d (B, F), as CHG's, and the
+        dense channels of the harmonic read-out, or None)."""
+        from er_core.chg.lista import harmonic_channels
+
         cfg = self.cfg
         with torch.inference_mode():
             z = prepare_torch(counts, self.basis, cfg.mad_eps)
             y = z @ self.phi_t  # (B, M)
+            dense = None
+            if self.readout.tab.harmonic:
+                basis = self.basis.numpy().astype(np.float32)
+                dense = harmonic_channels(
+                    z.numpy(), counts.numpy(), signed, basis, self.readout.tab, cfg.mad_eps
+                )
             d = self.readout.reference_spectrum(z)
             b = y.shape[0]
             res = y.clone()
@@ -148,14 +203,14 @@ class OmpScorer:
             # robust to the ill-conditioned coefficients of near-collinear groups
             spec = torch.zeros(b, cfg.n_freqs)
             spec.scatter_(1, torch.stack(support, dim=1), torch.stack(gains, dim=1))
-            return spec, d
+            return spec, d, dense
 
-    def __call__(self, counts: torch.Tensor):
+    def __call__(self, counts: torch.Tensor, signed: torch.Tensor | None = None):
         with torch.inference_mode():
-            r, d = self.spectra(counts)
+            r, d, dense = self.spectra(counts, signed)
             # no per-harmonic energies: the read-out reports the strongest group as is
             lines = torch.zeros(r.shape[0], self.readout.tab.n_lines + 2)
-            _, freq, conf = self.readout(r, d, lines)
+            _, freq, conf = self.readout(r, d, lines, dense)
         return r, freq, conf
 
 

@@ -47,6 +47,9 @@ class ChgTrainConfig(Defaults):
 
 
 REFERENCES = ("own", "dense")  # local-ratio references (ChgConfig.reference)
+# fundamental read-outs (ChgConfig.readout): "ratios" = weights v1 / v2's hand-set octave
+# ratios, "harmonic" = v3's two-channel harmonic-group likelihood (er_core/chg/scoring.py)
+READOUTS = ("ratios", "harmonic")
 
 
 @dataclass(frozen=True)
@@ -76,13 +79,22 @@ class ChgConfig(Defaults):
     # reference bins of the local ratio: "own" = the recovered group spectrum r itself,
     # "dense" = the Hann-DFT spectrum d (v1 weights; see er_core/chg/scoring.py)
     reference: str
-    octave_ratio: float  # odd-line evidence needed to report f* / 2 (scoring.py)
+    readout: str  # fundamental read-out, one of READOUTS (v1 / v2: "ratios")
+    # harmonic read-out: prior probability pi_h that harmonic h = 1, 2, .. of a blade-pass
+    # train shows a line (its length is the number of harmonics the likelihood reads)
+    harmonic_presence: tuple[float, ...]
+    octave_ratio: float  # "ratios": odd-line evidence needed to report f* / 2 (scoring.py)
     third_ratio: float  # non-multiple-line evidence needed to report f* / 3
     octave_snr: float  # contrary lines must also exceed this x the noise level
     octave_line_ratio: float  # and f* / m must be a dense line (its d local ratio)
     mains_hz: tuple[float, ...]  # mains flicker fundamentals (non-rotor)
     mains_tol_hz: float  # |f - mains| within this -> confidence x mains_gain [Hz]
-    mains_gain: float  # confidence factor of a mains-locked fundamental
+    mains_gain: float  # confidence factor of a mains-locked fundamental ("ratios")
+    # "harmonic": the site's mains lines are hypotheses, not a veto band: a line's width
+    # (std of the site's measured line, e.g. grid wander) and its prior among periodic ROIs
+    mains_width_hz: float
+    mains_prior: float
+    mains_duty_width: float  # std of a lamp's ON -> OFF delay around half a period [periods]
     threshold: float  # uncalibrated decision threshold (rotor-like if >=): ~p97 of
     # white Poisson noise windows under the own reference (shipped weights carry their own)
     train: ChgTrainConfig
@@ -117,6 +129,14 @@ class ChgConfig(Defaults):
             raise ValueError(f"{self.octave_ratio=} and {self.third_ratio=} must be > 0")
         if self.mains_tol_hz < 0 or not 0.0 <= self.mains_gain <= 1.0:
             raise ValueError(f"{self.mains_tol_hz=} must be >= 0, {self.mains_gain=} in [0, 1]")
+        if self.mains_duty_width <= 0:
+            raise ValueError(f"{self.mains_duty_width=} must be > 0")
+        if self.mains_width_hz <= 0 or not 0.0 <= self.mains_prior < 1.0:
+            raise ValueError(f"{self.mains_width_hz=} must be > 0, {self.mains_prior=} in [0, 1)")
+        if self.readout not in READOUTS:
+            raise ValueError(f"{self.readout=} must be one of {READOUTS}")
+        if not self.harmonic_presence or not all(0.0 < p < 1.0 for p in self.harmonic_presence):
+            raise ValueError(f"{self.harmonic_presence=} must be non-empty, each in (0, 1)")
         if self.reference not in REFERENCES:
             raise ValueError(f"{self.reference=} must be one of {REFERENCES}")
         if self.guard_bins < 0 or self.reference_bins < 1:
@@ -182,5 +202,30 @@ def load_config(path: str | Path | None = None, section: str = "chg") -> ChgConf
 
 def config_from_mapping(mapping: dict, path: str = "chg") -> ChgConfig:
     """Build :class:`ChgConfig` from a plain mapping (e.g. a weights sidecar). A mapping
-    without ``reference`` predates it (weights v1) and gets that version's ``"dense"``."""
-    return from_mapping(ChgConfig, {"reference": "dense", **mapping}, path)
+    without ``reference`` predates it (weights v1) and gets that version's ``"dense"``;
+    one without ``readout`` (weights v1, v2) gets their ``"ratios"`` read-out (and an unused
+    ``harmonic_presence``)."""
+    return from_mapping(ChgConfig, {"reference": "dense", **RATIOS_KEYS, **mapping}, path)
+
+
+# keys of the harmonic read-out, at the placeholders a "ratios" config (weights v1 / v2,
+# which predate them and ignore them) is given; a "ratios" model is saved without them
+RATIOS_KEYS = {
+    "readout": "ratios",
+    "harmonic_presence": (0.5,),
+    "mains_width_hz": 1.0,
+    "mains_prior": 0.0,
+    "mains_duty_width": 1.0,
+}
+
+
+def saved_mapping(cfg: ChgConfig) -> dict:
+    """The config as saved with weights: a "ratios" read-out without the harmonic keys,
+    so v1 / v2 files rebuild byte for byte."""
+    from er_core.config import to_mapping
+
+    mapping = to_mapping(cfg)
+    if cfg.readout == "ratios":
+        for key in RATIOS_KEYS:
+            mapping.pop(key)
+    return mapping

@@ -54,20 +54,27 @@ import numpy as np
 import torch
 import torch.nn.functional as tf
 
-from er_core.chg.config import ChgConfig, config_from_mapping
+from er_core.chg.config import ChgConfig, config_from_mapping, saved_mapping
 from er_core.chg.dictionary import comb_dictionary, distinct_lines
 from er_core.chg.scoring import (
+    DenseChannels,
     Readout,
     ReadoutTables,
+    dense_channels,
     line_energies_np,
     line_group_scores_np,
     make_tables,
     readout_np,
     reference_spectrum_np,
 )
-from er_core.chg.signal import MAD_TO_SIGMA, poly_basis, prepare, prepare_fast_np
+from er_core.chg.signal import (
+    MAD_TO_SIGMA,
+    poly_basis,
+    prepare,
+    prepare_fast_np,
+    prepare_signed_np,
+)
 from er_core.chg.sketch import sparse_binary_sketch
-from er_core.config import to_mapping
 
 THETA_INIT = 1.5  # initial threshold in units of theta_ref (also the analytic comb's)
 # initial step in units of 1 / L (also the comb's): any step < 2 / L converges; 1.9 / L
@@ -199,6 +206,11 @@ class ChgLista(torch.nn.Module):
             cfg.mains_tol_hz,
             cfg.mains_gain,
             own_reference=cfg.reference == "own",
+            readout=cfg.readout,
+            presence=cfg.harmonic_presence,
+            mains_width_hz=cfg.mains_width_hz,
+            mains_prior=cfg.mains_prior,
+            mains_duty_width=cfg.mains_duty_width,
         )
         self.readout = Readout(self.tables)
         self.dict_delta = torch.nn.Parameter(torch.zeros(m, 2 * self.n_lines))
@@ -298,7 +310,7 @@ class ChgLista(torch.nn.Module):
         """Write the model as .npz (B in float32, Phi as row indices, config as JSON)."""
         phi = self.phi.numpy()
         rows = np.stack([np.flatnonzero(phi[:, j]) for j in range(phi.shape[1])])
-        meta = {"config": to_mapping(self.cfg), **(extra or {})}
+        meta = {"config": saved_mapping(self.cfg), **(extra or {})}
         np.savez_compressed(
             path,
             dict_delta=self.dict_delta.detach().numpy().astype(np.float32),
@@ -367,12 +379,23 @@ class FastChg:
 
     def spectra(self, counts: torch.Tensor):
         """counts (B, N) float32 -> (score r (B, F), reference d (B, F), line energies)."""
+        return self._spectra(counts)[:3]
+
+    def _spectra(self, counts: torch.Tensor, signed: torch.Tensor | None = None):
+        """(r, d, line energies, the dense channels or None (ratios read-out))."""
         cfg = self.cfg
         with torch.inference_mode():
             # numpy's partition-based median is ~7x faster than torch.median on (B, N)
-            z = torch.from_numpy(prepare_fast_np(counts.numpy(), self.basis_np, cfg.mad_eps))
+            z_np = prepare_fast_np(counts.numpy(), self.basis_np, cfg.mad_eps)
+            z = torch.from_numpy(z_np)
             y = z @ self.phi_t  # (B, M)
-            d = self.readout.reference_spectrum(z)
+            dense = None
+            if self.readout.tab.harmonic:
+                tab, eps = self.readout.tab, cfg.mad_eps
+                dense = harmonic_channels(z_np, counts.numpy(), signed, self.basis_np, tab, eps)
+                d = torch.from_numpy(dense.d.astype(np.float32))
+            else:
+                d = self.readout.reference_spectrum(z)
             b = y.shape[0]
             x = torch.zeros(b, self._atom_line_np.size * 2)  # (B, A) atom coefficients
             lam = torch.empty(b, 2 * self.n_lines)  # (B, 2 L) the same, pooled on lines
@@ -388,18 +411,30 @@ class FastChg:
                                   f32(self.thetas[k]), eps, pairs, lam_np)  # fmt: skip
             lines = torch.zeros(b, self.readout.tab.n_lines + 2)
             lines[:, self._line_slot] = lam.view(b, -1, 2).square().sum(dim=2)
-            return self.readout.line_group_scores(lines), d, lines
+            return self.readout.line_group_scores(lines), d, lines, dense
 
     def spectrum(self, counts: torch.Tensor) -> torch.Tensor:
         """Group score r (B, F) of counts (B, N) float32."""
         return self.spectra(counts)[0]
 
-    def __call__(self, counts: torch.Tensor):
-        """counts (B, N) -> (spectrum (B, F), freq_hz (B,), confidence (B,))."""
+    def __call__(self, counts: torch.Tensor, signed: torch.Tensor | None = None):
+        """counts (B, N) [, signed (B, N): ON - OFF] -> (spectrum (B, F), freq_hz (B,),
+        confidence (B,)); the signed channel informs the harmonic read-out only."""
         with torch.inference_mode():
-            r, d, e = self.spectra(counts)
-            _, freq, conf = self.readout(r, d, e)
+            r, d, e, dense = self._spectra(counts, signed)
+            _, freq, conf = self.readout(r, d, e, dense)
         return r, freq, conf
+
+
+def harmonic_channels(z, counts, signed, basis, tab: ReadoutTables, eps: float) -> DenseChannels:
+    """The harmonic read-out's spectra: of the prepared unsigned z (B, N) and, with a
+    signed series (B, N), of its prepared twin (:func:`prepare_signed_np`)."""
+    if signed is None:
+        return dense_channels(z, None, tab)
+    signed = np.asarray(signed, np.float32)
+    z_s = prepare_signed_np(signed, counts, basis, eps)
+    on_off = 0.5 * np.stack([counts + signed, counts - signed]).astype(np.float64)
+    return dense_channels(z, z_s, tab, on_off)
 
 
 def lista_reference_np(counts: np.ndarray, p: LayerParams, cfg: ChgConfig):
@@ -408,6 +443,7 @@ def lista_reference_np(counts: np.ndarray, p: LayerParams, cfg: ChgConfig):
     y = z @ p.phi.T
     group = 2 * len(cfg.harmonics)
     d = reference_spectrum_np(z, p.tables)
+    dense = dense_channels(z, None, p.tables) if p.tables.harmonic else None
     x = np.zeros((counts.shape[0], p.a.shape[1]))
     for k in range(cfg.n_layers):
         u = x + p.alpha[k] * ((y - x @ p.a.T) @ p.a)
@@ -417,5 +453,5 @@ def lista_reference_np(counts: np.ndarray, p: LayerParams, cfg: ChgConfig):
         x = (ug * gain[:, :, None]).reshape(u.shape[0], -1)
     lines = line_energies_np(x, p.tables)
     r = line_group_scores_np(lines, p.tables)
-    _, freq, conf = readout_np(r, d, lines, p.tables)
+    _, freq, conf = readout_np(r, d, lines, p.tables, dense)
     return r, d, lines, freq, conf

@@ -1,4 +1,5 @@
-"""Group score, local-ratio confidence and the fundamental read-out (torch + numpy twins).
+"""Group score, local-ratio confidence and the fundamental read-out (torch + numpy twins;
+the harmonic read-out, a choice among a few candidates per row, is numpy only).
 
 From the K-th layer's coefficients X (B, F, |H|, 2) and the first layer's matched-filter
 estimates U (same shape):
@@ -11,7 +12,10 @@ estimates U (same shape):
   residual z (all N samples, no sketch) at the fundamental, scaled to X's units,
 * confidence ``c_j = r_j / (mean of r over j's reference bins + floor)`` (``reference:
   own``, weights v2); weights v1 used d's reference bins (``reference: dense``),
-* frequency: the fundamental of the recovered harmonic explanation (below).
+* frequency: weights v1 / v2 the fundamental of the recovered harmonic explanation by
+  hand-set line ratios (``readout: ratios``, *Fundamental* below), v3 the maximum
+  harmonic-group likelihood over the count and signed spectra (``readout: harmonic``);
+  the weights' config selects it, so v1 / v2 read out as before.
 
 Design notes:
     *Reference.* With a vanishing eps, a ratio of the sparse recovered spectrum to its
@@ -53,9 +57,10 @@ Design notes:
     matrix W whose row j averages bins j +- (g+1 .. g+R) that exist (edges use the bins
     that exist): 2 F^2 FLOPs, exact at the edges, identical in numpy and torch.
 
-    *Fundamental.* With H = {1, 2, 3} a pulse train whose odd harmonics are weak (two edge
-    pulses per cycle, the 120 Hz lamp) is explained in part by the group at 2 f0, whose
-    harmonics 2 f0, 4 f0, 6 f0 carry more energy than f0, 2 f0, 3 f0; the strongest group
+    *Fundamental (ratios, v1 / v2).* With H = {1, 2, 3} a pulse train whose odd harmonics
+    are weak (two edge pulses per cycle, the 120 Hz lamp) is explained in part by the
+    group at 2 f0, whose harmonics 2 f0, 4 f0, 6 f0 carry more energy than f0, 2 f0, 3 f0;
+    the strongest group
     is then the octave, even at the exact group-lasso optimum (we checked this
     analytically on the test trains). The recovery still contains the answer: it holds
     energy at the odd multiples f0 and 3 f0 that no group at 2 f0 can produce. The
@@ -84,19 +89,42 @@ Design notes:
     keeps those trains at f0 flips 20-40 % of beacon windows to 252 Hz (tests/chg).
     The confidence is c at f* (the detection evidence).
 
+    *Harmonic read-out (v3).* The fundamental is the maximum-likelihood harmonic comb of
+    the window's resolved spectra; the recovery proposes, the periodogram decides. Lines
+    are read from the whitened Hann periodogram p (Exp(1) on noise: each lattice line
+    over its NOISE_BLOCK_HZ block's median) of the count series and, when the ROI's
+    polarities are given, of the signed ON - OFF series. A candidate fundamental f
+    predicts lines at h f (h = 1 .. len(``harmonic_presence``)); harmonic h of a blade-pass
+    train is present with prior pi_h (decaying in h), and a present line has Bayes factor
+    exp(p - kappa), kappa = ln N the MDL price of its amplitude and phase. An ON / OFF
+    edge train puts harmonic h into the counts, the signed series or both (ON and OFF
+    edges half a period apart cancel the odd harmonics of the counts and the even ones of
+    the signed series: the octave trap, a lamp), so a line's factor averages the three.
+    Candidates are the refined recovered comb f* x {1, 1/2, 1/3, 2, 3} and every grid
+    fundamental, equally likely a priori; ties go to f*. A lower candidate pays
+    log(1 - pi_h) for each predicted line that is absent; a higher one forgoes the
+    lines between its multiples. Nothing is thresholded. The confidence is c at f*.
+
     *Mains.* 100 / 120 Hz lamp flicker is a periodic pulse train with harmonics, exactly
-    what the recovery is built to find, and the issue labels it non-rotor; inside one
-    100 ms window the only thing that tells it from a rotor is that it is locked to
-    twice the grid frequency. A fundamental within ``mains_tol_hz`` of ``mains_hz`` has
-    its confidence multiplied by ``mains_gain`` (0: rejected). The frequency is still
-    reported (the 120 Hz lamp reads 120 Hz). Cost: a rotor whose blade-pass frequency
-    sits within +-2 Hz of 100 or 120 Hz is missed (about 3.5 % of a log-uniform 90-800 Hz
-    population). Set ``mains_hz: []`` to disable.
+    what the recovery is built to find, and is non-rotor. ``readout: ratios`` (v1, v2)
+    rejects every fundamental within ``mains_tol_hz`` of ``mains_hz``. ``readout:
+    harmonic`` weighs evidence instead: two hypotheses, "a site mains line k f_m" (prior
+    ``mains_prior``; k = 1, and k = 2 for a counts-only read of a symmetric flicker) and
+    "a rotor" (frequency uniform over the band). The line is located by a fine search of
+    the whitened harmonic power (3 harmonics, both channels); under mains its offset from
+    k f_m is normal with variance sigma_CRB^2 + (k ``mains_width_hz``)^2 (sigma_CRB the
+    Cramer-Rao bound of the line's powers; the width: the site line's per-window scatter).
+    With polarities, the ON -> OFF delay at the fundamental adds a factor: a lamp's
+    brightness rises and falls symmetrically (delay half a period, std
+    ``mains_duty_width`` plus phase noise), a rotor's delay is a blade's width (uniform).
+    The confidence is multiplied by P(rotor | evidence). A rotor off the line by a few
+    sigma keeps its confidence; one on it needs an ON / OFF delay away from half a period.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -115,11 +143,19 @@ def reference_matrix(n_freqs: int, guard_bins: int, reference_bins: int) -> np.n
 
 
 LINE_BG = 4  # lattice lines per side in the background of a sub-harmonic line
+COMB_MEMBERS = (1.0, 1 / 2, 1 / 3, 2.0, 3.0)  # harmonic read-out: the recovered comb's m f*
 
 
 def subharmonic_offsets(m: int) -> tuple[int, ...]:
     """k of the lines k f* / m that only a fundamental f* / m explains (k < 2m, m not | k)."""
     return tuple(k for k in range(1, 2 * m) if k % m)
+
+
+def _empty() -> np.ndarray:
+    return np.zeros(0)
+
+
+NOISE_BLOCK_HZ = 164.0  # band of one noise-level median of the periodogram (41 lines) [Hz]
 
 
 @dataclass(frozen=True)
@@ -146,6 +182,21 @@ class ReadoutTables:
     mains_tol_hz: float
     mains_gain: float
     own_reference: bool = False  # local ratio against r's own bins (True) or d's (False)
+    harmonic: bool = False  # v3's harmonic-group likelihood read-out (False: the ratios)
+    log_presence: np.ndarray = field(
+        default_factory=_empty
+    )  # (H,) log pi_h of the likelihood's harmonics
+    log_absence: np.ndarray = field(default_factory=_empty)  # (H,) log (1 - pi_h)
+    line_cost: float = 0.0  # kappa = ln N, the MDL price of one line's two parameters
+    lattice_bin: np.ndarray = field(default_factory=_empty)  # (P,) rfft bin of likelihood line l
+    noise_block: int = 1  # lattice lines per block of the periodogram's noise level
+    white_power: float = 1.0  # E|Z|^2 of white unit noise: sum(window^2)
+    window_s: float = 0.1  # T, the window the N bins span [s]
+    mains_width_hz: float = 1.0  # std of a site mains line [Hz]
+    mains_prior: float = 0.0  # prior of the mains hypothesis among periodic windows
+    mains_duty_width: float = 1.0  # std of a lamp's ON -> OFF delay around half a period
+    grid_lines: np.ndarray = field(default_factory=_empty)  # (F, H') lattice line of h f_j
+    grid_inside: np.ndarray = field(default_factory=_empty)  # (F, H') inside the lattice
 
 
 def make_tables(
@@ -165,6 +216,11 @@ def make_tables(
     mains_tol_hz: float = 0.0,
     mains_gain: float = 1.0,
     own_reference: bool = False,
+    readout: str = "ratios",
+    presence: tuple[float, ...] = (),
+    mains_width_hz: float = 1.0,
+    mains_prior: float = 0.0,
+    mains_duty_width: float = 1.0,
 ) -> ReadoutTables:
     """Build the read-out tables of a grid; the floor is ``floor_eps`` x d_noise."""
     step = float(freqs_hz[1] - freqs_hz[0]) if freqs_hz.size > 1 else 1.0
@@ -178,13 +234,20 @@ def make_tables(
     weights = h ** (-weight_power)
     # d on white unit noise: |Z| is Rayleigh, median sqrt(ln 2 sum(w^2)) x gain
     d_noise = float(np.sqrt(np.log(2.0) * np.sum(window**2))) * gain
+    n_lines = int(line_idx.max()) + 2
+    pi = np.asarray(presence, dtype=np.float64)
+    # the likelihood reads lines up to 0.9 x Nyquist (harmonics beyond the recovery's H)
+    n_power = int(np.floor(0.45 * fs_hz / step))
+    lattice_bin = np.rint(np.arange(n_power) * step * n_fft / fs_hz).astype(np.int64)
+    grid_lines = np.rint(freqs_hz[:, None] * np.arange(1, pi.size + 1) / step).astype(np.int64)
+    grid_inside = (grid_lines >= 1) & (grid_lines < n_power - 1)
     return ReadoutTables(
         freqs_hz=np.asarray(freqs_hz, dtype=np.float64),
         weights=weights,
         harmonics=h,
         ref_w=reference_matrix(freqs_hz.size, guard_bins, reference_bins),
         line_idx=line_idx,
-        n_lines=int(line_idx.max()) + 2,
+        n_lines=n_lines,
         step_hz=step,
         floor=float(floor_eps) * d_noise,
         octave_ratio=float(octave_ratio),
@@ -199,6 +262,19 @@ def make_tables(
         n_fft=n_fft,
         dft_idx=dft_idx,
         dft_gain=gain,
+        harmonic=readout == "harmonic",
+        log_presence=np.log(pi),
+        log_absence=np.log1p(-pi),
+        line_cost=float(np.log(n_bins)),
+        lattice_bin=np.minimum(lattice_bin, n_fft // 2),
+        noise_block=max(1, round(NOISE_BLOCK_HZ / step)),
+        white_power=float(np.sum(window**2)),
+        window_s=n_bins / fs_hz,
+        mains_width_hz=float(mains_width_hz),
+        mains_prior=float(mains_prior),
+        mains_duty_width=float(mains_duty_width),
+        grid_lines=np.clip(grid_lines, 0, n_power - 1),
+        grid_inside=grid_inside,
     )
 
 
@@ -257,6 +333,220 @@ def _line_excess_np(lines: np.ndarray) -> np.ndarray:
     return np.maximum(peak - 3.0 * bg / (2 * LINE_BG), 0.0)
 
 
+def line_power_np(z: np.ndarray, tab: ReadoutTables) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(d (B, F), whitened periodogram p (B, P), noise level (B, P)) of a prepared z (B, N).
+
+    p_l = |Z(l step)|^2 / level_l, level = the median of |Z|^2 over l's NOISE_BLOCK_HZ
+    block / ln 2 (never below white unit noise): about Exp(1) on noise, also on a
+    data-modulated floor that falls with frequency.
+    """
+    zw = torch.from_numpy(np.ascontiguousarray(z * tab.window, dtype=np.float32))
+    spec = torch.fft.rfft(zw, n=tab.n_fft, dim=1).numpy()  # float32 (one fast pass)
+    d = np.abs(spec[:, tab.dft_idx]) * np.float32(tab.dft_gain)
+    lat = spec[:, tab.lattice_bin]
+    pw = lat.real**2 + lat.imag**2
+    b, n = pw.shape
+    blk = tab.noise_block
+    nb = max(n // blk, 1)
+    blocks = pw[:, : nb * blk].reshape(b, nb, -1)
+    med = np.partition(blocks, blocks.shape[2] // 2, axis=2)[:, :, blocks.shape[2] // 2]
+    level = np.repeat(med, blk, axis=1)
+    level = np.concatenate([level, np.repeat(level[:, -1:], n - level.shape[1], axis=1)], axis=1)
+    # never below white unit noise (z is in noise units): a noise-free series has no floor
+    level = np.maximum(level / np.float32(np.log(2.0)), np.float32(tab.white_power))
+    return d, pw / level, level
+
+
+def _widen(p: np.ndarray) -> np.ndarray:
+    """max(p_{l-1}, p_l, p_{l+1}) (B, P) float32: h f of a grid or refined f misses its
+    lattice line by up to h / 2 steps."""
+    w = p.copy()
+    np.maximum(w[:, 1:], p[:, :-1], out=w[:, 1:])
+    np.maximum(w[:, :-1], p[:, 1:], out=w[:, :-1])
+    return w
+
+
+@dataclass(frozen=True)
+class DenseChannels:
+    """The resolved spectra of a window's count channels, read by the harmonic read-out."""
+
+    z: np.ndarray  # (B, N) prepared unsigned residual
+    d: np.ndarray  # (B, F) its dense spectrum at the grid (the parabola of f*)
+    wide: np.ndarray  # (B, P) float32 whitened periodogram, widened (:func:`_widen`)
+    level: np.ndarray  # (B, P) its noise level per lattice line
+    z_s: np.ndarray | None = None  # (B, N) prepared signed (ON - OFF) residual, or None
+    wide_s: np.ndarray | None = None  # (B, P)
+    level_s: np.ndarray | None = None  # (B, P)
+    on_off: np.ndarray | None = None  # (2, B, N) raw ON and OFF counts (with a signed series)
+
+    def channels(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(z, level) of each channel present."""
+        out = [(self.z, self.level)]
+        return out if self.z_s is None else [*out, (self.z_s, self.level_s)]
+
+
+def dense_channels(
+    z: np.ndarray,
+    z_s: np.ndarray | None,
+    tab: ReadoutTables,
+    on_off: np.ndarray | None = None,
+) -> DenseChannels:
+    """The dense spectra of the unsigned residual z (B, N) and, if given, the signed z_s
+    (``on_off``: the raw (2, B, N) ON and OFF counts, for the mains polarity test)."""
+    d, p, level = line_power_np(z, tab)
+    if z_s is None:
+        return DenseChannels(z, d, _widen(p), level)
+    _, p_s, level_s = line_power_np(z_s, tab)
+    return DenseChannels(z, d, _widen(p), level, z_s, _widen(p_s), level_s, on_off)
+
+
+def _comb_loglik(
+    ch: DenseChannels, take: Callable[[np.ndarray], np.ndarray], inside: np.ndarray, tab
+) -> np.ndarray:
+    """sum_h log(1 - pi_h + pi_h BF_h) over the harmonics inside the lattice; ``take``
+    reads (B, C, H) line powers from a (B, P) spectrum (see :func:`harmonic_loglik_np`)."""
+    cost = np.float32(tab.line_cost)
+    lbf = take(ch.wide) - cost  # log BF of a line in the count channel
+    if ch.wide_s is not None:
+        lbf_s = take(ch.wide_s) - cost
+        # the line in the counts, in the signed series, or in both: equal prior
+        lbf = np.logaddexp(np.logaddexp(lbf, lbf_s), lbf + lbf_s) - np.float32(np.log(3.0))
+    log_pres = tab.log_presence.astype(np.float32)
+    g = np.logaddexp(tab.log_absence.astype(np.float32), log_pres + lbf)
+    return np.where(inside, g, 0.0).sum(axis=2)
+
+
+def harmonic_loglik_np(f_hz: np.ndarray, ch: DenseChannels, tab: ReadoutTables) -> np.ndarray:
+    """Harmonic-group log-likelihood ratio of candidate fundamentals f_hz (B, C) -> (B, C).
+
+    ``sum_h log(1 - pi_h + pi_h BF_h)`` over the harmonics h f inside the lattice: harmonic
+    h is present with prior pi_h, a present line has Bayes factor BF = exp(p - kappa)
+    against noise (p its whitened power, kappa = ln N the MDL price of its amplitude and
+    phase); with the signed channel BF averages "in the counts / in the signed series /
+    in both" (both: 4 parameters, 2 kappa).
+    """
+    h = np.arange(1, tab.log_presence.size + 1)
+    k = np.rint(f_hz[..., None] * h / tab.step_hz).astype(np.int64)  # (B, C, H)
+    inside = (k >= 1) & (k < tab.lattice_bin.size - 1)
+    k = k.reshape(k.shape[0], -1)
+
+    def take(p):
+        return np.take_along_axis(p, np.clip(k, 0, p.shape[1] - 1), 1).reshape(inside.shape)
+
+    return _comb_loglik(ch, take, inside, tab)
+
+
+def harmonic_fundamental_np(
+    f_star: np.ndarray, ch: DenseChannels, tab: ReadoutTables
+) -> np.ndarray:
+    """The fundamental (B,) of highest harmonic-group log-likelihood among the recovered
+    comb's members m f* (m in COMB_MEMBERS, f* refined) and every grid fundamental (ties
+    go to the earlier candidate: f* first)."""
+    b = f_star.shape[0]
+    members = f_star[:, None] * np.asarray(COMB_MEMBERS)[None, :]
+    lam_m = harmonic_loglik_np(members, ch, tab)
+    ok = (members >= tab.freqs_hz[0] - 1e-9) & (members <= tab.freqs_hz[-1] + 1e-9)
+    ok[:, 0] = True
+    lam_m = np.where(ok, lam_m, -np.inf)
+    g_idx, g_inside = tab.grid_lines, tab.grid_inside  # (F, H): exact lattice lines
+
+    def take(p):
+        return p[:, g_idx]
+
+    lam = np.concatenate([lam_m, _comb_loglik(ch, take, g_inside[None], tab)], axis=1)
+    cand = np.concatenate([members, np.broadcast_to(tab.freqs_hz, (b, tab.freqs_hz.size))], 1)
+    return cand[np.arange(b), np.argmax(lam, axis=1)]
+
+
+MAINS_HARMONICS = (1, 2)  # a mains line k f_m read as the fundamental (k = 2: unsigned only)
+MAINS_SEARCH_HZ = 2.0  # half-width of the fine search around k f_m [Hz]
+MAINS_STEP_HZ = 0.25  # its step [Hz] (a parabola refines it: the main lobe is 2 / T wide)
+
+
+def _fine_power(ch: DenseChannels, rows: np.ndarray, nu: np.ndarray, tab: ReadoutTables):
+    """Whitened harmonic power of ``rows`` at fundamentals nu (K,): (S (b, K), p (b, K, 3)),
+    p summed over the channels, from a direct DFT (3 harmonics)."""
+    n = ch.z.shape[1]
+    t_s = (np.arange(n) + 0.5) * tab.window_s / n
+    h = np.arange(1, 4)
+    e = np.exp(-2j * np.pi * (nu[:, None, None] * h[None, :, None]) * t_s)  # (K, 3, N)
+    k_line = np.clip(np.rint(nu[:, None] * h / tab.step_hz).astype(np.int64), 0, None)
+    k_line = np.minimum(k_line, tab.lattice_bin.size - 1)
+    p = np.zeros((rows.size, nu.size, 3))
+    for z, level in ch.channels():
+        zw = np.asarray(z[rows], np.float64) * tab.window  # (b, N)
+        p += np.abs(np.einsum("bn,khn->bkh", zw, e)) ** 2 / level[rows][:, k_line]
+    return p.sum(axis=2), p
+
+
+def mains_probability_np(freq: np.ndarray, ch: DenseChannels, tab: ReadoutTables) -> np.ndarray:
+    """Posterior probability (B,) that a window's fundamental is a site mains line.
+
+    Two hypotheses for the fundamental f: a mains line k f_m (``mains_hz``, k in
+    MAINS_HARMONICS) or a rotor (uniform over the searched band). The line is located
+    by a fine search of the whitened harmonic power; its offset from k f_m is Gaussian
+    under mains with variance sigma_CRB^2 + (k ``mains_width_hz``)^2, sigma_CRB =
+    sqrt(3 / sum_h h^2 p_h) / (2 pi T) the Cramer-Rao bound of a line of whitened powers
+    p_h. Prior ``mains_prior``. A rotor off the line by a few sigma keeps its confidence.
+    """
+    out = np.zeros(freq.shape[0])
+    if tab.mains_hz.size == 0 or tab.mains_prior <= 0.0:
+        return out
+    rotor_density = 1.0 / (tab.freqs_hz[-1] - tab.freqs_hz[0])
+    f = np.nan_to_num(freq, nan=-1e9)
+    offsets = np.arange(-MAINS_SEARCH_HZ, MAINS_SEARCH_HZ + 1e-9, MAINS_STEP_HZ)
+    # with polarities a flicker reads at its fundamental: k = 2 only for counts alone
+    harmonics = MAINS_HARMONICS if ch.on_off is None else MAINS_HARMONICS[:1]
+    for f_m in tab.mains_hz:
+        for k in harmonics:
+            line = k * f_m
+            rows = np.flatnonzero(np.abs(f - line) <= MAINS_SEARCH_HZ + tab.step_hz / 2)
+            if rows.size == 0:
+                continue
+            s, p = _fine_power(ch, rows, line + offsets, tab)
+            i = np.clip(np.argmax(s, axis=1), 1, offsets.size - 2)
+            b = np.arange(rows.size)
+            delta = _parabola(s[b, i - 1], s[b, i], s[b, i + 1], np.zeros(rows.size, bool))
+            nu = line + offsets[i] + delta * MAINS_STEP_HZ
+            info = p[b, i] @ (np.arange(1, 4) ** 2.0)
+            sigma_crb = np.sqrt(3.0 / np.maximum(info, 1e-9)) / (2 * np.pi * tab.window_s)
+            var = sigma_crb**2 + (k * tab.mains_width_hz) ** 2
+            lik = np.exp(-0.5 * (nu - line) ** 2 / var) / np.sqrt(2 * np.pi * var)
+            if ch.on_off is not None:
+                lik = lik * _duty_likelihood_ratio(ch.on_off[:, rows], nu / k, tab)
+            odds = tab.mains_prior * lik / ((1.0 - tab.mains_prior) * rotor_density)
+            out[rows] = np.maximum(out[rows], odds / (1.0 + odds))
+    return out
+
+
+def _duty_likelihood_ratio(on_off: np.ndarray, f_hz: np.ndarray, tab: ReadoutTables):
+    """(b,) p(duty | mains) / p(duty | rotor) of the ON -> OFF delay at f_hz (b,).
+
+    A lamp's brightness rises and falls symmetrically: its OFF edges lag its ON edges by
+    half a period (duty 0.5, wrapped normal, std ``mains_duty_width`` plus the phase
+    noise of the two lines); a rotor's lag is a blade's width, uniform a priori (density 1).
+    """
+    n = on_off.shape[2]
+    t_s = (np.arange(n) + 0.5) * tab.window_s / n
+    e = np.exp(-2j * np.pi * f_hz[:, None] * t_s) * tab.window  # (b, N)
+    x = on_off - on_off.mean(axis=2, keepdims=True)
+    ph = np.einsum("cbn,bn->cb", x, e)  # (2, b) ON and OFF phasors
+    noise = np.maximum(on_off.mean(axis=2), 1e-9) * np.sum(tab.window**2)  # Poisson
+    snr = np.maximum(np.abs(ph) ** 2 / noise, 1e-9)
+    duty = np.mod(np.angle(ph[0]) - np.angle(ph[1]), 2 * np.pi) / (2 * np.pi)
+    var = tab.mains_duty_width**2 + (1.0 / (2 * np.pi)) ** 2 * (0.5 / snr[0] + 0.5 / snr[1])
+    var = np.minimum(var, 1.0)  # a phase lost in noise: no evidence either way (~flat)
+    return np.exp(-0.5 * (duty - 0.5) ** 2 / var) / np.sqrt(2 * np.pi * var)
+
+
+def harmonic_readout_np(
+    f_star: np.ndarray, conf: np.ndarray, ch: DenseChannels, tab: ReadoutTables
+) -> tuple[np.ndarray, np.ndarray]:
+    """(freq_hz (B,), confidence (B,)) of the harmonic read-out (see the design notes)."""
+    freq = harmonic_fundamental_np(f_star, ch, tab)
+    return freq, conf * (1.0 - mains_probability_np(freq, ch, tab))
+
+
 def _parabola(r_left, r_mid, r_right, at_edge):
     denom = r_left - 2.0 * r_mid + r_right
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -265,25 +555,10 @@ def _parabola(r_left, r_mid, r_right, at_edge):
     return np.where(at_edge, 0.0, delta)
 
 
-def readout_np(
-    r: np.ndarray, d: np.ndarray, lines: np.ndarray, tab: ReadoutTables
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Numpy read-out: (ratio (B, F), freq_hz (B,), confidence (B,)).
-
-    ``lines``: pooled line energies (B, n_lines + 2) from :func:`line_energies_np`.
-
-    A row without evidence (all-zero score) gets freq NaN and confidence 0.
-    """
-    ratio = local_ratio_np(r, r if tab.own_reference else d, tab.ref_w, tab.floor)
+def _ratios_fundamental_np(f_star, r, d, lines, tab):
+    """Weights v1 / v2's read-out of f* / m by hand-set line ratios (design notes)."""
     d_ratio = local_ratio_np(d, d, tab.ref_w, tab.floor)
     b = np.arange(r.shape[0])
-    n_freqs = r.shape[1]
-    j = np.argmax(ratio, axis=1)
-    conf = ratio[b, j]
-    left = d[b, np.maximum(j - 1, 0)]
-    right = d[b, np.minimum(j + 1, n_freqs - 1)]
-    delta = _parabola(left, d[b, j], right, (j == 0) | (j == n_freqs - 1))
-    f_star = tab.freqs_hz[j] + delta * tab.step_hz
     window = lines[:, :-2] + lines[:, 1:-1] + lines[:, 2:]
     k_h = np.rint(f_star[:, None] * tab.harmonics[None, :] / tab.step_hz).astype(np.int64)
     inside_h = (k_h >= 0) & (k_h < tab.n_lines)
@@ -305,8 +580,40 @@ def readout_np(
         ok = (ev >= need) & (ev > best_ev) & (f_star / m >= tab.freqs_hz[0] - 1e-9) & dense_peak
         best_m = np.where(ok, m, best_m)
         best_ev = np.where(ok, ev, best_ev)
-    freq = f_star / best_m
+    return f_star / best_m
+
+
+def readout_np(
+    r: np.ndarray,
+    d: np.ndarray,
+    lines: np.ndarray,
+    tab: ReadoutTables,
+    dense: DenseChannels | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Numpy read-out: (ratio (B, F), freq_hz (B,), confidence (B,)).
+
+    ``lines``: pooled line energies (B, n_lines + 2) from :func:`line_energies_np`;
+    ``dense``: the channels' resolved spectra (:func:`dense_channels`; the harmonic
+    read-out only).
+
+    A row without evidence (all-zero score) gets freq NaN and confidence 0.
+    """
+    ratio = local_ratio_np(r, r if tab.own_reference else d, tab.ref_w, tab.floor)
+    b = np.arange(r.shape[0])
+    n_freqs = r.shape[1]
+    j = np.argmax(ratio, axis=1)
+    conf = ratio[b, j]
+    left = d[b, np.maximum(j - 1, 0)]
+    right = d[b, np.minimum(j + 1, n_freqs - 1)]
+    delta = _parabola(left, d[b, j], right, (j == 0) | (j == n_freqs - 1))
+    f_star = tab.freqs_hz[j] + delta * tab.step_hz
     none = ~(conf > 0)
+    if tab.harmonic:
+        if dense is None:
+            raise ValueError("the harmonic read-out needs the dense spectra (dense=)")
+        freq, conf = harmonic_readout_np(f_star, conf, dense, tab)
+        return ratio, np.where(none, np.nan, freq), np.where(none, 0.0, conf)
+    freq = _ratios_fundamental_np(f_star, r, d, lines, tab)
     if tab.mains_hz.size:
         locked = np.any(np.abs(freq[:, None] - tab.mains_hz[None, :]) <= tab.mains_tol_hz, axis=1)
         conf = np.where(locked, tab.mains_gain * conf, conf)
@@ -378,11 +685,17 @@ class Readout(torch.nn.Module):
         ref = r if self.tab.own_reference else d
         return r / (ref @ self.ref_w + self.tab.floor)
 
-    def forward(self, r: torch.Tensor, d: torch.Tensor, lines: torch.Tensor):
-        """(ratio (B, F), freq_hz (B,), confidence (B,)); lines from :meth:`line_energies`."""
+    def forward(
+        self,
+        r: torch.Tensor,
+        d: torch.Tensor,
+        lines: torch.Tensor,
+        dense: DenseChannels | None = None,
+    ):
+        """(ratio (B, F), freq_hz (B,), confidence (B,)); lines from :meth:`line_energies`,
+        dense (the harmonic read-out's spectra) from :func:`dense_channels`."""
         tab = self.tab
         ratio = self.ratio(r, d)
-        d_ratio = self.ratio(d, d)
         conf, j = ratio.max(dim=1)
         n_freqs = r.shape[1]
         jj = torch.stack([(j - 1).clamp(min=0), j, (j + 1).clamp(max=n_freqs - 1)], dim=1)
@@ -393,6 +706,31 @@ class Readout(torch.nn.Module):
         delta = delta.clamp(-0.5, 0.5)
         delta = torch.where((j == 0) | (j == n_freqs - 1), torch.zeros_like(delta), delta)
         f_star = self.freqs_hz[j] + delta * tab.step_hz
+        none = ~(conf > 0)
+        if tab.harmonic:
+            if dense is None:
+                raise ValueError("the harmonic read-out needs the dense spectra (dense=)")
+            # a choice among a few candidates per row: one numpy implementation
+            f_np, c_np = harmonic_readout_np(
+                f_star.double().numpy(), conf.double().numpy(), dense, tab
+            )
+            freq = torch.from_numpy(f_np).to(f_star.dtype)
+            conf = torch.from_numpy(c_np).to(conf.dtype)
+        else:
+            freq = self._ratios_fundamental(f_star, r, d, lines)
+            if tab.mains_hz.size:
+                d_mains = (freq[:, None] - self.mains_hz[None, :]).abs()
+                locked = (d_mains <= tab.mains_tol_hz).any(dim=1)
+                conf = torch.where(locked, tab.mains_gain * conf, conf)
+        freq = torch.where(none, torch.full_like(freq, float("nan")), freq)
+        conf = torch.where(none, torch.zeros_like(conf), conf)
+        return ratio, freq, conf
+
+    def _ratios_fundamental(self, f_star, r, d, lines):
+        """Twin of :func:`_ratios_fundamental_np` (weights v1 / v2)."""
+        tab = self.tab
+        d_ratio = self.ratio(d, d)
+        n_freqs = r.shape[1]
         window = lines[:, :-2] + lines[:, 1:-1] + lines[:, 2:]
         k_h = torch.round(f_star[:, None] * self.harmonics[None, :] / tab.step_hz).long()
         inside_h = (k_h >= 0) & (k_h < tab.n_lines)
@@ -414,12 +752,4 @@ class Readout(torch.nn.Module):
             ok &= d_ratio.gather(1, j_m[:, None]).squeeze(1) >= tab.octave_line_ratio
             best_m = torch.where(ok, float(m), best_m)
             best_ev = torch.where(ok, ev, best_ev)
-        freq = f_star / best_m
-        none = ~(conf > 0)
-        if tab.mains_hz.size:
-            d_mains = (freq[:, None] - self.mains_hz[None, :]).abs()
-            locked = (d_mains <= tab.mains_tol_hz).any(dim=1)
-            conf = torch.where(locked, tab.mains_gain * conf, conf)
-        freq = torch.where(none, torch.full_like(freq, float("nan")), freq)
-        conf = torch.where(none, torch.zeros_like(conf), conf)
-        return ratio, freq, conf
+        return f_star / best_m

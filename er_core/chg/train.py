@@ -232,17 +232,31 @@ def fp_rate_threshold(conf: np.ndarray, label: np.ndarray, fp_rate: float) -> fl
     return float(np.nextafter(neg[neg.size - 1 - k], np.inf)) if k < neg.size else 0.0
 
 
+def _polarity(cfg: ChgConfig) -> bool:
+    """Whether cfg's read-out reads the signed channel (the harmonic one): its validation
+    and calibration windows carry it (a "ratios" config draws the streams it always did)."""
+    return cfg.readout == "harmonic"
+
+
+def _signed_of(parts) -> np.ndarray | None:
+    return None if parts[0].signed is None else np.concatenate([p.signed for p in parts])
+
+
 def validation_split(cfg: ChgConfig, rng: np.random.Generator):
-    """Held-out windows: (counts (V, N), is_rotor (V,), freqs (V, 4)), all levels + traps."""
+    """Held-out windows: (counts (V, N), is_rotor (V,), freqs (V, 4), signed (V, N) or
+    None), all levels + traps."""
+    pol = _polarity(cfg)
     parts = [
-        synth_counts(rng, n, cfg.n_bins, cfg.window_us, difficulty=level)
+        synth_counts(rng, n, cfg.n_bins, cfg.window_us, difficulty=level, polarity=pol)
         for level, n in (("easy", 200), ("medium", 300), ("hard", 100))
     ]
-    parts += [synth_special_counts(rng, 60, cfg.n_bins, cfg.window_us, k) for k in SPECIALS]
+    parts += [
+        synth_special_counts(rng, 60, cfg.n_bins, cfg.window_us, k, polarity=pol) for k in SPECIALS
+    ]
     counts = np.concatenate([p.counts for p in parts])
     is_rotor = np.concatenate([p.is_rotor for p in parts])
     freqs = np.concatenate([p.freqs_hz for p in parts])
-    return counts, is_rotor, freqs
+    return counts, is_rotor, freqs, _signed_of(parts)
 
 
 def validation_score(model: ChgLista, val) -> dict[str, float]:
@@ -250,30 +264,47 @@ def validation_score(model: ChgLista, val) -> dict[str, float]:
     from er_core.chg.evaluate import average_precision
     from er_core.chg.verifier import HarmonicVerifier
 
-    counts, is_rotor, freqs = val
-    res = HarmonicVerifier("chg", config=model.cfg, model=model).verify_counts(counts)
+    counts, is_rotor, freqs, signed = val
+    res = HarmonicVerifier("chg", config=model.cfg, model=model).verify_counts(
+        counts, signed=signed
+    )
     ap = average_precision(res.confidence, is_rotor)
     acc = float(freq_correct(res.freq_hz[is_rotor], freqs[is_rotor]).mean())
     return {"ap": round(ap, 4), "freq_acc": round(acc, 4), "score": round(0.5 * (ap + acc), 4)}
 
 
 def calibration_negatives(cfg: ChgConfig, rng: np.random.Generator, n: int = 2400):
-    """Hard negatives of every level (n windows) for the false-positive operating point."""
+    """Hard negatives of every level (n windows) for the false-positive operating point:
+    (counts (n, N), signed (n, N) or None)."""
     parts = [
-        synth_counts(rng, n // 3, cfg.n_bins, cfg.window_us, difficulty=lv, negative_fraction=1.0)
+        synth_counts(
+            rng,
+            n // 3,
+            cfg.n_bins,
+            cfg.window_us,
+            difficulty=lv,
+            negative_fraction=1.0,
+            polarity=_polarity(cfg),
+        )
         for lv in ("easy", "medium", "hard")
     ]
-    return np.concatenate([p.counts for p in parts])
+    return np.concatenate([p.counts for p in parts]), _signed_of(parts)
+
+
+# the scorers whose thresholds weights v1 / v2 carry (their files rebuild byte for byte)
+RATIOS_SCORERS = ("chg", "comb", "cs", "fft", "count")
 
 
 def calibrate_thresholds(model: ChgLista, cfg: ChgConfig, negatives, fp_rate: float) -> dict:
     """Per-scorer thresholds at ``fp_rate`` false positives on held-out hard negatives."""
-    from er_core.chg.verifier import HarmonicVerifier
+    from er_core.chg.verifier import SCORERS, HarmonicVerifier
 
-    label = np.zeros(negatives.shape[0], dtype=bool)
+    counts, signed = negatives
+    label = np.zeros(counts.shape[0], dtype=bool)
     out = {}
-    for name in ("chg", "comb", "cs", "fft", "count"):
-        conf = HarmonicVerifier(name, config=cfg, model=model).verify_counts(negatives).confidence
+    for name in SCORERS if _polarity(cfg) else RATIOS_SCORERS:
+        verifier = HarmonicVerifier(name, config=cfg, model=model)
+        conf = verifier.verify_counts(counts, signed=signed).confidence
         out[name] = round(fp_rate_threshold(conf, label, fp_rate), 4)
     return out
 

@@ -30,12 +30,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from er_core.chg.baselines import CountScorer, FftScorer, OmpScorer, comb_scorer
+from er_core.chg.baselines import (
+    CountScorer,
+    FftScorer,
+    OmpScorer,
+    ResolvedCombScorer,
+    comb_scorer,
+)
 from er_core.chg.config import ChgConfig
 from er_core.chg.lista import ChgLista
-from er_core.chg.signal import bin_events
+from er_core.chg.signal import bin_events, bin_signed_events
 
-WEIGHTS_NAME = "chg_lista_v2.npz"
+WEIGHTS_NAME = "chg_lista_v3.npz"
 
 
 def default_weights_path() -> Path:
@@ -43,7 +49,9 @@ def default_weights_path() -> Path:
     return Path(str(resources.files("er_core.chg") / "weights" / WEIGHTS_NAME))
 
 
-Scorer = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
+# (counts (B, N), signed (B, N) ON - OFF or None) -> (spectrum, freq_hz, confidence); the
+# baselines read the unsigned counts only
+Scorer = Callable[..., tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
 
 
 def _chg(cfg: ChgConfig, model: ChgLista | None) -> Scorer:
@@ -60,11 +68,12 @@ SCORERS: dict[str, Callable[[ChgConfig, ChgLista | None], Scorer]] = {
     "cs": lambda cfg, model: OmpScorer(cfg),
     "fft": lambda cfg, model: FftScorer(cfg),
     "count": lambda cfg, model: CountScorer(cfg),
+    "hsum": lambda cfg, model: ResolvedCombScorer(cfg),
 }
 
 
 def make_scorer(name: str, cfg: ChgConfig | None = None, model: ChgLista | None = None) -> Scorer:
-    """Build a scorer by name ('chg', 'comb', 'cs', 'fft', 'count').
+    """Build a scorer by name ('chg', 'comb', 'cs', 'fft', 'count', 'hsum').
 
     Raises:
         ValueError: unknown name (the message lists the valid names).
@@ -95,7 +104,7 @@ class HarmonicVerifier:
 
     Args:
         scorer: 'chg' (trained CHG-LISTA), 'comb' (untrained group ISTA), 'cs' (MMV-OMP),
-            'fft' (FFT peak) or 'count' (event count).
+            'fft' (FFT peak), 'count' (event count) or 'hsum' (resolved-comb harmonic sum).
         config: geometry and scoring parameters (default: the model's or the defaults).
         model: trained CHG-LISTA (required for 'chg').
         threshold: decision threshold on confidence (default: the scorer's calibrated one).
@@ -181,6 +190,7 @@ class HarmonicVerifier:
         window_us: int | None = None,
         *,
         n_events: np.ndarray | None = None,
+        signed: np.ndarray | None = None,
     ) -> VerifyResult:
         """Verify binned count series.
 
@@ -188,6 +198,8 @@ class HarmonicVerifier:
             counts: (B, N) non-negative counts per bin (N = config.n_bins).
             window_us: window length [us] the N bins span (default config.window_us).
             n_events: (B,) events per window, for the min_events rule (default: row sums).
+            signed: (B, N) ON minus OFF counts per bin (optional): the harmonic read-out
+                (weights v3) reads the fundamental from both channels.
         """
         window_us = self._check_window(self.config.window_us if window_us is None else window_us)
         counts = np.asarray(counts, dtype=np.float32)
@@ -205,7 +217,14 @@ class HarmonicVerifier:
                 self.freqs_hz,
                 self.threshold,
             )
-        spec, freq, conf = scorer(torch.from_numpy(counts))
+        if signed is not None:
+            signed = np.asarray(signed, dtype=np.float32)
+            if signed.shape != counts.shape or np.any(np.abs(signed) > counts):
+                raise ValueError(
+                    f"signed must be (B, N) like counts with |signed| <= counts, got {signed.shape}"
+                )
+            signed = torch.from_numpy(signed)
+        spec, freq, conf = scorer(torch.from_numpy(counts), signed)
         freq = freq.double().numpy().copy()
         conf = conf.double().numpy().copy()
         n_ev = counts.sum(axis=1) if n_events is None else np.asarray(n_events)
@@ -221,6 +240,8 @@ class HarmonicVerifier:
         timestamps_us: Sequence[np.ndarray],
         t0_us: int | np.ndarray,
         window_us: int | None = None,
+        *,
+        polarities: Sequence[np.ndarray] | None = None,
     ) -> VerifyResult:
         """Verify B ROI event trains over ``[t0, t0 + window)``.
 
@@ -228,13 +249,18 @@ class HarmonicVerifier:
             timestamps_us: B int64 arrays [us], each non-decreasing.
             t0_us: window start [us], an int or a (B,) integer array.
             window_us: window length [us] (default config.window_us).
+            polarities: B arrays aligned with the timestamps, 1 = ON (optional): the
+                signed channel of the harmonic read-out.
 
         Raises:
             ValueError: window_us <= 0, non-monotonic or non-integer timestamps.
         """
         window_us = self._check_window(self.config.window_us if window_us is None else window_us)
-        counts = bin_events(timestamps_us, t0_us, window_us, self.config.n_bins)
-        return self.verify_counts(counts, window_us)
+        n = self.config.n_bins
+        if polarities is None:
+            return self.verify_counts(bin_events(timestamps_us, t0_us, window_us, n), window_us)
+        counts, signed = bin_signed_events(timestamps_us, polarities, t0_us, window_us, n)
+        return self.verify_counts(counts, window_us, signed=signed)
 
     def __repr__(self) -> str:
         c = self.config

@@ -17,13 +17,15 @@ import numpy as np
 REAL_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real"
 
 
-def load_beacon_us(name: str) -> np.ndarray:
-    """Sorted int64 timestamps [us] of a beacon .mat file (e.g. '504hz_30m')."""
+def load_beacon_us(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(t_us int64 sorted, p uint8 1 = ON) of a beacon .mat file (e.g. '504hz_30m')."""
     from scipy.io import loadmat
 
     mat = loadmat(REAL_DIR / "beacon_led_anu" / f"{name}.mat")
     t_us = np.rint(np.asarray(mat["event_t"], dtype=np.float64).ravel() * 1e6).astype(np.int64)
-    return np.sort(t_us)
+    order = np.argsort(t_us, kind="stable")
+    p = (np.asarray(mat["event"]).ravel() > 0).astype(np.uint8)
+    return t_us[order], p[order]
 
 
 def _cdr_events(blob: bytes) -> bytes:
@@ -46,8 +48,9 @@ def _cdr_events(blob: bytes) -> bytes:
     return bytes(body[pos : pos + n])
 
 
-def decode_evt3(words: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vectorised EVT3 CD decoding: (t_us int64, x int64, y int64), time order of the stream."""
+def decode_evt3(words: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Vectorised EVT3 CD decoding: (t_us int64, x int64, y int64, p uint8 1 = ON), time
+    order of the stream (the polarity is bit 11 of ADDR_X and of VECT_BASE_X)."""
     kind = words >> 12
     val = (words & 0x0FFF).astype(np.int64)
     idx = np.arange(words.size)
@@ -71,11 +74,13 @@ def decode_evt3(words: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     # single events (ADDR_X)
     single = kind == 0x2
     xs, ys, ts = [val[single] & 0x7FF], [y[single]], [t[single]]
+    ps = [(val[single] >> 11) & 1]
     # vectors: base from the last VECT_BASE_X plus 12 / 8 per earlier vector since it
     is_base = kind == 0x3
     step = np.where(kind == 0x4, 12, np.where(kind == 0x5, 8, 0))
     cum = np.cumsum(step) - step  # steps strictly before each word
     base_val = last(is_base, val & 0x7FF)
+    base_pol = last(is_base, (val >> 11) & 1)
     base_cum = last(is_base, np.cumsum(step))
     base_now = base_val + (cum - base_cum)
     for code, nbits in ((0x4, 12), (0x5, 8)):
@@ -85,13 +90,14 @@ def decode_evt3(words: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         xs.append(base_now[sel][r] + c)
         ys.append(y[sel][r])
         ts.append(t[sel][r])
-    x_all, y_all, t_all = (np.concatenate(a) for a in (xs, ys, ts))
+        ps.append(base_pol[sel][r])
+    x_all, y_all, t_all, p_all = (np.concatenate(a) for a in (xs, ys, ts, ps))
     order = np.argsort(t_all, kind="stable")
-    return t_all[order], x_all[order], y_all[order]
+    return t_all[order], x_all[order], y_all[order], p_all[order].astype(np.uint8)
 
 
-def load_bag_events(relative: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(t_us, x, y) of every CD event of a ROS 2 EVT3 bag under REAL_DIR."""
+def load_bag_events(relative: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t_us, x, y, p) of every CD event of a ROS 2 EVT3 bag under REAL_DIR."""
     con = sqlite3.connect(f"file:{REAL_DIR / relative}?mode=ro", uri=True)
     try:
         blobs = [row[0] for row in con.execute("SELECT data FROM messages ORDER BY timestamp")]

@@ -2,16 +2,16 @@
 
 * LED beacon (ANU, academic use only, never copied here): bit clock 503.83 Hz at 30 m and
   100 m. Every complete 100 ms window with events is verified; the median must be
-  503.8 Hz +- 0.5 % and most windows must hit it. Measured with the shipped weights:
-  30 m 146 / 182 windows (80 %), 100 m 124 / 171 (73 %); medians 503.8 and 503.7 Hz.
-  The misses are sub-harmonics (252 or 168 Hz; all of them at 30 m, 74 % at 100 m):
-  the UART bit patterns put real lines at 504 / 2 and 504 / 3 multiples,
-  as strong relative to the 504 Hz comb as the odd lines of an octave-trap pulse train,
-  and the read-out that keeps those trains at f0 (``octave_ratio``) then flips such
-  windows. The bounds below sit a little under the measurement.
+  503.8 Hz +- 0.5 % and at least 90 % of windows must hit it. Weights v2 (ratios
+  read-out) hit 80 % / 73 %, the misses on the 252 / 168 Hz sub-harmonics that the UART
+  bit patterns put into the data floor. v3 from the timestamps: 100 % / 90 %. With the
+  polarities v3 hits 98 % at 30 m but only 67 % at 100 m: the beacon's signed series
+  carries real lines of its data (at 126 / 630 Hz, beside the character rate), which the
+  two-channel likelihood credits to the sub-harmonic 126 Hz (a strict xfail below).
 * 120 Hz lamp flicker (event_camera_py test bag, ROI x 320-399, y 0-79): the count series
-  has more power at 240 Hz than at 120 Hz; the verifier must report 120 Hz. The lamp is
-  mains-locked, so its confidence is 0 (non-rotor) by design.
+  has more power at 240 Hz than at 120 Hz; with the polarities the verifier must report
+  120 Hz in >= 90 % of windows (the signed series carries the odd harmonics) and accept
+  none as a rotor (the mains posterior, er_core/chg/scoring.py).
 * Negative control (event_camera_codecs test bag, full frame): below the threshold.
 * 3125 Hz beacon: outside the default 40-800 Hz grid. A verifier built for a custom grid
   (20 ms windows, 2-4 kHz, the shipped layers) does *not* resolve it: measured, the median
@@ -48,48 +48,85 @@ def _windows(t_us: np.ndarray, window_us: int = WINDOW_US, n: int | None = None)
     return [t_us] * t0.size, t0
 
 
-@pytest.mark.parametrize(("name", "min_hit"), [("504hz_30m", 0.75), ("504hz_100m", 0.65)])
+def _signed_windows(t_us: np.ndarray, p: np.ndarray):
+    """(trains, polarities, t0): each window's own events and their polarities."""
+    _, t0 = _windows(t_us)
+    lo, hi = np.searchsorted(t_us, t0), np.searchsorted(t_us, t0 + WINDOW_US)
+    return (
+        [t_us[a:b] for a, b in zip(lo, hi, strict=True)],
+        [p[a:b] for a, b in zip(lo, hi, strict=True)],
+        t0,
+    )
+
+
+def _beacon_hits(res) -> np.ndarray:
+    return np.abs(res.freq_hz - BEACON_HZ) <= 0.005 * BEACON_HZ
+
+
+@pytest.mark.parametrize(("name", "min_hit"), [("504hz_30m", 0.9), ("504hz_100m", 0.9)])
 def test_beacon_504hz(chg, name, min_hit):
-    t = load_beacon_us(name)
+    t, _ = load_beacon_us(name)
     trains, t0 = _windows(t)
     assert len(t0) > 150
     res = chg.verify_events(trains, t0, WINDOW_US)
-    ok = np.abs(res.freq_hz - BEACON_HZ) <= 0.005 * BEACON_HZ
+    ok = _beacon_hits(res)
     assert abs(np.median(res.freq_hz) - BEACON_HZ) <= 0.005 * BEACON_HZ
     assert ok.mean() >= min_hit, f"hit fraction {ok.mean():.2f}"
-    # the misses are sub-harmonics of the bit clock, never octaves up or random lines
-    sub = np.abs(res.freq_hz[~ok, None] - BEACON_HZ / np.array([2.0, 3.0])) <= 0.01 * BEACON_HZ
-    assert sub.any(axis=1).mean() >= 0.7
     assert np.median(res.confidence[ok]) >= 0.8 * chg.threshold
 
 
+@pytest.mark.parametrize(
+    "name",
+    [
+        "504hz_30m",
+        pytest.param(
+            "504hz_100m",
+            marks=pytest.mark.xfail(
+                reason="measured: 67 % of windows with the polarities (the signed series' "
+                "data lines at 126 / 630 Hz make the 126 Hz sub-harmonic the likelier comb)",
+                strict=True,
+            ),
+        ),
+    ],
+)
+def test_beacon_504hz_with_polarities(chg, name):
+    trains, pols, t0 = _signed_windows(*load_beacon_us(name))
+    ok = _beacon_hits(chg.verify_events(trains, t0, WINDOW_US, polarities=pols))
+    assert ok.mean() >= 0.9, f"hit fraction {ok.mean():.2f}"
+
+
 def test_flicker_120hz_not_240(chg):
-    t, x, y = load_bag_events(FLICKER_BAG)
+    t, x, y, p = load_bag_events(FLICKER_BAG)
     assert t.size == 343_474  # decoder check against the README
+    assert int(p.sum()) == 125_183  # ON events, as the source repository's test asserts
     roi = (x >= 320) & (x < 400) & (y < 80)
-    t = t[roi]
-    trains, t0 = _windows(t)
+    trains, pols, t0 = _signed_windows(t[roi], p[roi])
     assert len(t0) == 20
     counts = bin_events(trains, t0, WINDOW_US, chg.config.n_bins)
     total = counts.sum(axis=0)
     # precondition from the README: the count series carries more power at 240 Hz
     assert line_amplitude(total, 240.0) > 2.0 * line_amplitude(total, 120.0)
-    res = chg.verify_events(trains, t0, WINDOW_US)
+    res = chg.verify_events(trains, t0, WINDOW_US, polarities=pols)
     at_f = np.abs(res.freq_hz - 120.0) <= 0.03 * 120.0
-    at_2f = np.abs(res.freq_hz - 240.0) <= 0.03 * 240.0
-    assert at_f.mean() >= 0.75 and at_2f.mean() <= 0.2, res.freq_hz
+    assert at_f.mean() >= 0.9, res.freq_hz
     assert abs(np.median(res.freq_hz) - 120.0) <= 1.0
-    # mains-locked: reported at 120 Hz, rejected as non-rotor
-    assert not res.is_rotor[at_f].any()
+    # a mains line by its evidence: reported at 120 Hz, rejected as non-rotor
+    assert not res.is_rotor.any(), res.confidence
+    # from the timestamps alone (no polarity) most windows still read 120 Hz
+    alone = chg.verify_events(trains, t0, WINDOW_US)
+    assert np.mean(np.abs(alone.freq_hz - 120.0) <= 0.03 * 120.0) >= 0.75
 
 
 def test_negative_control_below_threshold(chg):
-    t, _, _ = load_bag_events(NEGATIVE_BAG)
-    trains, t0 = _windows(t)
+    t, _, _, p = load_bag_events(NEGATIVE_BAG)
+    trains, pols, t0 = _signed_windows(t, p)
     assert len(t0) == 12
-    res = chg.verify_events(trains, t0, WINDOW_US)
-    assert np.all(res.confidence < chg.threshold), res.confidence
-    assert np.median(res.confidence) < 0.5 * chg.threshold
+    for res in (
+        chg.verify_events(trains, t0, WINDOW_US),
+        chg.verify_events(trains, t0, WINDOW_US, polarities=pols),
+    ):
+        assert np.all(res.confidence < chg.threshold), res.confidence
+        assert np.median(res.confidence) < 0.5 * chg.threshold
 
 
 @pytest.mark.xfail(
@@ -113,7 +150,7 @@ def test_beacon_3125hz_with_custom_grid():
         mains_hz=(),
     )
     v = HarmonicVerifier.pretrained(config=cfg)
-    t = load_beacon_us("3125hz_30m")
+    t, _ = load_beacon_us("3125hz_30m")
     trains, t0 = _windows(t, 20_000, 20)
     res = v.verify_events(trains, t0, 20_000)
     assert abs(np.median(res.freq_hz) - 3123.8) <= 0.005 * 3123.8

@@ -10,6 +10,7 @@ from er_core.chg.config import ChgConfig
 from er_core.chg.lista import ChgLista, lista_reference_np, prepare_torch
 from er_core.chg.scoring import (
     Readout,
+    dense_channels,
     line_energies_np,
     line_group_scores_np,
     readout_np,
@@ -72,16 +73,18 @@ def test_readout_numpy_equals_torch():
     z = rng.normal(size=(b, N_BINS))
     lines = line_energies_np(x, tab)
     r = line_group_scores_np(lines, tab)
-    d = reference_spectrum_np(z, tab)
-    ratio_np, f_np, c_np = readout_np(r, d, lines, tab)
+    dense = dense_channels(z, None, tab)
+    d = dense.d
+    np.testing.assert_allclose(d, reference_spectrum_np(z, tab), rtol=1e-5)  # float32 rfft
+    ratio_np, f_np, c_np = readout_np(r, d, lines, tab, dense)
     ro = Readout(tab).double()
     ro.freqs_hz = ro.freqs_hz.double()
     lines_t = ro.line_energies(torch.tensor(x))
     r_t = ro.line_group_scores(lines_t)
     # the torch tables are float32 buffers: agreement to float32 precision
     np.testing.assert_allclose(r_t.numpy(), r, rtol=1e-6, atol=2e-6)
-    np.testing.assert_allclose(ro.reference_spectrum(torch.tensor(z)).numpy(), d, rtol=1e-6)
-    ratio_t, f_t, c_t = ro(torch.tensor(r), torch.tensor(d), lines_t)
+    np.testing.assert_allclose(ro.reference_spectrum(torch.tensor(z)).numpy(), d, rtol=1e-5)
+    ratio_t, f_t, c_t = ro(torch.tensor(r), torch.tensor(d), lines_t, dense)
     np.testing.assert_allclose(ratio_t.numpy(), ratio_np, rtol=1e-6)
     np.testing.assert_allclose(f_t.numpy(), f_np, equal_nan=True, rtol=1e-6)
     np.testing.assert_allclose(c_t.numpy(), c_np, rtol=1e-6)
@@ -141,9 +144,14 @@ def test_weights_v1_keep_their_dense_read_out_and_v2_recalibrates_the_same_layer
     assert config_from_mapping(legacy).reference == "dense"
     weights = default_weights_path()
     v1, _ = ChgLista.load(weights.parent / "chg_lista_v1.npz")
-    v2, meta = ChgLista.load(weights)
-    assert weights.name == "chg_lista_v2.npz"
-    assert (v1.cfg.reference, v2.cfg.reference) == ("dense", "own")
+    v2, meta = ChgLista.load(weights.parent / "chg_lista_v2.npz")
+    v3, meta3 = ChgLista.load(weights)
+    assert weights.name == "chg_lista_v3.npz"
+    assert (v1.cfg.reference, v2.cfg.reference, v3.cfg.reference) == ("dense", "own", "own")
+    # the read-out is chosen by the weights' config: v1 / v2 keep the ratios
+    assert (v1.cfg.readout, v2.cfg.readout, v3.cfg.readout) == ("ratios", "ratios", "harmonic")
     for name in ("dict_delta", "alpha_raw", "theta_raw"):
         assert torch.equal(getattr(v1, name), getattr(v2, name))
+        assert torch.equal(getattr(v1, name), getattr(v3, name))
     assert meta["thresholds"]["chg"] != 3.6155  # recalibrated for the new read-out
+    assert meta3["thresholds"]["chg"] != meta["thresholds"]["chg"]

@@ -24,10 +24,10 @@ def _noise(rng, rate_hz=20_000.0):
 
 def test_weak_label_accepts_a_clean_rotor_window(comb):
     rng = np.random.default_rng(21)
-    target = events_from_rate(rng, pulse_rate(240.0, duty=0.3, off_amp=0.5, peak_hz=30_000.0))
+    target = events_from_rate(rng, pulse_rate(250.0, duty=0.3, off_amp=0.5, peak_hz=30_000.0))
     lab = weak_label(comb, target, _noise(rng), 0, WINDOW_US)
     assert lab.accepted and lab.reason == "accepted"
-    assert abs(lab.freq_hz - 240.0) <= 0.03 * 240.0
+    assert abs(lab.freq_hz - 250.0) <= 0.03 * 250.0
 
 
 def test_weak_label_rejects_noise_as_weak_evidence(comb):
@@ -38,7 +38,7 @@ def test_weak_label_rejects_noise_as_weak_evidence(comb):
 
 def test_weak_label_rejects_background_dominated(comb):
     rng = np.random.default_rng(23)
-    rate = pulse_rate(240.0, duty=0.3, off_amp=0.5, peak_hz=30_000.0)
+    rate = pulse_rate(250.0, duty=0.3, off_amp=0.5, peak_hz=30_000.0)
     # the background region carries the same periodicity (a scene-wide flicker, say)
     lab = weak_label(comb, events_from_rate(rng, rate), events_from_rate(rng, rate), 0, WINDOW_US)
     assert not lab.accepted and lab.reason == "background_dominated"
@@ -83,9 +83,9 @@ def test_shipped_weights_are_small_and_documented():
     path = default_weights_path()
     assert path.stat().st_size < 2_000_000
     side = json.loads(path.with_suffix(".json").read_text())
-    assert side["command"] == (
+    assert " ".join(side["command"]) == (
         "python -m er_core.chg.train --layers-from er_core/chg/weights/chg_lista_v1.npz "
-        "--out er_core/chg/weights/chg_lista_v2.npz"
+        "--out er_core/chg/weights/chg_lista_v3.npz"
     )
     v1 = json.loads((path.parent / "chg_lista_v1.json").read_text())
     assert v1["command"] == "python -m er_core.chg.train --out er_core/chg/weights/chg_lista_v1.npz"

@@ -5,6 +5,7 @@ import pytest
 from chg_signals import (
     N_BINS,
     WINDOW_US,
+    edge_rates,
     events_from_rate,
     line_amplitude,
     pulse_rate,
@@ -139,14 +140,14 @@ def test_negative_counts_raise(chg):
 
 
 def test_scorer_registry_names_and_error():
-    assert set(SCORERS) == {"chg", "comb", "cs", "fft", "count"}
+    assert set(SCORERS) == {"chg", "comb", "cs", "fft", "count", "hsum"}
     with pytest.raises(
-        ValueError, match=r"unknown scorer 'music' \(valid: chg, comb, cs, fft, count\)"
+        ValueError, match=r"unknown scorer 'music' \(valid: chg, comb, cs, fft, count, hsum\)"
     ):
         make_scorer("music")
 
 
-@pytest.mark.parametrize("name", ["chg", "comb", "cs", "fft", "count"])
+@pytest.mark.parametrize("name", ["chg", "comb", "cs", "fft", "count", "hsum"])
 def test_every_scorer_runs_through_the_same_interface(name):
     v = HarmonicVerifier.pretrained(scorer=name)
     counts = np.stack([to_counts(tone_rate(250.0)), np.full(N_BINS, 20.0)])
@@ -189,22 +190,35 @@ def test_regression_local_ratio_exploded_on_sparse_spectra(chg):
     assert abs(res.freq_hz[2] - 233.0) <= 0.03 * 233.0
 
 
-def test_mains_locked_train_is_reported_but_rejected(chg):
+def test_mains_line_from_counts_alone_is_reported_but_rejected(chg):
     lamp = to_counts(pulse_rate(120.0, duty=0.45, off_amp=0.9))  # 2f line > f line
     rotor = to_counts(pulse_rate(137.0, duty=0.45, off_amp=0.9))
     res = chg.verify_counts(np.stack([lamp, rotor]))
     assert abs(res.freq_hz[0] - 120.0) <= 2.0  # the fundamental, not 240 Hz
-    assert res.confidence[0] == 0.0 and not res.is_rotor[0]
+    assert not res.is_rotor[0] and res.confidence[0] < 0.1 * res.confidence[1]
     assert abs(res.freq_hz[1] - 137.0) <= 0.03 * 137.0 and res.is_rotor[1]
 
 
-def test_readout_reports_the_fundamental_of_the_recovered_lines():
+@pytest.mark.parametrize("mains_hz", [100.0, 120.0])
+def test_rotor_on_a_mains_line_stays_detectable_by_its_polarity(chg, mains_hz):
+    # a lamp's OFF edges lag its ON edges by half a period, a rotor's by a blade's width
+    lamp = [to_counts(r) for r in edge_rates(mains_hz, duty=0.5, off_amp=1.0, width_cyc=0.1)]
+    rotor = [to_counts(r) for r in edge_rates(mains_hz, duty=0.2, off_amp=0.7)]
+    on, off = (np.stack(c) for c in zip(lamp, rotor, strict=True))
+    res = chg.verify_counts(on + off, signed=on - off)
+    assert np.all(np.abs(res.freq_hz - mains_hz) <= 2.0), res.freq_hz
+    assert not res.is_rotor[0] and res.is_rotor[1], res.confidence
+    # without the polarities the same rotor is taken for the lamp
+    assert not chg.verify_counts(on + off).is_rotor[1]
+
+
+def test_ratios_readout_reports_the_fundamental_of_the_recovered_lines():
     import torch
 
     from er_core.chg import ChgConfig
     from er_core.chg.lista import ChgLista
 
-    model = ChgLista(ChgConfig.default())
+    model = ChgLista(ChgConfig.default().replace(readout="ratios"))  # weights v1 / v2
     tab, ro = model.tables, model.readout
     n_f = tab.freqs_hz.size
 

@@ -105,7 +105,9 @@ def test_detect_cli_names_a_missing_recording(tmp_path):
 
 
 def test_pooling_a_bearings_windows_confirms_a_far_drone_that_single_windows_miss(verifier):
-    cfg = stare_at_one_drone(1500.0)  # an M30T at the benchmark's far end
+    # an M30T past the benchmark's far end: at 1500 m weights v3 confirm it from single
+    # windows too (6 of 30 accepted), at 1800 m single windows miss it (3 accepted)
+    cfg = stare_at_one_drone(1800.0)
     world = SyntheticWorld(cfg, seed=6)
     world.reset(seed=6)
     windows = list(world_windows(world, 30))

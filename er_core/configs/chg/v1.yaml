@@ -25,6 +25,11 @@ chg:  # CHG-LISTA harmonic verifier (er_core.chg.config.ChgConfig)
   reference_bins: 8          # reference bins per side beyond the guard [bins]
   score_eps: 0.5             # local-ratio floor [x white-noise reference level]
   reference: dense           # v1: the local ratio against the dense Hann-DFT spectrum d
+  readout: ratios            # v1: the hand-set octave ratios below
+  harmonic_presence: [0.5]   # unused by the ratios read-out [-]
+  mains_width_hz: 1.0        # unused by the ratios read-out [Hz]
+  mains_prior: 0.0           # unused by the ratios read-out [-]
+  mains_duty_width: 1.0      # unused by the ratios read-out [periods]
   octave_ratio: 0.2          # odd-line evidence to report f*/2 instead of f* [-]
   third_ratio: 0.4           # non-multiple-line evidence to report f*/3 instead of f* [-]
   octave_snr: 2.0            # that evidence must also exceed this x the noise level [-]

@@ -83,13 +83,18 @@ chg:  # CHG-LISTA harmonic verifier (er_core.chg.config.ChgConfig)
   reference_bins: 8          # reference bins per side beyond the guard [bins]
   score_eps: 0.5             # local-ratio floor [x white-noise reference level]
   reference: own             # local-ratio reference bins: own (recovered spectrum r) | dense (Hann DFT d, weights v1)
+  readout: harmonic          # fundamental read-out: harmonic (v3, two-channel likelihood) | ratios (v1, v2) (er_core/chg/scoring.py)
+  harmonic_presence: [0.95, 0.76, 0.61, 0.49, 0.39]  # prior P(line) of harmonics 1..5 of a blade-pass train, 0.95 x 0.8^(h-1) [-]
+  mains_width_hz: 0.3        # harmonic: per-window scatter of a site mains line read-out (measured on the 120 Hz lamp recording; measure it at the site) [Hz]
+  mains_prior: 0.05           # harmonic: prior of "mains" against "rotor" for a periodic window [-]
+  mains_duty_width: 0.06     # harmonic: std of a lamp's ON -> OFF delay around half a period (the 120 Hz lamp recording: 0.48-0.63) [periods]
   octave_ratio: 0.2          # odd-line evidence to report f*/2 instead of f* [-]
   third_ratio: 0.4           # non-multiple-line evidence to report f*/3 instead of f* [-]
   octave_snr: 2.0            # that evidence must also exceed this x the noise level [-]
   octave_line_ratio: 1.3     # and f*/m must be a line of the dense spectrum (local ratio) [-]
   mains_hz: [100.0, 120.0]   # mains flicker fundamentals, labelled non-rotor [Hz]
-  mains_tol_hz: 2.0          # a fundamental this close to mains is mains-locked [Hz]
-  mains_gain: 0.0            # confidence factor of a mains-locked fundamental [-]
+  mains_tol_hz: 2.0          # ratios: a fundamental this close to mains is mains-locked [Hz]
+  mains_gain: 0.0            # ratios: confidence factor of a mains-locked fundamental [-]
   threshold: 2.0             # uncalibrated decision threshold (~p97 of white noise; shipped weights carry calibrated ones) [-]
   train:
     seed: 0                  # training seed [-]
@@ -100,7 +105,7 @@ chg:  # CHG-LISTA harmonic verifier (er_core.chg.config.ChgConfig)
     lr_dict: 0.0005          # Adam learning rate, dictionary perturbation B [-]
     negative_fraction: 0.4   # share of hard negatives per batch [-]
     softmax_temperature: 0.25  # tau of the L_freq softmax over log(1 + c) [-]
-    false_positive_rate: 0.01  # shipped thresholds: false positives per negative window [-]
+    false_positive_rate: 0.001 # shipped thresholds: false positives per negative window (v3; v2 0.01, which its mains windows at 240 Hz held near 0.001 on the rest) [-]
     lambda_det: 0.3          # weight of the rotor / non-rotor logistic term [-]
     neutral_harmonics: false # true: 2f, 3f, f/2, f/3 are no L_freq rivals (left to the read-out)
     lambda_data: 0.001       # lambda_d, sketch data-consistency weight [-]
