@@ -32,7 +32,7 @@ BENCHMARK: tuple[tuple[str, int, int], ...] = (
     ("kite_distractor", 13, 150),
 )
 """(scenario, seed, windows of 100 ms) of the simulated ablation benchmark."""
-SCORERS = ("count", "fft", "cs", "chg", "chg+pool")
+SCORERS = ("count", "fft", "cs", "hsum", "chg", "chg+pool")
 PROPOSALS = ("tile", "frame", "adaptive")
 
 
@@ -119,12 +119,13 @@ class CandidatePool:
     az_rad: np.ndarray | None = None  # (c,) candidate bearings (for evidence pooling)
     el_rad: np.ndarray | None = None
     window_set: np.ndarray | None = None  # (w,) benchmark set of each window
+    roi_p: list[np.ndarray] | None = None  # one per candidate: its events' polarities
 
 
 def freeze_pool(sets: Sequence[BenchSet], verifier) -> CandidatePool:
     """SAGE's in-view candidates on every benchmark window, with their best IoU against a
     drone."""
-    rois, t0s, widx, ious, has, az, el, wset = [], [], [], [], [], [], [], []
+    rois, pols, t0s, widx, ious, has, az, el, wset = [], [], [], [], [], [], [], [], []
     k = 0
     for i, b in enumerate(sets):
         radar = EventRadar(b.camera, verifier=verifier)
@@ -137,6 +138,7 @@ def freeze_pool(sets: Sequence[BenchSet], verifier) -> CandidatePool:
                 if not d.in_view:  # no image-plane box (detect.SELECTIONS)
                     continue
                 rois.append(c.roi_t_us)
+                pols.append(w.events["p"][c.event_index])
                 t0s.append(w.t0_us)
                 widx.append(k)
                 az.append(c.az_rad)
@@ -147,7 +149,8 @@ def freeze_pool(sets: Sequence[BenchSet], verifier) -> CandidatePool:
     window_us = sets[0].windows[0].t1_us - sets[0].windows[0].t0_us
     return CandidatePool(rois, np.array(t0s, np.int64), np.array(widx, np.int64),
                          np.array(ious, float), np.array(has, bool), window_us,
-                         np.array(az, float), np.array(el, float), np.array(wset))  # fmt: skip
+                         np.array(az, float), np.array(el, float), np.array(wset),
+                         pols)  # fmt: skip
 
 
 def _pooled_confidences(pool: CandidatePool, spectra: np.ndarray, conf: np.ndarray) -> np.ndarray:
@@ -184,8 +187,9 @@ def scoring_ablation(
         conf = np.empty(len(pool.roi_t_us))
         spectra = np.empty((len(pool.roi_t_us), v.config.n_freqs))
         for s in range(0, len(pool.roi_t_us), batch):
+            pols = None if pool.roi_p is None else pool.roi_p[s : s + batch]
             res = v.verify_events(pool.roi_t_us[s : s + batch], pool.t0_us[s : s + batch],
-                                  pool.window_us)  # fmt: skip
+                                  pool.window_us, polarities=pols)  # fmt: skip
             conf[s : s + batch] = np.nan_to_num(res.confidence, nan=0.0)
             spectra[s : s + batch] = res.spectrum
         if name.endswith("+pool"):

@@ -378,6 +378,7 @@ class DenseChannels:
     wide_s: np.ndarray | None = None  # (B, P)
     level_s: np.ndarray | None = None  # (B, P)
     on_off: np.ndarray | None = None  # (2, B, N) raw ON and OFF counts (with a signed series)
+    joint: np.ndarray | None = None  # (B, P) whitened line power summed over the channels
 
     def channels(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """(z, level) of each channel present."""
@@ -395,25 +396,30 @@ def dense_channels(
     (``on_off``: the raw (2, B, N) ON and OFF counts, for the mains polarity test)."""
     d, p, level = line_power_np(z, tab)
     if z_s is None:
-        return DenseChannels(z, d, _widen(p), level)
+        return DenseChannels(z, d, _widen(p), level, joint=p)
     _, p_s, level_s = line_power_np(z_s, tab)
-    return DenseChannels(z, d, _widen(p), level, z_s, _widen(p_s), level_s, on_off)
+    return DenseChannels(z, d, _widen(p), level, z_s, _widen(p_s), level_s, on_off, p + p_s)
 
 
 def _comb_loglik(
     ch: DenseChannels, take: Callable[[np.ndarray], np.ndarray], inside: np.ndarray, tab
 ) -> np.ndarray:
     """sum_h log(1 - pi_h + pi_h BF_h) over the harmonics inside the lattice; ``take``
-    reads (B, C, H) line powers from a (B, P) spectrum (see :func:`harmonic_loglik_np`)."""
-    cost = np.float32(tab.line_cost)
-    lbf = take(ch.wide) - cost  # log BF of a line in the count channel
+    reads (B, C, H) line powers from a (B, P) spectrum (see :func:`harmonic_loglik_np`).
+    Computed as softplus in torch float32 (5x numpy's logaddexp)."""
+    softplus = torch.nn.functional.softplus
+    cost = float(tab.line_cost)
+    lbf = torch.from_numpy(take(ch.wide)) - cost  # log BF of a line in the count channel
     if ch.wide_s is not None:
-        lbf_s = take(ch.wide_s) - cost
-        # the line in the counts, in the signed series, or in both: equal prior
-        lbf = np.logaddexp(np.logaddexp(lbf, lbf_s), lbf + lbf_s) - np.float32(np.log(3.0))
-    log_pres = tab.log_presence.astype(np.float32)
-    g = np.logaddexp(tab.log_absence.astype(np.float32), log_pres + lbf)
-    return np.where(inside, g, 0.0).sum(axis=2)
+        lbf_s = torch.from_numpy(take(ch.wide_s)) - cost
+        # in the counts, in the signed series or in both, equal prior: log of
+        # (e^a + e^b + e^(a+b)) / 3 = log(expm1(softplus(a) + softplus(b))) - log 3
+        sp = (softplus(lbf) + softplus(lbf_s)).clamp(min=1e-30)
+        lbf = sp + torch.log(-torch.expm1(-sp)) - float(np.log(3.0))
+    log_abs = torch.from_numpy(tab.log_absence.astype(np.float32))
+    odds = torch.from_numpy((tab.log_presence - tab.log_absence).astype(np.float32))
+    g = log_abs + softplus(odds + lbf)  # log(1 - pi + pi e^lbf)
+    return (g * torch.from_numpy(inside)).sum(dim=2).numpy().astype(np.float64)
 
 
 def harmonic_loglik_np(f_hz: np.ndarray, ch: DenseChannels, tab: ReadoutTables) -> np.ndarray:
@@ -454,8 +460,23 @@ def harmonic_fundamental_np(
         return p[:, g_idx]
 
     lam = np.concatenate([lam_m, _comb_loglik(ch, take, g_inside[None], tab)], axis=1)
-    cand = np.concatenate([members, np.broadcast_to(tab.freqs_hz, (b, tab.freqs_hz.size))], 1)
-    return cand[np.arange(b), np.argmax(lam, axis=1)]
+    best = np.argmax(lam, axis=1)
+    f_grid = tab.freqs_hz[np.clip(best - members.shape[1], 0, None)]  # (B,)
+    n_m = members.shape[1]
+    freq = np.where(best < n_m, members[np.arange(b), np.minimum(best, n_m - 1)], f_grid)
+    return np.where(best >= n_m, _refine_on_line(freq, ch.joint, tab), freq)
+
+
+def _refine_on_line(f_hz: np.ndarray, joint: np.ndarray, tab: ReadoutTables) -> np.ndarray:
+    """A grid fundamental moved to its line: the parabolic peak of the joint line power
+    among lattice lines k - 1 .. k + 1 (k its own), where a line is present (p > kappa)."""
+    b = np.arange(f_hz.shape[0])
+    k = np.clip(np.rint(f_hz / tab.step_hz).astype(np.int64), 2, joint.shape[1] - 3)
+    near = np.stack([joint[b, k - 1], joint[b, k], joint[b, k + 1]], axis=1)
+    peak = k - 1 + np.argmax(near, axis=1)
+    mid = joint[b, peak]
+    delta = _parabola(joint[b, peak - 1], mid, joint[b, peak + 1], np.zeros(b.size, bool))
+    return np.where(mid > tab.line_cost, (peak + delta) * tab.step_hz, f_hz)
 
 
 MAINS_HARMONICS = (1, 2)  # a mains line k f_m read as the fundamental (k = 2: unsigned only)

@@ -172,12 +172,12 @@ def test_readme_pooling_gain_is_its_stored_runs():
 
 
 def test_quoted_thresholds_and_spawn_ranges_are_the_shipped_ones():
-    v2 = json.loads((REPO / "er_core/chg/weights/chg_lista_v2.json").read_text())
+    v3 = json.loads((REPO / "er_core/chg/weights/chg_lista_v3.json").read_text())
     v1 = json.loads((REPO / "er_core/chg/weights/chg_lista_v1.json").read_text())
     readme, env_md = (
         " ".join((REPO / p).read_text().split()) for p in ("README.md", "docs/env.md")
     )
-    assert "the shipped verifier's 5.93" in readme and round(v2["thresholds"]["chg"], 2) == 5.93
+    assert "the shipped verifier's 4.20" in readme and round(v3["thresholds"]["chg"], 2) == 4.20
     assert "threshold (3.62)" in env_md and round(v1["thresholds"]["chg"], 2) == 3.62
     cfg = {n: yaml.safe_load((REPO / f"er_env/configs/{n}.yaml").read_text()) for n in
            ("scan", "scan_easy", "scan_hard")}  # fmt: skip
