@@ -422,6 +422,24 @@ def _comb_loglik(
     return (g * torch.from_numpy(inside)).sum(dim=2).numpy().astype(np.float64)
 
 
+def _candidate_lines(f_hz: np.ndarray, tab: ReadoutTables) -> tuple[np.ndarray, np.ndarray]:
+    """(lattice line (B, C, H) clipped, inside (B, C, H)) of the harmonics of f_hz (B, C)."""
+    h = np.arange(1, tab.log_presence.size + 1)
+    k = np.rint(f_hz[..., None] * h / tab.step_hz).astype(np.int64)
+    n = tab.lattice_bin.size
+    return np.clip(k, 0, n - 1), (k >= 1) & (k < n - 1)
+
+
+def _loglik_at(k: np.ndarray, inside: np.ndarray, ch: DenseChannels, tab) -> np.ndarray:
+    """:func:`_comb_loglik` of the candidates whose harmonics sit at lattice lines k."""
+    flat = k.reshape(k.shape[0], -1)
+
+    def take(p):
+        return np.take_along_axis(p, flat, 1).reshape(k.shape)
+
+    return _comb_loglik(ch, take, inside, tab)
+
+
 def harmonic_loglik_np(f_hz: np.ndarray, ch: DenseChannels, tab: ReadoutTables) -> np.ndarray:
     """Harmonic-group log-likelihood ratio of candidate fundamentals f_hz (B, C) -> (B, C).
 
@@ -431,15 +449,7 @@ def harmonic_loglik_np(f_hz: np.ndarray, ch: DenseChannels, tab: ReadoutTables) 
     phase); with the signed channel BF averages "in the counts / in the signed series /
     in both" (both: 4 parameters, 2 kappa).
     """
-    h = np.arange(1, tab.log_presence.size + 1)
-    k = np.rint(f_hz[..., None] * h / tab.step_hz).astype(np.int64)  # (B, C, H)
-    inside = (k >= 1) & (k < tab.lattice_bin.size - 1)
-    k = k.reshape(k.shape[0], -1)
-
-    def take(p):
-        return np.take_along_axis(p, np.clip(k, 0, p.shape[1] - 1), 1).reshape(inside.shape)
-
-    return _comb_loglik(ch, take, inside, tab)
+    return _loglik_at(*_candidate_lines(f_hz, tab), ch, tab)
 
 
 def harmonic_fundamental_np(
@@ -447,24 +457,28 @@ def harmonic_fundamental_np(
 ) -> np.ndarray:
     """The fundamental (B,) of highest harmonic-group log-likelihood among the recovered
     comb's members m f* (m in COMB_MEMBERS, f* refined) and every grid fundamental (ties
-    go to the earlier candidate: f* first)."""
+    go to the earlier candidate: f* first); a grid winner is moved onto its line."""
     b = f_star.shape[0]
-    members = f_star[:, None] * np.asarray(COMB_MEMBERS)[None, :]
-    lam_m = harmonic_loglik_np(members, ch, tab)
+    members = f_star[:, None] * np.asarray(COMB_MEMBERS)[None, :]  # (B, m)
+    k_m, in_m = _candidate_lines(members, tab)
+    shape = (b, *tab.grid_lines.shape)  # the grid: exact lattice lines, fixed
+    k = np.concatenate([k_m, np.broadcast_to(tab.grid_lines, shape)], axis=1)
+    inside = np.concatenate([in_m, np.broadcast_to(tab.grid_inside, shape)], axis=1)
+    lam = _loglik_at(k, inside, ch, tab)
+    n_m = members.shape[1]
     ok = (members >= tab.freqs_hz[0] - 1e-9) & (members <= tab.freqs_hz[-1] + 1e-9)
     ok[:, 0] = True
-    lam_m = np.where(ok, lam_m, -np.inf)
-    g_idx, g_inside = tab.grid_lines, tab.grid_inside  # (F, H): exact lattice lines
-
-    def take(p):
-        return p[:, g_idx]
-
-    lam = np.concatenate([lam_m, _comb_loglik(ch, take, g_inside[None], tab)], axis=1)
+    lam[:, :n_m] = np.where(ok, lam[:, :n_m], -np.inf)
     best = np.argmax(lam, axis=1)
-    f_grid = tab.freqs_hz[np.clip(best - members.shape[1], 0, None)]  # (B,)
-    n_m = members.shape[1]
-    freq = np.where(best < n_m, members[np.arange(b), np.minimum(best, n_m - 1)], f_grid)
-    return np.where(best >= n_m, _refine_on_line(freq, ch.joint, tab), freq)
+    grid = best >= n_m
+    freq = np.where(
+        grid,
+        tab.freqs_hz[np.maximum(best - n_m, 0)],
+        members[np.arange(b), np.minimum(best, n_m - 1)],
+    )
+    if grid.any():
+        freq[grid] = _refine_on_line(freq[grid], ch.joint[grid], tab)
+    return freq
 
 
 def _refine_on_line(f_hz: np.ndarray, joint: np.ndarray, tab: ReadoutTables) -> np.ndarray:
