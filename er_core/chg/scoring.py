@@ -340,20 +340,19 @@ def line_power_np(z: np.ndarray, tab: ReadoutTables) -> tuple[np.ndarray, np.nda
     block / ln 2 (never below white unit noise): about Exp(1) on noise, also on a
     data-modulated floor that falls with frequency.
     """
-    zw = torch.from_numpy(np.ascontiguousarray(z * tab.window, dtype=np.float32))
-    spec = torch.fft.rfft(zw, n=tab.n_fft, dim=1).numpy()  # float32 (one fast pass)
-    d = np.abs(spec[:, tab.dft_idx]) * np.float32(tab.dft_gain)
-    lat = spec[:, tab.lattice_bin]
+    zw = torch.from_numpy(np.asarray(z, np.float32) * tab.window.astype(np.float32))
+    spec = torch.fft.rfft(zw, n=tab.n_fft, dim=1)  # float32 (one fast pass)
+    d = (spec.index_select(1, torch.from_numpy(tab.dft_idx)).abs() * tab.dft_gain).numpy()
+    lat = spec.index_select(1, torch.from_numpy(tab.lattice_bin)).numpy()
     pw = lat.real**2 + lat.imag**2
     b, n = pw.shape
     blk = tab.noise_block
     nb = max(n // blk, 1)
     blocks = pw[:, : nb * blk].reshape(b, nb, -1)
     med = np.partition(blocks, blocks.shape[2] // 2, axis=2)[:, :, blocks.shape[2] // 2]
-    level = np.repeat(med, blk, axis=1)
-    level = np.concatenate([level, np.repeat(level[:, -1:], n - level.shape[1], axis=1)], axis=1)
     # never below white unit noise (z is in noise units): a noise-free series has no floor
-    level = np.maximum(level / np.float32(np.log(2.0)), np.float32(tab.white_power))
+    med = np.maximum(med / np.float32(np.log(2.0)), np.float32(tab.white_power))
+    level = med[:, np.minimum(np.arange(n) // blk, nb - 1)]  # each line's block
     return d, pw / level, level
 
 
