@@ -123,6 +123,7 @@ Design notes:
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -497,19 +498,28 @@ MAINS_SEARCH_HZ = 2.0  # half-width of the fine search around k f_m [Hz]
 MAINS_STEP_HZ = 0.25  # its step [Hz] (a parabola refines it: the main lobe is 2 / T wide)
 
 
-def _fine_power(ch: DenseChannels, rows: np.ndarray, nu: np.ndarray, tab: ReadoutTables):
-    """Whitened harmonic power of ``rows`` at fundamentals nu (K,): (S (b, K), p (b, K, 3)),
-    p summed over the channels, from a direct DFT (3 harmonics)."""
-    n = ch.z.shape[1]
-    t_s = (np.arange(n) + 0.5) * tab.window_s / n
+@functools.lru_cache(maxsize=16)
+def _fine_kernel(line_hz: float, n: int, window_s: float, step_hz: float, n_lattice: int):
+    """(E (N, K 3) complex64: the Hann-windowed DFT rows of 3 harmonics at the K fine
+    fundamentals around line_hz; lattice line (K, 3) of each), built once per line."""
+    nu = line_hz + np.arange(-MAINS_SEARCH_HZ, MAINS_SEARCH_HZ + 1e-9, MAINS_STEP_HZ)
+    t_s = (np.arange(n) + 0.5) * window_s / n
+    hann = 0.5 - 0.5 * np.cos(2.0 * np.pi * (np.arange(n) + 0.5) / n)
     h = np.arange(1, 4)
-    e = np.exp(-2j * np.pi * (nu[:, None, None] * h[None, :, None]) * t_s)  # (K, 3, N)
-    k_line = np.clip(np.rint(nu[:, None] * h / tab.step_hz).astype(np.int64), 0, None)
-    k_line = np.minimum(k_line, tab.lattice_bin.size - 1)
-    p = np.zeros((rows.size, nu.size, 3))
+    e = np.exp(-2j * np.pi * (nu[:, None, None] * h[None, :, None]) * t_s) * hann  # (K, 3, N)
+    k_line = np.clip(np.rint(nu[:, None] * h / step_hz).astype(np.int64), 0, n_lattice - 1)
+    return np.ascontiguousarray(e.reshape(-1, n).T.astype(np.complex64)), k_line
+
+
+def _fine_power(ch: DenseChannels, rows: np.ndarray, line_hz: float, tab: ReadoutTables):
+    """Whitened harmonic power of ``rows`` at the fine fundamentals around line_hz:
+    (S (b, K), p (b, K, 3)), p summed over the channels (a direct DFT, 3 harmonics)."""
+    n = ch.z.shape[1]
+    e, k_line = _fine_kernel(float(line_hz), n, tab.window_s, tab.step_hz, tab.lattice_bin.size)
+    p = np.zeros((rows.size, *k_line.shape))
     for z, level in ch.channels():
-        zw = np.asarray(z[rows], np.float64) * tab.window  # (b, N)
-        p += np.abs(np.einsum("bn,khn->bkh", zw, e)) ** 2 / level[rows][:, k_line]
+        x = np.asarray(z[rows], np.float32) @ e  # (b, K 3)
+        p += (np.abs(x) ** 2).reshape(rows.size, *k_line.shape) / level[rows][:, k_line]
     return p.sum(axis=2), p
 
 
@@ -537,7 +547,7 @@ def mains_probability_np(freq: np.ndarray, ch: DenseChannels, tab: ReadoutTables
             rows = np.flatnonzero(np.abs(f - line) <= MAINS_SEARCH_HZ + tab.step_hz / 2)
             if rows.size == 0:
                 continue
-            s, p = _fine_power(ch, rows, line + offsets, tab)
+            s, p = _fine_power(ch, rows, line, tab)
             i = np.clip(np.argmax(s, axis=1), 1, offsets.size - 2)
             b = np.arange(rows.size)
             delta = _parabola(s[b, i - 1], s[b, i], s[b, i + 1], np.zeros(rows.size, bool))
