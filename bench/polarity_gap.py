@@ -46,7 +46,8 @@ def imbalances(cfg, seed: int, n_windows: int, accepted_only: bool) -> tuple[lis
         dets = radar.process(w.events, w.poses, t0_us=w.t0_us, t1_us=w.t1_us)
         if not dets:
             continue
-        on, n = polarity_counts(w.events, radar.last_candidates).T
+        rois = [w.events["p"][c.event_index] for c in radar.last_candidates]
+        on, n = polarity_counts(rois).T
         mine = polarity_imbalance(np.abs(2 * on - n), n)
         for k, d in enumerate(dets):
             if d.accepted if accepted_only else d.confidence >= radar.threshold:

@@ -241,7 +241,7 @@ class EventRadar:
             np.array([c.el_rad for c in cands]),
             res.spectrum,
             res.confidence,
-            polarity_counts(events, cands) if self.cfg.polarity_veto < 1 else None,
+            polarity_counts(polarities) if self.cfg.polarity_veto < 1 else None,
         )
         self.timing = {"sage_s": t_sage - t_start, "verify_s": time.perf_counter() - t_sage}
         freqs = np.where(np.isfinite(pooled_freq), pooled_freq, res.freq_hz)
@@ -314,11 +314,11 @@ class EventRadar:
             yield t0, self.process(ev, poses, t0_us=t0, t1_us=t0 + w)
 
 
-def polarity_counts(events: np.ndarray, cands: list[Candidate]) -> np.ndarray:
-    """(n, 2) int64: ON events and events of each candidate's ROI."""
-    out = np.zeros((len(cands), 2), np.int64)
-    for k, c in enumerate(cands):
-        out[k] = np.count_nonzero(events["p"][c.event_index]), c.event_index.size
+def polarity_counts(polarities: list[np.ndarray]) -> np.ndarray:
+    """(n, 2) int64: ON events and events of each ROI's polarities (one array per ROI)."""
+    out = np.zeros((len(polarities), 2), np.int64)
+    for k, p in enumerate(polarities):
+        out[k] = np.count_nonzero(p), p.size
     return out
 
 

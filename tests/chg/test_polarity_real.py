@@ -9,10 +9,8 @@ import numpy as np
 import pytest
 from chg_real_data import REAL_DIR
 
-from er_core.events import EVENTS_DTYPE
 from er_core.evidence import polarity_imbalance
 from er_core.pipeline import PipelineConfig, polarity_counts
-from er_core.sage import Candidate
 
 BEACONS = ["504hz_30m", "504hz_100m", "3125hz_30m", "3125hz_100m"]
 
@@ -24,13 +22,10 @@ def test_real_beacons_pass_the_polarity_veto_in_every_window(name):
 
     mat = loadmat(REAL_DIR / "beacon_led_anu" / f"{name}.mat")
     t_s, p = mat["event_t"].ravel(), mat["event"].ravel()
-    events = np.zeros(p.size, EVENTS_DTYPE)
-    events["p"] = p > 0
     w = ((t_s - t_s[0]) // 0.1).astype(np.int64)  # the files are in time order
-    windows = np.split(np.arange(p.size), np.flatnonzero(np.diff(w)) + 1)
-    rois = [Candidate((0, 0, 1, 1), 0.0, 0.0, 0, i.size, 0.0, i, i) for i in windows]
-    rois = [c for c in rois if c.support >= 3]
+    windows = np.split(p > 0, np.flatnonzero(np.diff(w)) + 1)
+    rois = [pw for pw in windows if pw.size >= 3]
     assert len(rois) >= 30
-    on, n = polarity_counts(events, rois).T
+    on, n = polarity_counts(rois).T
     imbalance = polarity_imbalance(np.abs(2 * on - n), n)
     assert imbalance.max() < 0.4 < PipelineConfig.default().polarity_veto

@@ -163,7 +163,6 @@ def test_polarity_veto_rejects_one_sided_trains_and_keeps_the_drone(verifier):
     one-sided train is an edge swept across the pixels, not a periodic brightness) and
     accepts the drone's own, balanced events."""
     from er_core.pipeline import polarity_counts
-    from er_core.sage import Candidate
 
     cfg = stare_at_one_drone(700.0)
     world = SyntheticWorld(cfg, seed=1)
@@ -185,8 +184,5 @@ def test_polarity_veto_rejects_one_sided_trains_and_keeps_the_drone(verifier):
     assert accepted["balanced"] >= 3 and accepted["one-sided"] == 0
     assert [t.confirmed for t in runs["balanced"].tracks].count(True) == 1
     # the counts themselves: 3 ON of 4 events, all ON, one OFF, none
-    ev = windows[0].events[:4].copy()
-    ev["p"] = [1, 1, 0, 1]
-    idx = [np.array(i, np.int64) for i in ([0, 1, 2, 3], [0, 1, 3], [2], [])]
-    cands = [Candidate((0, 0, 1, 1), 0.0, 0.0, 0, i.size, 0.0, i, i) for i in idx]
-    assert polarity_counts(ev, cands).tolist() == [[3, 4], [3, 3], [0, 1], [0, 0]]
+    rois = [np.array(p, np.uint8) for p in ([1, 1, 0, 1], [1, 1, 1], [0], [])]
+    assert polarity_counts(rois).tolist() == [[3, 4], [3, 3], [0, 1], [0, 0]]
