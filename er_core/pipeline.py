@@ -84,8 +84,8 @@ class PipelineConfig(Defaults):
     frequency_gate_hz: tuple[float, float] | None  # ablation only: drop off-band
     proposal: Literal["adaptive", "frame", "tile"]  # ablation: proposal stage
     # reject a detection whose fundamental lies within this many frequency bins (1 /
-    # window) of the static scene's pixel-crossing rate at its bearing (x 1/3, 1/2, 1, 1.5,
-    # .. 8, CROSSING_RATIOS); 0: off
+    # window) of the static scene's pixel-crossing rate at its bearing (x 1/3, 1/2, 1..8,
+    # CROSSING_RATIOS); 0: off
     crossing_veto_bins: float
     # reject a detection whose ROI events are more one-sided than this, |ON - OFF| /
     # (ON + OFF) over its bearing's pooled windows (er_core.evidence): a periodic
@@ -322,17 +322,13 @@ def polarity_counts(polarities: list[np.ndarray]) -> np.ndarray:
     return out
 
 
-CROSSING_RATIOS = (1 / 3, 1 / 2, *(k / 2 for k in range(2, 17)))
+CROSSING_RATIOS = (1 / 3, 1 / 2, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
 """Multiples of a pixel-crossing rate :func:`crossing_vetoed` rejects. A static edge swept
 at v px/s fires a pulse train of period 1/v, whose lines are every k v: the comb read-out's
 fundamental may land on any of them (a comb at 4 v matches the train's 4 v, 8 v and 12 v;
-measured at 1 deg/s through 50 mm: f / v = 4.01, `bench/slow_pan.py`), on a half-integer
-multiple, whose comb's even members are the train's lines (v3's read-out at 2 deg/s:
-f / v = 1.50), or an octave or third below v. Up to 8 v: a fundamental of a pan that slow
-sits below the drones' blade pass (8 x the ~9 Hz that encoder noise reads in a dwell is
-72 Hz). The cost: during a pan, a drone whose fundamental lies within a bin of these lines
-is vetoed: ~40 % of the 40-800 Hz band at 0.5 deg/s (v = 90 Hz through 50 mm; 24 % with
-whole multiples only), 13 % at 2 deg/s."""
+measured at 1 deg/s through 50 mm: f / v = 4.01, `bench/slow_pan.py`), or an octave or
+third below v. Up to 8 v: a fundamental of a pan that slow sits below the drones' blade
+pass (8 x the ~9 Hz that encoder noise reads in a dwell is 72 Hz)."""
 
 
 def pixel_crossing_rates_hz(

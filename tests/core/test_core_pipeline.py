@@ -163,8 +163,8 @@ def test_site_threshold_meets_the_false_detection_budget_exactly():
 def test_crossing_rates_of_a_yaw_pan_are_omega_over_the_ifov_and_veto_their_multiples():
     """A 2 deg/s yaw pan moves a static point at the image centre (level horizon) by
     omega * f_px px/s in x and not in y: the rate at which a static edge crosses columns.
-    A fundamental within the tolerance of v/3, v/2 or k v / 2 (k = 2..16) is vetoed, others
-    are not."""
+    A fundamental within the tolerance of v/3, v/2 or k v (k = 1..8) is vetoed, others are
+    not."""
     import numpy as np
 
     from er_core.camera import CameraModel
@@ -187,7 +187,7 @@ def test_crossing_rates_of_a_yaw_pan_are_omega_over_the_ifov_and_veto_their_mult
     ve = pixel_crossing_rates_hz(cam, poses, [edge], 0, 100_000, halves=True)[0]
     assert ve[0, 0] == pytest.approx(v[0] / math.cos(theta) ** 2, rel=2e-3)
     rates = np.array([v, v, v, v, v, [0.0, 0.0], v, v])
-    f = np.array([v[0] - 9.0, 2 * v[0] + 9.0, v[0] / 3, v[0] * 1.25, np.nan, 200.0,
-                  1.5 * v[0] - 5.0, 8.5 * v[0]])  # fmt: skip
+    f = np.array([v[0] - 9.0, 2 * v[0] + 9.0, v[0] / 3, v[0] * 1.5, np.nan, 200.0,
+                  4 * v[0] - 5.0, 8.5 * v[0]])  # fmt: skip
     assert crossing_vetoed(f, rates, 10.0).tolist() == [True, True, True, False, False, False,
                                                        True, False]  # fmt: skip

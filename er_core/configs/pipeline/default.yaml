@@ -9,7 +9,7 @@ pipeline:  # the detector around SAGE and CHG-LISTA (er_core.pipeline.PipelineCo
   threshold: null               # accept confidence >= this; null: the verifier's own [-]
   frequency_gate_hz: null       # ablation only: drop detections outside [lo, hi] [Hz]
   proposal: adaptive            # adaptive (SAGE) | frame | tile (the ablation's baselines)
-  crossing_veto_bins: 1.0       # reject fundamentals within this many 1/window bins of the scene's pixel-crossing rate (x 1/3, 1/2, 1, 1.5, .. 8); 0: off [-]
+  crossing_veto_bins: 1.0       # reject fundamentals within this many 1/window bins of the scene's pixel-crossing rate (x 1/3, 1/2, 1..8); 0: off [-]
   polarity_veto: 0.5            # reject a detection whose ROI events, pooled over its bearing's windows, are more one-sided than this, |ON - OFF| / (ON + OFF) (drones <= 0.29, drifting clouds >= 0.74 measured); 1: off [-]
   tracker:                      # M-of-N confirmation (er_core.tracker.TrackerConfig)
     confirm_m: 3                # accepted windows needed ...
