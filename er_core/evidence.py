@@ -204,7 +204,7 @@ class EvidenceMemory:
         """Pooled confidences (c,) of one window's candidates (bearings, spectra (c, F),
         their own confidences), and the pooled peak frequency [Hz] where the pooled
         evidence beat the window's own (NaN elsewhere); the cells take the spectra and the
-        optional ``polarity`` (c, 2) counts (see ``pooled_polarity``)."""
+        optional ``polarity`` (c, 2) counts (see ``pooled_imbalance``)."""
         out = np.asarray(confidence, np.float64).copy()
         freq = np.full(out.size, np.nan)
         own = np.zeros((out.size, 2), np.int64) if polarity is None else np.asarray(polarity)
