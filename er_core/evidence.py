@@ -207,9 +207,12 @@ class EvidenceMemory:
         optional ``polarity`` (c, 2) counts (see ``pooled_imbalance``)."""
         out = np.asarray(confidence, np.float64).copy()
         freq = np.full(out.size, np.nan)
-        own = np.zeros((out.size, 2), np.int64) if polarity is None else np.asarray(polarity)
-        one_sided = np.stack([np.abs(2 * own[:, 0] - own[:, 1]), own[:, 1]], 1)
-        self.pooled_imbalance = polarity_imbalance(*one_sided.T)
+        if polarity is None:
+            self.pooled_imbalance = np.ones(out.size)
+        else:
+            own = np.asarray(polarity)
+            one_sided = np.stack([np.abs(2 * own[:, 0] - own[:, 1]), own[:, 1]], 1)
+            self.pooled_imbalance = polarity_imbalance(*one_sided.T)
         if self.null is None or out.size == 0:
             return out, freq
         cfg = self.cfg
