@@ -31,6 +31,15 @@ def _as_t0_array(t0_us: int | np.ndarray, n_rois: int) -> np.ndarray:
     return t0.astype(np.int64)
 
 
+def _checked_window(timestamps_us: Sequence[np.ndarray], window_us: int) -> int:
+    if isinstance(timestamps_us, np.ndarray) and timestamps_us.dtype != object:
+        raise TypeError("timestamps_us must be a list of B int64 arrays, one per ROI")
+    window_us = int(window_us)
+    if window_us <= 0:
+        raise ValueError(f"window_us={window_us} must be > 0")
+    return window_us
+
+
 def bin_events(
     timestamps_us: Sequence[np.ndarray],
     t0_us: int | np.ndarray,
@@ -52,17 +61,11 @@ def bin_events(
         ValueError: window_us <= 0, a non-integer or non-monotonic timestamp array,
             or a t0_us of the wrong shape.
     """
-    if isinstance(timestamps_us, np.ndarray) and timestamps_us.dtype != object:
-        raise TypeError("timestamps_us must be a list of B int64 arrays, one per ROI")
-    window_us = int(window_us)
-    if window_us <= 0:
-        raise ValueError(f"window_us={window_us} must be > 0")
+    window_us = _checked_window(timestamps_us, window_us)
     n_rois = len(timestamps_us)
     t0 = _as_t0_array(t0_us, n_rois)
-    arrays = [np.asarray(t) for t in timestamps_us]
-    if len({id(t) for t in arrays}) == n_rois and all(
-        t.ndim == 1 and np.issubdtype(t.dtype, np.integer) for t in arrays
-    ):
+    arrays = _distinct_integer_arrays(timestamps_us)
+    if arrays is not None:
         return _bin_distinct(arrays, t0, window_us, n_bins)
     slices, checked = [], set()
     for b, t in enumerate(timestamps_us):
@@ -197,48 +200,75 @@ def bin_signed_events(
     Raises:
         ValueError: a polarity array whose length differs from its timestamps'.
     """
+    window_us = _checked_window(timestamps_us, window_us)
     if len(polarities) != len(timestamps_us):
         raise ValueError(f"{len(polarities)=} must equal {len(timestamps_us)=}")
-    on = []
+    pols = []
     for b, (t, p) in enumerate(zip(timestamps_us, polarities, strict=True)):
         p = np.asarray(p)
         if p.shape != np.shape(t):
             raise ValueError(f"polarities[{b}] has shape {p.shape}, timestamps {np.shape(t)}")
-        on.append(np.asarray(t)[p > 0])
+        pols.append(p)
+    arrays = _distinct_integer_arrays(timestamps_us)
+    if arrays is not None:  # the detector's case: one compiled pass for both channels
+        t0 = _as_t0_array(t0_us, len(arrays))
+        return _bin_distinct(arrays, t0, window_us, n_bins, pols)
+    on = [np.asarray(t)[p > 0] for t, p in zip(timestamps_us, pols, strict=True)]
     counts = bin_events(timestamps_us, t0_us, window_us, n_bins)
     return counts, 2.0 * bin_events(on, t0_us, window_us, n_bins) - counts
 
 
+def _distinct_integer_arrays(timestamps_us: Sequence[np.ndarray]) -> list[np.ndarray] | None:
+    """The ROIs as arrays when they are B distinct 1-D integer arrays (one per candidate),
+    else None (windows over one shared recording take the per-ROI path)."""
+    arrays = [np.asarray(t) for t in timestamps_us]
+    if len({id(t) for t in arrays}) == len(arrays) and all(
+        t.ndim == 1 and np.issubdtype(t.dtype, np.integer) for t in arrays
+    ):
+        return arrays
+    return None
+
+
 def _bin_distinct(
-    arrays: list[np.ndarray], t0: np.ndarray, window_us: int, n_bins: int
-) -> np.ndarray:
+    arrays: list[np.ndarray],
+    t0: np.ndarray,
+    window_us: int,
+    n_bins: int,
+    polarities: list[np.ndarray] | None = None,
+):
     """:func:`bin_events` for B distinct 1-D integer arrays (the detector's case: one ROI
-    per candidate) in one compiled pass instead of a Python loop over ROIs; windows
-    over one shared recording take the per-ROI path with its slicing."""
+    per candidate) in one compiled pass instead of a Python loop over ROIs; with
+    ``polarities`` (aligned with the arrays) also the signed series: (counts, signed)."""
     n_rois = len(arrays)
     sizes = np.array([t.size for t in arrays], dtype=np.int64)
-    counts = np.zeros(n_rois * n_bins, dtype=np.float32)
-    if sizes.sum() == 0:
-        return counts.reshape(n_rois, n_bins)
-    t = np.concatenate(arrays).astype(np.int64, copy=False)
-    offsets = np.zeros(n_rois + 1, np.int64)
-    np.cumsum(sizes, out=offsets[1:])
-    out = counts.reshape(n_rois, n_bins)
-    j = _bin_rois_jit(t, offsets, t0.astype(np.int64), window_us, n_bins, out)
-    if j >= 0:
-        b = int(np.searchsorted(offsets, j, side="right")) - 1
-        i = j - int(offsets[b])
-        raise ValueError(
-            f"timestamps_us[{b}] is not monotonic: t[{i}]={int(t[j])} < t[{i - 1}]={int(t[j - 1])}"
-        )
-    return out
+    counts = np.zeros((n_rois, n_bins), dtype=np.float32)
+    signed = np.zeros((n_rois if polarities is not None else 0, n_bins), dtype=np.float32)
+    if sizes.sum() > 0:
+        t = np.concatenate(arrays).astype(np.int64, copy=False)
+        if polarities is None:
+            on = np.zeros(0, np.bool_)
+        else:
+            on = np.concatenate([np.asarray(p) > 0 for p in polarities])
+        offsets = np.zeros(n_rois + 1, np.int64)
+        np.cumsum(sizes, out=offsets[1:])
+        j = _bin_rois_jit(t, offsets, t0.astype(np.int64), window_us, n_bins, counts, on, signed)
+        if j >= 0:
+            b = int(np.searchsorted(offsets, j, side="right")) - 1
+            i = j - int(offsets[b])
+            raise ValueError(
+                f"timestamps_us[{b}] is not monotonic: t[{i}]={int(t[j])} < "
+                f"t[{i - 1}]={int(t[j - 1])}"
+            )
+    return counts if polarities is None else (counts, signed)
 
 
 @numba.njit(cache=True, nogil=True)
-def _bin_rois_jit(t, offsets, t0, window_us, n_bins, counts):  # pragma: no cover
-    """Add ROI b's events t[offsets[b]:offsets[b+1]] to counts[b]; returns the index of
-    the first timestamp smaller than its predecessor in the same ROI, or -1."""
+def _bin_rois_jit(t, offsets, t0, window_us, n_bins, counts, on, signed):  # pragma: no cover
+    """Add ROI b's events t[offsets[b]:offsets[b+1]] to counts[b] and, when ``signed`` has
+    rows, +1 (ON, ``on``) or -1 (OFF) to signed[b]; returns the index of the first
+    timestamp smaller than its predecessor in the same ROI, or -1."""
     scale = n_bins / window_us
+    with_sign = signed.shape[0] > 0
     for b in range(offsets.shape[0] - 1):
         for i in range(offsets[b], offsets[b + 1]):
             if i > offsets[b] and t[i] < t[i - 1]:
@@ -253,4 +283,6 @@ def _bin_rois_jit(t, offsets, t0, window_us, n_bins, counts):  # pragma: no cove
             elif (k + 1) * window_us <= rel * n_bins:
                 k += 1
             counts[b, k] += 1
+            if with_sign:
+                signed[b, k] += 1 if on[i] else -1
     return -1

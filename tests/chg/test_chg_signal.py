@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from er_core.chg import HarmonicVerifier
-from er_core.chg.signal import bin_events, poly_basis, prepare
+from er_core.chg.signal import bin_events, bin_signed_events, poly_basis, prepare
 
 
 def test_bin_events_counts_exact_bins():
@@ -52,6 +52,27 @@ def test_batched_binning_is_floor_of_rel_n_over_window(window_us, n_bins):
     assert np.array_equal(got, ref)
     shared = bin_events([arrays[3]] * 2, t0[3], window_us, n_bins)
     assert np.array_equal(shared, np.stack([ref[3], ref[3]]))
+
+
+def test_signed_binning_one_pass_equals_the_per_roi_path():
+    """The compiled pass over distinct ROIs gives counts and ON - OFF exactly as binning
+    all events and the ON events apart (the path ROIs sharing one array take)."""
+    rng = np.random.default_rng(2)
+    arrays = [np.sort(rng.integers(-500, 10_500, rng.integers(0, 2000))) for _ in range(7)]
+    pols = [rng.integers(0, 2, t.size).astype(np.uint8) for t in arrays]
+    t0 = rng.integers(-50, 50, 7)
+    counts, signed = bin_signed_events(arrays, pols, t0, 10_000, 97)
+    ref_c = bin_events(arrays, t0, 10_000, 97)
+    ref_on = bin_events([t[p > 0] for t, p in zip(arrays, pols)], t0, 10_000, 97)
+    assert np.array_equal(counts, ref_c)
+    assert np.array_equal(signed, 2 * ref_on - ref_c)
+    shared_c, shared_s = bin_signed_events([arrays[2]] * 2, [pols[2]] * 2, t0[2], 10_000, 97)
+    assert np.array_equal(shared_c[1], ref_c[2]) and np.array_equal(shared_s[1], signed[2])
+    bad = np.array([10, 20, 15], dtype=np.int64)
+    with pytest.raises(ValueError, match=r"timestamps_us\[1\] is not monotonic: t\[2\]=15"):
+        bin_signed_events([arrays[0], bad], [pols[0], np.ones(3)], 0, 10_000, 97)
+    with pytest.raises(ValueError, match=r"polarities\[0\] has shape \(2,\)"):
+        bin_signed_events([arrays[0]], [np.ones(2)], 0, 10_000, 97)
 
 
 @pytest.mark.parametrize("window_us", [0, -5])
