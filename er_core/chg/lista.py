@@ -433,8 +433,7 @@ def harmonic_channels(z, counts, signed, basis, tab: ReadoutTables, eps: float) 
         return dense_channels(z, None, tab)
     signed = np.asarray(signed, np.float32)
     z_s = prepare_signed_np(signed, counts, basis, eps)
-    on_off = 0.5 * np.stack([counts + signed, counts - signed]).astype(np.float64)
-    return dense_channels(z, z_s, tab, on_off)
+    return dense_channels(z, z_s, tab, np.asarray(counts, np.float32), signed)
 
 
 def lista_reference_np(counts: np.ndarray, p: LayerParams, cfg: ChgConfig):

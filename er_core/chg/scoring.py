@@ -127,6 +127,7 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import torch
 
@@ -344,17 +345,40 @@ def line_power_np(z: np.ndarray, tab: ReadoutTables) -> tuple[np.ndarray, np.nda
     zw = torch.from_numpy(np.asarray(z, np.float32) * tab.window.astype(np.float32))
     spec = torch.fft.rfft(zw, n=tab.n_fft, dim=1)  # float32 (one fast pass)
     d = (spec.index_select(1, torch.from_numpy(tab.dft_idx)).abs() * tab.dft_gain).numpy()
-    lat = spec.index_select(1, torch.from_numpy(tab.lattice_bin)).numpy()
-    pw = lat.real**2 + lat.imag**2
-    b, n = pw.shape
+    b, n = spec.shape[0], tab.lattice_bin.size
+    pw = np.empty((b, n), np.float32)
+    _lattice_power(spec.numpy(), tab.lattice_bin, pw)
     blk = tab.noise_block
     nb = max(n // blk, 1)
     blocks = pw[:, : nb * blk].reshape(b, nb, -1)
     med = np.partition(blocks, blocks.shape[2] // 2, axis=2)[:, :, blocks.shape[2] // 2]
     # never below white unit noise (z is in noise units): a noise-free series has no floor
     med = np.maximum(med / np.float32(np.log(2.0)), np.float32(tab.white_power))
-    level = med[:, np.minimum(np.arange(n) // blk, nb - 1)]  # each line's block
-    return d, pw / level, level
+    p = np.empty((b, n), np.float32)
+    level = np.empty((b, n), np.float32)
+    _whiten(pw, med, blk, p, level)
+    return d, p, level
+
+
+@numba.njit(cache=True, nogil=True)
+def _lattice_power(spec, lattice_bin, pw):  # pragma: no cover
+    """|spec|^2 at the lattice bins, per row (pw (B, P) float32)."""
+    for b in range(pw.shape[0]):
+        for i in range(pw.shape[1]):
+            c = spec[b, lattice_bin[i]]
+            pw[b, i] = c.real * c.real + c.imag * c.imag
+
+
+@numba.njit(cache=True, nogil=True)
+def _whiten(pw, med, blk, p, level):  # pragma: no cover
+    """level = each line's block level med (B, nb) (lines past the last whole block take
+    its level), p = pw / level, per row."""
+    nb = med.shape[1]
+    for b in range(pw.shape[0]):
+        for i in range(pw.shape[1]):
+            v = med[b, min(i // blk, nb - 1)]
+            level[b, i] = v
+            p[b, i] = pw[b, i] / v
 
 
 def _widen(p: np.ndarray) -> np.ndarray:
@@ -377,49 +401,98 @@ class DenseChannels:
     z_s: np.ndarray | None = None  # (B, N) prepared signed (ON - OFF) residual, or None
     wide_s: np.ndarray | None = None  # (B, P)
     level_s: np.ndarray | None = None  # (B, P)
-    on_off: np.ndarray | None = None  # (2, B, N) raw ON and OFF counts (with a signed series)
     joint: np.ndarray | None = None  # (B, P) whitened line power summed over the channels
+    # the raw (B, N) count and ON - OFF series (with a signed series), for the mains
+    # polarity test: :meth:`on_off` of the few rows it reads
+    counts: np.ndarray | None = None
+    signed: np.ndarray | None = None
 
     def channels(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """(z, level) of each channel present."""
         out = [(self.z, self.level)]
         return out if self.z_s is None else [*out, (self.z_s, self.level_s)]
 
+    def on_off(self, rows: np.ndarray) -> np.ndarray:
+        """(2, b, N) float64 raw ON and OFF counts of ``rows`` (with a signed series)."""
+        c, s = self.counts[rows], self.signed[rows]
+        return 0.5 * np.stack([c + s, c - s]).astype(np.float64)
+
 
 def dense_channels(
     z: np.ndarray,
     z_s: np.ndarray | None,
     tab: ReadoutTables,
-    on_off: np.ndarray | None = None,
+    counts: np.ndarray | None = None,
+    signed: np.ndarray | None = None,
 ) -> DenseChannels:
     """The dense spectra of the unsigned residual z (B, N) and, if given, the signed z_s
-    (``on_off``: the raw (2, B, N) ON and OFF counts, for the mains polarity test)."""
-    d, p, level = line_power_np(z, tab)
+    (with the raw float32 ``counts`` and ``signed`` series (B, N), for the mains polarity
+    test); both channels' spectra in one pass."""
     if z_s is None:
+        d, p, level = line_power_np(z, tab)
         return DenseChannels(z, d, _widen(p), level, joint=p)
-    _, p_s, level_s = line_power_np(z_s, tab)
-    return DenseChannels(z, d, _widen(p), level, z_s, _widen(p_s), level_s, on_off, p + p_s)
+    b = z.shape[0]
+    d, p2, level2 = line_power_np(np.concatenate([z, z_s]), tab)
+    p, p_s, level, level_s = p2[:b], p2[b:], level2[:b], level2[b:]
+    return DenseChannels(
+        z, d[:b], _widen(p), level, z_s, _widen(p_s), level_s, p + p_s, counts, signed
+    )
 
 
 def _comb_loglik(
-    ch: DenseChannels, take: Callable[[np.ndarray], np.ndarray], inside: np.ndarray, tab
+    wide: np.ndarray, wide_s: np.ndarray | None, in_m: np.ndarray, grid_inside: np.ndarray, tab
 ) -> np.ndarray:
-    """sum_h log(1 - pi_h + pi_h BF_h) over the harmonics inside the lattice; ``take``
-    reads (B, C, H) line powers from a (B, P) spectrum (see :func:`harmonic_loglik_np`).
-    Computed as softplus in torch float32 (5x numpy's logaddexp)."""
+    """sum_h log(1 - pi_h + pi_h BF_h) (B, C) over the harmonics inside the lattice, from
+    the candidates' line powers (B, C, H) of the count channel (and the signed one):
+    the first in_m.shape[1] candidates have their own ``in_m`` (B, Cm, H), the rest are
+    the grid's (``grid_inside`` (F, H)). Computed as softplus in torch float32 (5x
+    numpy's logaddexp)."""
     softplus = torch.nn.functional.softplus
     cost = float(tab.line_cost)
-    lbf = torch.from_numpy(take(ch.wide)) - cost  # log BF of a line in the count channel
-    if ch.wide_s is not None:
-        lbf_s = torch.from_numpy(take(ch.wide_s)) - cost
+    lbf = torch.from_numpy(wide) - cost  # log BF of a line in the count channel
+    if wide_s is not None:
+        lbf_s = torch.from_numpy(wide_s) - cost
         # in the counts, in the signed series or in both, equal prior: log of
         # (e^a + e^b + e^(a+b)) / 3 = log(expm1(softplus(a) + softplus(b))) - log 3
         sp = (softplus(lbf) + softplus(lbf_s)).clamp(min=1e-30)
         lbf = sp + torch.log(-torch.expm1(-sp)) - float(np.log(3.0))
     log_abs = torch.from_numpy(tab.log_absence.astype(np.float32))
     odds = torch.from_numpy((tab.log_presence - tab.log_absence).astype(np.float32))
-    g = log_abs + softplus(odds + lbf)  # log(1 - pi + pi e^lbf)
-    return (g * torch.from_numpy(inside)).sum(dim=2).numpy().astype(np.float64)
+    g = (log_abs + softplus(odds + lbf)).numpy()  # log(1 - pi + pi e^lbf)
+    out = np.empty(g.shape[:2])
+    _masked_sum(g, in_m, grid_inside, out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _masked_sum(g, in_m, grid_inside, out):  # pragma: no cover
+    """out[b, c] = sum over h of g[b, c, h] where inside, as float64 of a float32 sum in
+    the order torch's CPU reduction takes for H <= 5 (four lanes h mod 4, then across;
+    measured, the shipped H is 5), so that the argmax over candidates is the one of the
+    vectorised formulation this replaced, bit for bit."""
+    n_m = in_m.shape[1]
+    lanes = np.zeros(4, np.float32)
+    for b in range(g.shape[0]):
+        for c in range(g.shape[1]):
+            lanes[:] = 0.0
+            for h in range(g.shape[2]):
+                inside = in_m[b, c, h] if c < n_m else grid_inside[c - n_m, h]
+                lanes[h % 4] += g[b, c, h] if inside else np.float32(0.0)
+            out[b, c] = ((lanes[0] + lanes[1]) + lanes[2]) + lanes[3]
+
+
+@numba.njit(cache=True, nogil=True)
+def _take_lines(p, k_m, grid_lines, out):  # pragma: no cover
+    """out[b, c, h] = p[b, line of harmonic h of candidate c]: the members' lines k_m
+    (B, Cm, H) first, then the grid's (F, H)."""
+    n_m = k_m.shape[1]
+    for b in range(p.shape[0]):
+        for c in range(n_m):
+            for h in range(k_m.shape[2]):
+                out[b, c, h] = p[b, k_m[b, c, h]]
+        for j in range(grid_lines.shape[0]):
+            for h in range(grid_lines.shape[1]):
+                out[b, n_m + j, h] = p[b, grid_lines[j, h]]
 
 
 def _candidate_lines(f_hz: np.ndarray, tab: ReadoutTables) -> tuple[np.ndarray, np.ndarray]:
@@ -430,14 +503,21 @@ def _candidate_lines(f_hz: np.ndarray, tab: ReadoutTables) -> tuple[np.ndarray, 
     return np.clip(k, 0, n - 1), (k >= 1) & (k < n - 1)
 
 
-def _loglik_at(k: np.ndarray, inside: np.ndarray, ch: DenseChannels, tab) -> np.ndarray:
-    """:func:`_comb_loglik` of the candidates whose harmonics sit at lattice lines k."""
-    flat = k.reshape(k.shape[0], -1)
-
-    def take(p):
-        return np.take_along_axis(p, flat, 1).reshape(k.shape)
-
-    return _comb_loglik(ch, take, inside, tab)
+def _loglik_of(
+    k_m: np.ndarray, in_m: np.ndarray, ch: DenseChannels, tab, grid: bool
+) -> np.ndarray:
+    """:func:`_comb_loglik` (B, C) of the candidates whose harmonics sit at lattice lines
+    k_m (B, Cm, H) (inside the lattice: in_m), followed by every grid fundamental if
+    ``grid``."""
+    grid_lines = tab.grid_lines if grid else tab.grid_lines[:0]
+    grid_inside = tab.grid_inside if grid else tab.grid_inside[:0]
+    shape = (k_m.shape[0], k_m.shape[1] + grid_lines.shape[0], k_m.shape[2])
+    taken = []
+    for wide in (ch.wide, ch.wide_s):
+        if wide is not None:
+            taken.append(np.empty(shape, np.float32))
+            _take_lines(wide, k_m, grid_lines, taken[-1])
+    return _comb_loglik(taken[0], taken[1] if len(taken) > 1 else None, in_m, grid_inside, tab)
 
 
 def harmonic_loglik_np(f_hz: np.ndarray, ch: DenseChannels, tab: ReadoutTables) -> np.ndarray:
@@ -449,7 +529,7 @@ def harmonic_loglik_np(f_hz: np.ndarray, ch: DenseChannels, tab: ReadoutTables) 
     phase); with the signed channel BF averages "in the counts / in the signed series /
     in both" (both: 4 parameters, 2 kappa).
     """
-    return _loglik_at(*_candidate_lines(f_hz, tab), ch, tab)
+    return _loglik_of(*_candidate_lines(f_hz, tab), ch, tab, grid=False)
 
 
 def harmonic_fundamental_np(
@@ -460,11 +540,7 @@ def harmonic_fundamental_np(
     go to the earlier candidate: f* first); a grid winner is moved onto its line."""
     b = f_star.shape[0]
     members = f_star[:, None] * np.asarray(COMB_MEMBERS)[None, :]  # (B, m)
-    k_m, in_m = _candidate_lines(members, tab)
-    shape = (b, *tab.grid_lines.shape)  # the grid: exact lattice lines, fixed
-    k = np.concatenate([k_m, np.broadcast_to(tab.grid_lines, shape)], axis=1)
-    inside = np.concatenate([in_m, np.broadcast_to(tab.grid_inside, shape)], axis=1)
-    lam = _loglik_at(k, inside, ch, tab)
+    lam = _loglik_of(*_candidate_lines(members, tab), ch, tab, grid=True)
     n_m = members.shape[1]
     ok = (members >= tab.freqs_hz[0] - 1e-9) & (members <= tab.freqs_hz[-1] + 1e-9)
     ok[:, 0] = True
@@ -540,7 +616,7 @@ def mains_probability_np(freq: np.ndarray, ch: DenseChannels, tab: ReadoutTables
     f = np.nan_to_num(freq, nan=-1e9)
     offsets = np.arange(-MAINS_SEARCH_HZ, MAINS_SEARCH_HZ + 1e-9, MAINS_STEP_HZ)
     # with polarities a flicker reads at its fundamental: k = 2 only for counts alone
-    harmonics = MAINS_HARMONICS if ch.on_off is None else MAINS_HARMONICS[:1]
+    harmonics = MAINS_HARMONICS if ch.signed is None else MAINS_HARMONICS[:1]
     for f_m in tab.mains_hz:
         for k in harmonics:
             line = k * f_m
@@ -556,8 +632,8 @@ def mains_probability_np(freq: np.ndarray, ch: DenseChannels, tab: ReadoutTables
             sigma_crb = np.sqrt(3.0 / np.maximum(info, 1e-9)) / (2 * np.pi * tab.window_s)
             var = sigma_crb**2 + (k * tab.mains_width_hz) ** 2
             lik = np.exp(-0.5 * (nu - line) ** 2 / var) / np.sqrt(2 * np.pi * var)
-            if ch.on_off is not None:
-                lik = lik * _duty_likelihood_ratio(ch.on_off[:, rows], nu / k, tab)
+            if ch.signed is not None:
+                lik = lik * _duty_likelihood_ratio(ch.on_off(rows), nu / k, tab)
             odds = tab.mains_prior * lik / ((1.0 - tab.mains_prior) * rotor_density)
             out[rows] = np.maximum(out[rows], odds / (1.0 + odds))
     return out
