@@ -246,9 +246,9 @@ def _bin_distinct(
     if sizes.sum() > 0:
         t = np.concatenate(arrays).astype(np.int64, copy=False)
         if polarities is None:
-            on = np.zeros(0, np.bool_)
-        else:
-            on = np.concatenate([np.asarray(p) > 0 for p in polarities])
+            on = np.zeros(0, np.int64)
+        else:  # 1 / True / > 0 = ON, in the arrays' own dtype (tested in the kernel)
+            on = np.concatenate(polarities)
         offsets = np.zeros(n_rois + 1, np.int64)
         np.cumsum(sizes, out=offsets[1:])
         j = _bin_rois_jit(t, offsets, t0.astype(np.int64), window_us, n_bins, counts, on, signed)
@@ -284,5 +284,5 @@ def _bin_rois_jit(t, offsets, t0, window_us, n_bins, counts, on, signed):  # pra
                 k += 1
             counts[b, k] += 1
             if with_sign:
-                signed[b, k] += 1 if on[i] else -1
+                signed[b, k] += 1 if on[i] > 0 else -1
     return -1
