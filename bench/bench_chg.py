@@ -147,8 +147,12 @@ def compare(variants: list[str], rounds: int) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print the table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--compare", nargs="+", metavar="WEIGHTS[@TREE]",
-                    help="variants to compare, e.g. v2 v3 v2@../old (the first is the baseline)")
+    ap.add_argument(
+        "--compare",
+        nargs="+",
+        metavar="WEIGHTS[@TREE]",
+        help="variants to compare, e.g. v2 v3 v2@../old (the first is the baseline)",
+    )
     ap.add_argument("--rounds", type=int, default=5, help="alternations of --compare")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--tree", help=argparse.SUPPRESS)

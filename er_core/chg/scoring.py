@@ -124,7 +124,6 @@ Design notes:
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numba
@@ -503,9 +502,7 @@ def _candidate_lines(f_hz: np.ndarray, tab: ReadoutTables) -> tuple[np.ndarray, 
     return np.clip(k, 0, n - 1), (k >= 1) & (k < n - 1)
 
 
-def _loglik_of(
-    k_m: np.ndarray, in_m: np.ndarray, ch: DenseChannels, tab, grid: bool
-) -> np.ndarray:
+def _loglik_of(k_m: np.ndarray, in_m: np.ndarray, ch: DenseChannels, tab, grid: bool) -> np.ndarray:
     """:func:`_comb_loglik` (B, C) of the candidates whose harmonics sit at lattice lines
     k_m (B, Cm, H) (inside the lattice: in_m), followed by every grid fundamental if
     ``grid``."""

@@ -245,10 +245,8 @@ def _bin_distinct(
     signed = np.zeros((n_rois if polarities is not None else 0, n_bins), dtype=np.float32)
     if sizes.sum() > 0:
         t = np.concatenate(arrays).astype(np.int64, copy=False)
-        if polarities is None:
-            on = np.zeros(0, np.int64)
-        else:  # 1 / True / > 0 = ON, in the arrays' own dtype (tested in the kernel)
-            on = np.concatenate(polarities)
+        # 1 / True / > 0 = ON, in the arrays' own dtype (tested in the kernel)
+        on = np.zeros(0, np.int64) if polarities is None else np.concatenate(polarities)
         offsets = np.zeros(n_rois + 1, np.int64)
         np.cumsum(sizes, out=offsets[1:])
         j = _bin_rois_jit(t, offsets, t0.astype(np.int64), window_us, n_bins, counts, on, signed)

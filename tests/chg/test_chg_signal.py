@@ -63,7 +63,7 @@ def test_signed_binning_one_pass_equals_the_per_roi_path():
     t0 = rng.integers(-50, 50, 7)
     counts, signed = bin_signed_events(arrays, pols, t0, 10_000, 97)
     ref_c = bin_events(arrays, t0, 10_000, 97)
-    ref_on = bin_events([t[p > 0] for t, p in zip(arrays, pols)], t0, 10_000, 97)
+    ref_on = bin_events([t[p > 0] for t, p in zip(arrays, pols, strict=True)], t0, 10_000, 97)
     assert np.array_equal(counts, ref_c)
     assert np.array_equal(signed, 2 * ref_on - ref_c)
     shared_c, shared_s = bin_signed_events([arrays[2]] * 2, [pols[2]] * 2, t0[2], 10_000, 97)
