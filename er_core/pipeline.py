@@ -330,6 +330,20 @@ measured at 1 deg/s through 50 mm: f / v = 4.01, `bench/slow_pan.py`), or an oct
 third below v. Up to 8 v: a fundamental of a pan that slow sits below the drones' blade
 pass (8 x the ~9 Hz that encoder noise reads in a dwell is 72 Hz)."""
 
+STEADY_RATIOS = (1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5)
+"""Multiples rejected only while the rate is steady (:data:`STEADY_SHARE`). A train whose
+fundamental is v / 2 (an edge whose threshold levels or a pair of edges split the pixel
+period) has lines at every multiple of v / 2, and the read-out may land on the odd ones
+above v / 2 too (measured: every false track of a 10-minute 2 deg/s pan, and every accepted
+detection of those tracks, at f / v = 1.50). A rate that changes within the window
+(settling after a slew) smears such lines, and testing them there rejects drones whose
+blade pass happens to cross one (issue 19: with these ratios at every rate, recall on
+`static_windows` seed 1 fell from 0.786 to 0.740)."""
+
+STEADY_SHARE = 0.05
+"""A crossing rate is steady when both halves' rates lie within this share of the whole
+window's."""
+
 
 def pixel_crossing_rates_hz(
     camera: CameraModel,
@@ -373,12 +387,21 @@ def pixel_crossing_rates_hz(
 
 def crossing_vetoed(freq_hz: np.ndarray, rates_hz: np.ndarray, tol_hz: float) -> np.ndarray:
     """(n,) bool: the fundamental ``freq_hz`` (n,) lies within ``tol_hz`` of a multiple
-    (:data:`CROSSING_RATIOS`) of any of its crossing rates ``rates_hz`` (n, ...)."""
+    (:data:`CROSSING_RATIOS`) of any of its crossing rates ``rates_hz`` ((n, 2) or, with
+    the halves, (n, 2, 3) as :func:`pixel_crossing_rates_hz` gives them), or, where the
+    halves show an axis's rate steady (:data:`STEADY_SHARE`), of a :data:`STEADY_RATIOS`
+    multiple of that axis's whole-window rate."""
     n = len(freq_hz)
+    f = np.asarray(freq_hz).reshape(n, 1, 1)
     lines = rates_hz.reshape(n, -1, 1) * np.array(CROSSING_RATIOS)  # (n, m, ratios)
     with np.errstate(invalid="ignore"):
-        near = np.abs(np.asarray(freq_hz).reshape(n, 1, 1) - lines) <= tol_hz
-    return near.reshape(n, -1).any(axis=1)
+        near = (np.abs(f - lines) <= tol_hz).reshape(n, -1).any(axis=1)
+        if rates_hz.ndim == 3:
+            whole = rates_hz[:, :, :1]  # (n, 2, 1)
+            steady = np.all(np.abs(rates_hz[:, :, 1:] - whole) <= STEADY_SHARE * whole, axis=2)
+            lines = whole * np.array(STEADY_RATIOS)  # (n, 2, ratios)
+            near |= (steady[:, :, None] & (np.abs(f - lines) <= tol_hz)).reshape(n, -1).any(1)
+    return near
 
 
 def progress_iter(

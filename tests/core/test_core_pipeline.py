@@ -191,3 +191,37 @@ def test_crossing_rates_of_a_yaw_pan_are_omega_over_the_ifov_and_veto_their_mult
                   4 * v[0] - 5.0, 8.5 * v[0]])  # fmt: skip
     assert crossing_vetoed(f, rates, 10.0).tolist() == [True, True, True, False, False, False,
                                                        True, False]  # fmt: skip
+
+
+def test_half_integer_crossing_lines_vetoed_only_at_a_steady_rate():
+    """f = 1.5 v (the line of a 2 deg/s pan's false tracks) is vetoed when the pan's rate is
+    steady over the window (both halves within 5 % of the whole), not when it settles."""
+    import numpy as np
+
+    from er_core.camera import CameraModel
+    from er_core.pipeline import crossing_vetoed, pixel_crossing_rates_hz
+    from er_core.pose import PoseTrack
+    from er_core.sage import Candidate
+
+    cam = CameraModel.default()
+    t = np.arange(0, 100_001, 1000)
+    cand = Candidate((0, 0, 1, 1), math.radians(0.1), 0.0, 50_000, 1, 0.0, np.zeros(1, np.int64),
+                     np.zeros(1, np.int64))  # fmt: skip
+    steady = PoseTrack.from_gimbal(t, np.radians(2.0) * t * 1e-6, np.zeros(t.size))
+    # the same mean rate, slowing from 2.8 to 1.2 deg/s: the halves read 2.4 and 1.6 deg/s
+    yaw = np.radians(2.8 * t * 1e-6 - 8.0 * (t * 1e-6) ** 2)
+    settling = PoseTrack.from_gimbal(t, yaw, np.zeros(t.size))
+    r_steady = pixel_crossing_rates_hz(cam, steady, [cand], 0, 100_000, halves=True)
+    r_settle = pixel_crossing_rates_hz(cam, settling, [cand], 0, 100_000, halves=True)
+    v = r_steady[0, 0, 0]
+    assert r_settle[0, 0, 0] == pytest.approx(v, rel=1e-2)
+    assert r_settle[0, 0, 1] == pytest.approx(1.2 * v, rel=2e-2)
+    assert r_settle[0, 0, 2] == pytest.approx(0.8 * v, rel=2e-2)
+    f = np.array([1.5 * v + 5.0, 2.5 * v - 5.0, 1.5 * v + 20.0, 1.2 * v])
+    vetoed = crossing_vetoed(f, np.repeat(r_steady, 4, 0), 10.0)
+    assert vetoed.tolist() == [True, True, False, False]
+    # settling: no half-integer line of the whole rate; the base set still rejects the
+    # halves' own lines (1.2 v is the first half's rate, 1.6 v twice the second's)
+    f = np.array([1.5 * v + 5.0, 2.5 * v - 5.0, 1.2 * v, 1.6 * v])
+    vetoed = crossing_vetoed(f, np.repeat(r_settle, 4, 0), 10.0)
+    assert vetoed.tolist() == [False, False, True, True]
