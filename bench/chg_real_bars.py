@@ -73,9 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     trains, pols, t0 = _windows(t, p)
     for mode, pp in (("timestamps", None), ("polarities", pols)):
         res = v.verify_events(trains, t0, WINDOW_US, polarities=pp)
-        print(
-            f"negative {mode}: max confidence {res.confidence.max():.2f}, accepted {res.is_rotor.sum()}"
-        )
+        top, n_acc = res.confidence.max(), res.is_rotor.sum()
+        print(f"negative {mode}: max confidence {top:.2f}, accepted {n_acc}")
     return 0
 
 
