@@ -330,20 +330,18 @@ measured at 1 deg/s through 50 mm: f / v = 4.01, `bench/slow_pan.py`), or an oct
 third below v. Up to 8 v: a fundamental of a pan that slow sits below the drones' blade
 pass (8 x the ~9 Hz that encoder noise reads in a dwell is 72 Hz)."""
 
-STEADY_RATIOS = tuple(
-    sorted({k / m for m in (2, 3) for k in range(2, 8 * m + 1) if k % m} - set(CROSSING_RATIOS))
-)
-"""Multiples rejected only while the rate is steady (:data:`STEADY_SHARE`): every multiple
-of v / 2 and of v / 3 up to 8 v that :data:`CROSSING_RATIOS` lacks (3/2 .. 15/2, 2/3 ..
-23/3). A train whose fundamental is v / 2 or v / 3 (the base set's octave and third) has
-lines at all its multiples, and the read-out may land on any of them (measured over 10
-minutes each: every false track of a 2 deg/s pan at f / v 1.50, the one of a 4 deg/s pan
-at 0.69, i.e. 2/3 of the rate at its bearing off the image centre). A rate that changes
-within the window (settling after a slew) smears such lines, and testing them there
-rejects drones whose blade pass happens to cross one (issue 19: the half-integers tested
-at every rate cost `static_windows` seed 1 recall 0.786 -> 0.740). While a pan is steady
-and slow these lines cover much of the band: a drone seen in such a pan is vetoed in the
-windows whose fundamental sits on one."""
+STEADY_RATIOS = (1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5)
+"""Multiples rejected only while the rate is steady (:data:`STEADY_SHARE`): the odd
+multiples of v / 2 above it, up to 8 v. A train whose fundamental is v / 2 (the base set's
+octave) has lines at every multiple of v / 2, and the read-out may land on the odd ones
+too (measured: every false track of a 10-minute 2 deg/s pan, and every accepted detection
+of those tracks, at f / v = 1.50). A rate that changes within the window (settling after a
+slew) smears such lines, and testing them there rejects drones whose blade pass happens to
+cross one (issue 19: these ratios tested at every rate cost `static_windows` seed 1 recall
+0.786 -> 0.740). While a pan is steady and slow they cover more of the band: a drone seen
+in such a pan is vetoed in the windows whose fundamental sits on one. (Multiples of v / 3
+were tried too and dropped: the one false track of a 10-minute 4 deg/s pan, at f / v
+0.69-0.70, is on neither family.)"""
 
 STEADY_SHARE = 0.05
 """A crossing rate is steady when both halves' rates lie within this share of the whole

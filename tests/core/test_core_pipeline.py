@@ -194,9 +194,9 @@ def test_crossing_rates_of_a_yaw_pan_are_omega_over_the_ifov_and_veto_their_mult
 
 
 def test_half_integer_crossing_lines_vetoed_only_at_a_steady_rate():
-    """f = 1.5 v and 2/3 v (the lines of 2 and 4 deg/s pans' false tracks), multiples of v/2
-    and v/3, are vetoed when the pan's rate is steady over the window (both halves within
-    5 % of the whole), not when it settles."""
+    """f = 1.5 v (the line of a 2 deg/s pan's false tracks) and the other odd multiples of
+    v/2 up to 7.5 v are vetoed when the pan's rate is steady over the window (both halves
+    within 5 % of the whole), not when it settles; 2/3 v is not (no such family)."""
     import numpy as np
 
     from er_core.camera import CameraModel
@@ -218,11 +218,11 @@ def test_half_integer_crossing_lines_vetoed_only_at_a_steady_rate():
     assert r_settle[0, 0, 0] == pytest.approx(v, rel=1e-2)
     assert r_settle[0, 0, 1] == pytest.approx(1.2 * v, rel=2e-2)
     assert r_settle[0, 0, 2] == pytest.approx(0.8 * v, rel=2e-2)
-    f = np.array([1.5 * v + 5.0, 2.5 * v - 5.0, 2 * v / 3 + 5.0, 1.5 * v + 20.0, 1.2 * v])
-    vetoed = crossing_vetoed(f, np.repeat(r_steady, 5, 0), 10.0)
-    assert vetoed.tolist() == [True, True, True, False, False]
+    f = np.array([1.5 * v + 5.0, 2.5 * v - 5.0, 7.5 * v, 1.5 * v + 20.0, 1.2 * v, 2 * v / 3])
+    vetoed = crossing_vetoed(f, np.repeat(r_steady, 6, 0), 10.0)
+    assert vetoed.tolist() == [True, True, True, False, False, False]
     # settling: no half-integer line of the whole rate; the base set still rejects the
     # halves' own lines (1.2 v is the first half's rate, 1.6 v twice the second's)
-    f = np.array([1.5 * v + 5.0, 2.5 * v - 5.0, 2 * v / 3 + 5.0, 1.2 * v, 1.6 * v])
-    vetoed = crossing_vetoed(f, np.repeat(r_settle, 5, 0), 10.0)
-    assert vetoed.tolist() == [False, False, False, True, True]
+    f = np.array([1.5 * v + 5.0, 2.5 * v - 5.0, 1.2 * v, 1.6 * v])
+    vetoed = crossing_vetoed(f, np.repeat(r_settle, 4, 0), 10.0)
+    assert vetoed.tolist() == [False, False, True, True]
