@@ -13,7 +13,10 @@ detections' fundamental over the image rate's v (1.0 or 2.0: a pixel-crossing li
 
     OMP_NUM_THREADS=1 python bench/slow_pan.py [--rates 0.5,1,2,4,8] [--seconds 20]
         [--scenarios default,static_windows] [--seed 0] [--timings crossing,uniform]
-        [--veto 0,1] [--polarity-veto 0.5]
+        [--veto 0,1] [--polarity-veto 0.5] [--dump accepted.csv]
+
+``--dump`` writes every accepted detection with its f / v and whether its track was
+confirmed (the README's f / v of the false tracks comes from it).
 """
 
 from __future__ import annotations
@@ -70,8 +73,12 @@ def measure(
     if rate_deg_s is not None and acc:
         v_hz = math.radians(rate_deg_s) / camera.ifov_rad
         ratio = float(np.median([d.freq_hz for d in acc if np.isfinite(d.freq_hz)]) / v_hz)
+    v_hz = math.radians(rate_deg_s) / camera.ifov_rad if rate_deg_s is not None else math.nan
+    confirmed = {t.track_id for t in run.tracks if t.confirmed}
+    rows = [(d.t_us, math.degrees(d.az_rad), math.degrees(d.el_rad), d.freq_hz, d.freq_hz / v_hz,
+             d.confidence, d.track_id, d.track_id in confirmed) for d in acc]  # fmt: skip
     return {"min": minutes, "acc/win": len(acc) / n, "false": false,
-            "false/min": false / minutes, "f/v": ratio}  # fmt: skip
+            "false/min": false / minutes, "f/v": ratio, "accepted": rows}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,8 +100,14 @@ def main(argv: list[str] | None = None) -> int:
         default=PipelineConfig.default().polarity_veto,
         help="polarity_veto (1: off; default: the detector's)",
     )
+    ap.add_argument(
+        "--dump",
+        help="write every accepted detection (row, t, az, el, freq, f/v, confidence, track, "
+        "confirmed) to this CSV",
+    )
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
+    dump = []
     names = args.scenarios.split(",")
     az = tuple(float(a) for a in args.az.split(","))
     print("$ python bench/slow_pan.py " + " ".join(sys.argv[1:] if argv is None else argv))
@@ -118,6 +131,15 @@ def main(argv: list[str] | None = None) -> int:
                 what = f"{name} pan {rate} deg/s" if rate is not None else f"{name} own scan"
                 cols = f"{m['min']:5.2f} {m['acc/win']:8.3f} {m['false']:6d} {m['false/min']:9.2f}"
                 print(f"{what:<30} {timing:<9} {veto:4.1f} {cols} {m['f/v']:6.2f}", flush=True)
+                dump += [(what, timing, veto, *r) for r in m["accepted"]]
+    if args.dump:
+        import csv
+
+        with open(args.dump, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["run", "timing", "veto", "t_us", "az_deg", "el_deg", "freq_hz",
+                        "f_over_v", "confidence", "track_id", "confirmed"])  # fmt: skip
+            w.writerows(dump)
     return 0
 
 
