@@ -69,11 +69,10 @@ def measure(
     acc = [d for ds in run.detections for d in ds if d.accepted]
     minutes = sum(spans) / 60e6
     false = sum(t.confirmed for t in run.tracks)
+    v_hz = math.radians(rate_deg_s) / camera.ifov_rad if rate_deg_s is not None else math.nan
     ratio = float("nan")
     if rate_deg_s is not None and acc:
-        v_hz = math.radians(rate_deg_s) / camera.ifov_rad
         ratio = float(np.median([d.freq_hz for d in acc if np.isfinite(d.freq_hz)]) / v_hz)
-    v_hz = math.radians(rate_deg_s) / camera.ifov_rad if rate_deg_s is not None else math.nan
     confirmed = {t.track_id for t in run.tracks if t.confirmed}
     rows = [(d.t_us, math.degrees(d.az_rad), math.degrees(d.el_rad), d.freq_hz, d.freq_hz / v_hz,
              d.confidence, d.track_id, d.track_id in confirmed) for d in acc]  # fmt: skip

@@ -332,7 +332,7 @@ pass (8 x the ~9 Hz that encoder noise reads in a dwell is 72 Hz)."""
 
 STEADY_RATIOS = (1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5)
 """Multiples rejected only while the rate is steady (:data:`STEADY_SHARE`): the odd
-multiples of v / 2 above it, up to 8 v. A train whose fundamental is v / 2 (the base set's
+multiples of v / 2 above v / 2, up to 8 v. A train whose fundamental is v / 2 (the base set's
 octave) has lines at every multiple of v / 2, and the read-out may land on the odd ones
 too (measured: every false track of a 10-minute 2 deg/s pan, and every accepted detection
 of those tracks, at f / v = 1.50). A rate that changes within the window (settling after a
