@@ -11,8 +11,9 @@ the printed table (it uses only public entry points, so it runs on both trees):
 Rows: every registered v0 id played by a seeded random action stream and by the raster,
 greedy and shipped policies (observations, rewards, reward components, detections, sector
 summaries, truth, rendered panels); one full ``Scan-Fast-v0`` evaluation episode per
-baseline (``agents.evaluate.run_episode``); an ``eventradar simulate`` recording (data files
-byte for byte) and the default detector's detections on it.
+baseline (``agents.evaluate.run_episode``); each shipped verifier's outputs on seeded
+synthetic event trains and count series (timestamps and polarities); an ``eventradar
+simulate`` recording (data files byte for byte) and the default detector's detections on it.
 """
 
 from __future__ import annotations
@@ -130,6 +131,30 @@ def recording_digests(seconds: int) -> tuple[str, str]:
         return d.hex(), det.hex()
 
 
+def verifier_digest(weights: str) -> str:
+    """Outputs of one shipped verifier on seeded synthetic trains: counts and event paths,
+    with and without polarities, batches of 1 and 300, three difficulty levels."""
+    from er_core.chg import HarmonicVerifier
+    from er_core.chg.synth import synth_counts, synth_events
+    from er_core.chg.verifier import default_weights_path
+
+    v = HarmonicVerifier.pretrained(weights=default_weights_path().parent / f"{weights}.npz")
+    cfg, d = v.config, Digest()
+    for level in ("easy", "medium", "hard"):
+        sb = synth_events(np.random.default_rng(7), 300, cfg.window_us, difficulty=level,
+                          polarity=True)  # fmt: skip
+        sc = synth_counts(np.random.default_rng(8), 300, cfg.n_bins, cfg.window_us,
+                          difficulty=level, polarity=True)  # fmt: skip
+        for b in (1, 300):
+            for pols in (None, sb.polarities[:b]):
+                r = v.verify_events(sb.timestamps_us[:b], 0, polarities=pols)
+                d.add((r.freq_hz, r.confidence, r.spectrum))
+        for signed in (None, sc.signed):
+            r = v.verify_counts(sc.counts, signed=signed)
+            d.add((r.freq_hz, r.confidence, r.spectrum))
+    return d.hex()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps (about 1 min)")
@@ -152,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
         for policy in ("raster", "greedy", "oracle"):
             digest = episode_digest("EventRadar/Scan-Fast-v0", policy, 1_000_000_003, 300)
             print(f"{'run_episode Scan-Fast-v0 ' + policy:<52} {digest}", flush=True)
+    for weights in ("chg_lista_v1", "chg_lista_v2", "chg_lista_v3"):
+        print(f"{'verifier ' + weights + ' on synthetic trains':<52} {verifier_digest(weights)}")
     rec, det = recording_digests(2 if args.quick else 5)
     print(f"{'simulate static_windows seed 1 (data files)':<52} {rec}")
     print(f"{'detect (default pipeline) on it':<52} {det}")
