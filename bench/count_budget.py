@@ -56,7 +56,8 @@ def main(argv: list[str] | None = None) -> int:
         ok = w.cells >= 0
         bins = np.repeat(np.arange(w.bounds.size - 1), np.diff(w.bounds))
         rec["_events"] = w.t.size
-        rec["_cell_bins"] = np.unique(w.cells[ok].astype(np.int64) * 64 + bins[ok]).size
+        nb = w.bounds.size - 1  # the window's bins: one key per (cell, bin)
+        rec["_cell_bins"] = np.unique(w.cells[ok].astype(np.int64) * nb + bins[ok]).size
         rec["_cells"] = np.unique(w.cells[ok]).size
         return w
 
